@@ -1,0 +1,193 @@
+"""Mission builder: item patterns per autopilot, geodesy, QGC exports."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from planner import mission as m
+from planner.errors import ParameterError
+
+BASE = (45.0, 7.0)
+
+
+def _task(**kw: object) -> SimpleNamespace:
+    d: dict[str, object] = {"id": "t1", "distance_m": 300.0, "speed_mps": 12.0}
+    d.update(kw)
+    return SimpleNamespace(**d)
+
+
+def test_constants_equal_pymavlink_enums() -> None:
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import common as c
+
+    for name in m.__all__:
+        if name.startswith(("MAV_CMD_", "MAV_FRAME_", "SPEED_TYPE_", "GRIPPER_ACTION_")) or (
+            name.startswith("MAV_AUTOPILOT_")
+        ):
+            assert getattr(m, name) == getattr(c, name), name
+
+
+def test_ardupilot_pattern_matches_reference_table() -> None:
+    # mavlink.md 4.5 pattern A: home placeholder, climb speed, takeoff, speed, wp, land,
+    # delay, takeoff, speed, wp home, land.
+    items = m.build_delivery_mission(_task(), BASE, "ardupilot")
+    assert [i.command for i in items] == [16, 178, 22, 178, 16, 21, 93, 22, 178, 16, 21]
+    assert [i.seq for i in items] == list(range(len(items)))
+    assert [i.current for i in items] == [1] + [0] * (len(items) - 1)
+    assert items[0].frame == m.MAV_FRAME_GLOBAL and items[0].lat_deg == BASE[0]
+    assert items[1].param1 == m.SPEED_TYPE_CLIMB_SPEED and items[1].param2 == 3.0
+    assert items[2].alt_m == 40.0 and items[5].alt_m == 0.0
+    assert m.planned_speeds_mps(items) == [12.0, 12.0]
+    assert items[-2].lat_deg == BASE[0] and items[-2].lon_deg == BASE[1]
+
+
+def test_px4_pattern_land_gripper_takeoff_never_rtl() -> None:
+    cfg = m.DeliveryConfig(release="gripper", dwell_s=20.0)
+    items = m.build_delivery_mission(_task(return_speed_mps=14.0), BASE, "px4", config=cfg)
+    cmds = [i.command for i in items]
+    assert cmds == [22, 178, 16, 21, 93, 211, 22, 178, 16, 21]
+    assert m.MAV_CMD_NAV_RETURN_TO_LAUNCH not in cmds
+    land = cmds.index(21)
+    assert cmds[cmds.index(211) + 1] == m.MAV_CMD_NAV_TAKEOFF  # PX4: gripper → takeoff
+    assert items[land + 1].param1 == 20.0
+    assert m.planned_speeds_mps(items) == [12.0, 14.0]
+    assert math.isnan(items[0].param4)  # PX4 NaN yaw = keep heading
+
+
+def test_ardupilot_gripper_and_payload_place() -> None:
+    grip = m.build_delivery_mission(
+        _task(), BASE, "ardupilot", config=m.DeliveryConfig(release="gripper")
+    )
+    assert [i.command for i in grip][5:8] == [21, 211, 93]
+    place = m.build_delivery_mission(
+        _task(),
+        BASE,
+        "ardupilot",
+        config=m.DeliveryConfig(release="payload_place", payload_place_max_descent_m=45.0),
+    )
+    cmds = [i.command for i in place]
+    assert 21 not in cmds[:-1] and cmds[5] == m.MAV_CMD_NAV_PAYLOAD_PLACE
+    assert place[5].param1 == 45.0
+    with pytest.raises(ParameterError, match="ArduCopter only"):
+        m.build_delivery_mission(
+            _task(), BASE, "px4", config=m.DeliveryConfig(release="payload_place")
+        )
+
+
+@pytest.mark.parametrize("bearing", [0.0, 90.0, 215.0])
+def test_destination_by_bearing_is_geodesic(bearing: float) -> None:
+    items = m.build_delivery_mission(_task(distance_m=900.0, bearing_deg=bearing), BASE, "px4")
+    wp = items[2]
+    # Independent check: geographiclib inverse (distance and azimuth) of the generated point.
+    from geographiclib.geodesic import Geodesic
+
+    inv = Geodesic.WGS84.Inverse(BASE[0], BASE[1], wp.lat_deg, wp.lon_deg)
+    assert inv["s12"] == pytest.approx(900.0, abs=1e-6)
+    assert (inv["azi1"] - bearing + 180) % 360 - 180 == pytest.approx(0.0, abs=1e-6)
+
+
+def test_north_offset_against_meridian_arc() -> None:
+    # Closed form: WGS-84 meridian radius of curvature M = a(1−e²)/(1−e² sin²φ)^1.5 at 45°;
+    # 1000 m north is 1000/M rad (second-order terms < 1e-9 deg over 1 km).
+    a, f = 6378137.0, 1 / 298.257223563
+    e2 = f * (2 - f)
+    phi = math.radians(45.0)
+    r_m = a * (1 - e2) / (1 - e2 * math.sin(phi) ** 2) ** 1.5
+    lat, lon = m.offset_position(BASE, 1000.0, 0.0)
+    assert lat - BASE[0] == pytest.approx(math.degrees(1000.0 / r_m), rel=1e-6)
+    assert lon == pytest.approx(BASE[1], abs=1e-12)
+
+
+def test_destination_given_must_match_distance() -> None:
+    dest = m.offset_position(BASE, 300.0, 45.0)
+    items = m.build_delivery_mission(_task(destination=dest), BASE, "px4")
+    assert (items[2].lat_deg, items[2].lon_deg) == dest
+    with pytest.raises(ParameterError, match="distance_m"):
+        m.build_delivery_mission(_task(destination=dest, distance_m=600.0), BASE, "px4")
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"speed_mps": 0.0}, "speed_mps"),
+        ({"speed_mps": float("nan")}, "speed_mps"),
+        ({"distance_m": -1.0}, "distance_m"),
+        ({"destination": (95.0, 0.0)}, "destination"),
+    ],
+)
+def test_bad_task_input_names_the_field(kw: dict[str, object], match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        m.build_delivery_mission(_task(**kw), BASE, "ardupilot")
+
+
+def test_bad_autopilot_and_base() -> None:
+    with pytest.raises(ParameterError, match="autopilot"):
+        m.build_delivery_mission(_task(), BASE, "inav")
+    with pytest.raises(ParameterError, match="base"):
+        m.build_delivery_mission(_task(), (45.0,), "px4")
+    with pytest.raises(ParameterError, match="cruise_height_m"):
+        m.DeliveryConfig(cruise_height_m=0.0)
+
+
+def test_delivery_params_keep_other_mis_options_bits() -> None:
+    assert m.delivery_params("ardupilot", 3)["MIS_OPTIONS"] == 7.0  # bits 0,1 kept, 2 added
+    assert m.delivery_params("ardupilot")["WPNAV_SPEED_UP"] == 300.0  # 3 m/s in cm/s
+    assert m.delivery_params("px4")["MPC_TKO_SPEED"] == 3.0
+
+
+def test_wpl_read_by_pymavlink_mavwp(tmp_path: Path) -> None:
+    # Independent reader: pymavlink's MAVWPLoader parses our QGC WPL 110 text.
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavwp
+
+    items = m.build_delivery_mission(_task(bearing_deg=30.0), BASE, "ardupilot")
+    path = tmp_path / "d.waypoints"
+    path.write_text(m.to_qgc_wpl(items))
+    loader = mavwp.MAVWPLoader()
+    assert loader.load(str(path)) == len(items)
+    for it, w in zip(items, loader.wpoints, strict=True):
+        assert (w.seq, w.command, w.current, w.autocontinue) == (
+            it.seq,
+            it.command,
+            it.current,
+            it.autocontinue,
+        )
+        assert w.x == pytest.approx(it.lat_deg, abs=1e-8)  # 8 decimals written
+        assert w.y == pytest.approx(it.lon_deg, abs=1e-8)
+        assert w.z == pytest.approx(it.alt_m)
+        assert w.param2 == pytest.approx(it.param2)
+    back = m.from_qgc_wpl(path.read_text())
+    assert [b.command for b in back] == [i.command for i in items]
+
+
+def test_wpl_px4_gets_home_line() -> None:
+    items = m.build_delivery_mission(_task(), BASE, "px4")
+    back = m.from_qgc_wpl(m.to_qgc_wpl(items, home=BASE))
+    assert len(back) == len(items) + 1
+    assert back[0].command == 16 and back[0].current == 1 and back[1].command == 22
+    assert [b.seq for b in back] == list(range(len(back)))
+    with pytest.raises(ParameterError, match="header"):
+        m.from_qgc_wpl("hello\n")
+
+
+def test_qgc_plan_document() -> None:
+    items = m.build_delivery_mission(_task(), BASE, "ardupilot")
+    doc = m.to_qgc_plan(items, autopilot="ardupilot")
+    text = m.plan_json(doc)  # strict JSON: NaN must have become null
+    doc2 = json.loads(text)
+    mis = doc2["mission"]
+    assert doc2["fileType"] == "Plan" and mis["firmwareType"] == 3
+    assert mis["plannedHomePosition"][:2] == list(BASE)
+    assert len(mis["items"]) == len(items) - 1  # the home placeholder is not an item
+    assert [q["command"] for q in mis["items"]] == [i.command for i in items[1:]]
+    assert all(q["frame"] in (2, 3) for q in mis["items"])
+    px4 = m.to_qgc_plan(m.build_delivery_mission(_task(), BASE, "px4"), autopilot="px4")
+    assert px4["mission"]["firmwareType"] == 12
+    assert px4["mission"]["items"][0]["params"][3] is None
+    json.dumps(px4, allow_nan=False)
