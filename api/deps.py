@@ -1,0 +1,93 @@
+"""Dependencies of the routes: settings, store, table, fleet, and the bearer-token guard.
+
+Everything the lifespan puts on ``app.state`` is reached through an ``Annotated`` alias here
+(``SettingsDep``, ``StoreDep``, ``TableDep``, ``FleetDep``), so tests can swap any of them with
+``app.dependency_overrides``.
+
+The token guard runs **before** the request body is read: a commanding request without the
+right token is answered 401 whatever its body holds, and nothing else happens.
+"""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Callable, Coroutine
+from typing import Annotated, Any
+
+from fastapi import Depends, Request, Response
+from fastapi.routing import APIRoute
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from api.errors import Unauthorized
+from api.settings import Settings
+from api.store import Store
+
+_bearer = HTTPBearer(auto_error=False, description="The service token (SOCPLAN_TOKEN).")
+
+
+def get_settings_dep(request: Request) -> Settings:
+    """The settings the app was created with."""
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_store(request: Request) -> Store:
+    """The app's store."""
+    store: Store = request.app.state.store
+    return store
+
+
+def get_table(request: Request) -> Any:
+    """The ΔSOC table (a ``planner.table.SocTable``) loaded by the lifespan."""
+    return request.app.state.table
+
+
+def get_fleet(request: Request) -> Any:
+    """The registry of vehicle links and running executions (``api.fleet``-like object)."""
+    return request.app.state.fleet
+
+
+def check_token(request: Request) -> None:
+    """Raise :class:`~api.errors.Unauthorized` unless the request carries the app's token."""
+    expected: str = request.app.state.token
+    header = request.headers.get("authorization", "")
+    scheme, _, supplied = header.partition(" ")
+    if scheme.lower() != "bearer" or not supplied:
+        raise Unauthorized("missing bearer token (Authorization: Bearer <token>)")
+    if not secrets.compare_digest(supplied.strip().encode(), expected.encode()):
+        raise Unauthorized("wrong bearer token")
+
+
+def require_token(
+    request: Request,
+    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+) -> None:
+    """Dependency for commanding routes; also declares the Bearer scheme in OpenAPI."""
+    check_token(request)
+
+
+class GuardedRoute(APIRoute):
+    """An ``APIRoute`` that checks the token before FastAPI reads and validates the body.
+
+    A route is guarded when ``require_token`` is among its ``dependencies``. Without this,
+    FastAPI would parse the body first and answer a malformed one with 422 before the token
+    was looked at.
+    """
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        if not any(dep.dependency is require_token for dep in self.dependencies):
+            return handler
+
+        async def guarded(request: Request) -> Response:
+            check_token(request)
+            return await handler(request)
+
+        return guarded
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+StoreDep = Annotated[Store, Depends(get_store)]
+TableDep = Annotated[Any, Depends(get_table)]
+FleetDep = Annotated[Any, Depends(get_fleet)]
+TokenDep = Depends(require_token)

@@ -1,0 +1,125 @@
+"""Service settings: environment variables, an optional settings file, then defaults.
+
+Every field can be set as ``SOCPLAN_<FIELD>`` in the environment (``SOCPLAN_DATA_DIR``,
+``SOCPLAN_TOKEN``, ``SOCPLAN_DATABASE_URL``, ``SOCPLAN_HOST``, ``SOCPLAN_PORT``, ...) or in a
+TOML or JSON file named by ``SOCPLAN_SETTINGS_FILE``. Precedence, highest first: values passed to
+:class:`Settings` in code (the CLI does this for its flags), the environment, the settings file,
+the defaults below.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import (
+    BaseSettings,
+    JsonConfigSettingsSource,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+    TomlConfigSettingsSource,
+)
+
+#: Name of the environment variable that points at an optional TOML or JSON settings file.
+SETTINGS_FILE_ENV = "SOCPLAN_SETTINGS_FILE"
+
+#: Name of the SQLite file inside the data directory when no database URL is set.
+SQLITE_FILE_NAME = "socplan.db"
+
+
+def default_data_dir() -> Path:
+    """``$XDG_DATA_HOME/socplan`` or ``~/.local/share/socplan``."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "socplan"
+
+
+class Settings(BaseSettings):
+    """Configuration of the socplan service (see the module docstring for the sources)."""
+
+    model_config = SettingsConfigDict(env_prefix="SOCPLAN_", extra="ignore", frozen=True)
+
+    data_dir: Path = Field(
+        default_factory=default_data_dir,
+        description="Directory holding the SQLite database and the cached ΔSOC table.",
+    )
+    token: SecretStr | None = Field(
+        default=None,
+        description="Bearer token for the commanding endpoints; generated at start when unset.",
+    )
+    database_url: str | None = Field(
+        default=None,
+        description="Any SQLAlchemy URL; default: SQLite file socplan.db in data_dir (WAL).",
+    )
+    sqlite_synchronous: Literal["NORMAL", "FULL"] = Field(
+        default="NORMAL",
+        description=(
+            "SQLite PRAGMA synchronous in WAL mode. NORMAL survives a killed process (every "
+            "committed write is in the WAL); FULL also survives a power loss, at one fsync per "
+            "commit."
+        ),
+    )
+    host: str = Field(default="127.0.0.1", description="Address to bind; loopback by default.")
+    port: int = Field(default=8000, ge=0, le=65535, description="TCP port (0: any free port).")
+    table_path: Path | None = Field(
+        default=None,
+        description="ΔSOC table file; default: the planner's cache path for the model below.",
+    )
+    airframe: str = Field(default="paper", description="planner.drone airframe preset name.")
+    pack: str = Field(default="lipo3s5000", description="planner.battery pack preset name.")
+    build_table_if_missing: bool = Field(
+        default=True,
+        description="Build (Algorithm 1) and cache the table when the file is missing.",
+    )
+    log_level: str = Field(default="info", description="Log level of the service loggers.")
+
+    @field_validator("data_dir", "table_path", mode="after")
+    @classmethod
+    def _expand(cls, value: Path | None) -> Path | None:
+        return None if value is None else value.expanduser()
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        sources: list[PydanticBaseSettingsSource] = [init_settings, env_settings]
+        path = os.environ.get(SETTINGS_FILE_ENV)
+        if path:
+            file = Path(path).expanduser()
+            if not file.is_file():
+                raise ValueError(f"{SETTINGS_FILE_ENV}={path}: no such file")
+            if file.suffix.lower() == ".json":
+                sources.append(JsonConfigSettingsSource(settings_cls, json_file=file))
+            elif file.suffix.lower() == ".toml":
+                sources.append(TomlConfigSettingsSource(settings_cls, toml_file=file))
+            else:
+                raise ValueError(f"{SETTINGS_FILE_ENV}={path}: expected a .toml or .json file")
+        return tuple(sources)
+
+    @property
+    def resolved_database_url(self) -> str:
+        """The SQLAlchemy URL in use: ``database_url`` or the SQLite file in ``data_dir``."""
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / SQLITE_FILE_NAME).resolve()}"
+
+    def with_updates(self, **changes: Any) -> Settings:
+        """A copy with some fields replaced (validated again)."""
+        data = self.model_dump()
+        if self.token is not None:
+            data["token"] = self.token.get_secret_value()
+        data.update(changes)
+        return Settings(**data)
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The settings of this process, read once."""
+    return Settings()

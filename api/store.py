@@ -1,0 +1,395 @@
+"""Persistent storage of plans, vehicles, executions and their events (SQLAlchemy 2).
+
+SQLite in the data directory by default, in WAL mode; any SQLAlchemy URL (PostgreSQL, ...) by
+setting. Every write is one committed transaction that returns only after the commit, so a route
+that answers after writing has the record on disk: a restarted or killed (SIGKILL) process finds
+it again. With SQLite ``synchronous=NORMAL`` in WAL mode a committed transaction survives a
+killed process; ``FULL`` makes it survive a power loss as well.
+
+The store hands out plain frozen records, never ORM objects, so callers hold no session.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    Engine,
+    ForeignKey,
+    Integer,
+    String,
+    Text,
+    UniqueConstraint,
+    create_engine,
+    event,
+    func,
+    select,
+    update,
+)
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+logger = logging.getLogger(__name__)
+logger.addHandler(logging.NullHandler())
+
+#: Execution states, in the order they can occur.
+EXECUTION_STATES: tuple[str, ...] = ("running", "done", "aborted", "failed")
+
+
+def utc_now() -> datetime:
+    """The current time, timezone-aware UTC."""
+    return datetime.now(UTC)
+
+
+class _Base(DeclarativeBase):
+    type_annotation_map = {dict[str, Any]: JSON}  # noqa: RUF012 (SQLAlchemy's class attribute)
+
+
+class _PlanRow(_Base):
+    __tablename__ = "plans"
+    plan_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), index=True)
+    request: Mapped[dict[str, Any]]
+    document: Mapped[dict[str, Any]]
+
+
+class _VehicleRow(_Base):
+    __tablename__ = "vehicles"
+    vehicle_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    connection: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class _ExecutionRow(_Base):
+    __tablename__ = "executions"
+    execution_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    plan_id: Mapped[str] = mapped_column(ForeignKey("plans.plan_id"), index=True)
+    vehicle_id: Mapped[str] = mapped_column(String(64), index=True)
+    state: Mapped[str] = mapped_column(String(16))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class _EventRow(_Base):
+    __tablename__ = "events"
+    __table_args__ = (UniqueConstraint("execution_id", "seq"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    execution_id: Mapped[str] = mapped_column(
+        ForeignKey("executions.execution_id"), index=True
+    )
+    seq: Mapped[int] = mapped_column(Integer)
+    recorded_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    kind: Mapped[str] = mapped_column(String(64))
+    task_id: Mapped[str | None] = mapped_column(String(128), nullable=True)
+    data: Mapped[dict[str, Any]]
+
+
+@dataclass(frozen=True, slots=True)
+class PlanRecord:
+    """A stored plan: the request as received and the plan document as answered."""
+
+    plan_id: str
+    created_at: datetime
+    request: dict[str, Any]
+    document: dict[str, Any]
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleRecord:
+    """A registered vehicle and its pymavlink connection string."""
+
+    vehicle_id: str
+    connection: str
+    created_at: datetime
+    updated_at: datetime
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutionRecord:
+    """An execution of a plan on a vehicle, without its events."""
+
+    execution_id: str
+    plan_id: str
+    vehicle_id: str
+    state: str
+    created_at: datetime
+    updated_at: datetime
+
+
+@dataclass(frozen=True, slots=True)
+class EventRecord:
+    """One recorded execution event; ``data`` is the event document as the executor sent it."""
+
+    execution_id: str
+    seq: int
+    recorded_at: datetime
+    kind: str
+    task_id: str | None
+    data: dict[str, Any]
+
+
+def _aware(value: datetime) -> datetime:
+    # SQLite returns naive datetimes even for timezone=True columns; they were written as UTC.
+    return value if value.tzinfo is not None else value.replace(tzinfo=UTC)
+
+
+def _plan(row: _PlanRow) -> PlanRecord:
+    return PlanRecord(row.plan_id, _aware(row.created_at), dict(row.request), dict(row.document))
+
+
+def _vehicle(row: _VehicleRow) -> VehicleRecord:
+    return VehicleRecord(
+        row.vehicle_id, row.connection, _aware(row.created_at), _aware(row.updated_at)
+    )
+
+
+def _execution(row: _ExecutionRow) -> ExecutionRecord:
+    return ExecutionRecord(
+        row.execution_id,
+        row.plan_id,
+        row.vehicle_id,
+        row.state,
+        _aware(row.created_at),
+        _aware(row.updated_at),
+    )
+
+
+def _event(row: _EventRow) -> EventRecord:
+    return EventRecord(
+        row.execution_id, row.seq, _aware(row.recorded_at), row.kind, row.task_id, dict(row.data)
+    )
+
+
+def _sqlite_pragmas(synchronous: str) -> Any:
+    def on_connect(dbapi_connection: Any, _record: Any) -> None:
+        cursor = dbapi_connection.cursor()
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute(f"PRAGMA synchronous={synchronous}")
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute("PRAGMA busy_timeout=30000")
+        cursor.close()
+
+    return on_connect
+
+
+class Store:
+    """Plans, vehicles, executions and events behind one SQLAlchemy engine.
+
+    Parameters
+    ----------
+    url
+        A SQLAlchemy database URL, e.g. ``sqlite:////var/lib/socplan/socplan.db`` or
+        ``postgresql+psycopg://user@host/socplan``. The parent directory of a SQLite file is
+        created if needed.
+    sqlite_synchronous
+        ``"NORMAL"`` or ``"FULL"`` (SQLite only; see the module docstring).
+
+    Raises
+    ------
+    ValueError
+        If ``sqlite_synchronous`` is not one of the two values.
+    """
+
+    def __init__(self, url: str, *, sqlite_synchronous: str = "NORMAL") -> None:
+        if sqlite_synchronous not in ("NORMAL", "FULL"):
+            raise ValueError(f"sqlite_synchronous must be NORMAL or FULL, got {sqlite_synchronous!r}")
+        parsed = make_url(url)
+        self.url = url
+        self.is_sqlite = parsed.get_backend_name() == "sqlite"
+        kwargs: dict[str, Any] = {}
+        if self.is_sqlite:
+            kwargs["connect_args"] = {"check_same_thread": False, "timeout": 30}
+            if parsed.database and parsed.database != ":memory:":
+                Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
+        self.engine: Engine = create_engine(url, **kwargs)
+        if self.is_sqlite:
+            event.listen(self.engine, "connect", _sqlite_pragmas(sqlite_synchronous))
+        _Base.metadata.create_all(self.engine)
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+        # One lock per execution's event sequence keeps seq dense under concurrent sinks.
+        self._event_lock = threading.Lock()
+
+    def close(self) -> None:
+        """Release the engine's connections."""
+        self.engine.dispose()
+
+    def ping(self) -> bool:
+        """True if the database answers a trivial query."""
+        with self._sessions() as session:
+            return session.execute(select(1)).scalar_one() == 1
+
+    # -- plans ---------------------------------------------------------------------------------
+
+    def add_plan(
+        self, plan_id: str, request: Mapping[str, Any], document: Mapping[str, Any]
+    ) -> PlanRecord:
+        """Store a new plan; returns after the commit."""
+        row = _PlanRow(
+            plan_id=plan_id, created_at=utc_now(), request=dict(request), document=dict(document)
+        )
+        with self._sessions.begin() as session:
+            session.add(row)
+        return _plan(row)
+
+    def get_plan(self, plan_id: str) -> PlanRecord | None:
+        """The plan with this id, or None."""
+        with self._sessions() as session:
+            row = session.get(_PlanRow, plan_id)
+            return None if row is None else _plan(row)
+
+    def list_plans(self, *, limit: int = 100, offset: int = 0) -> tuple[list[PlanRecord], int]:
+        """Plans, newest first, and the total count."""
+        with self._sessions() as session:
+            total = session.execute(select(func.count()).select_from(_PlanRow)).scalar_one()
+            rows = session.scalars(
+                select(_PlanRow)
+                .order_by(_PlanRow.created_at.desc(), _PlanRow.plan_id)
+                .limit(limit)
+                .offset(offset)
+            ).all()
+            return [_plan(r) for r in rows], int(total)
+
+    # -- vehicles ------------------------------------------------------------------------------
+
+    def upsert_vehicle(self, vehicle_id: str, connection: str) -> VehicleRecord:
+        """Register a vehicle, or update its connection string; returns after the commit."""
+        now = utc_now()
+        with self._sessions.begin() as session:
+            row = session.get(_VehicleRow, vehicle_id)
+            if row is None:
+                row = _VehicleRow(
+                    vehicle_id=vehicle_id, connection=connection, created_at=now, updated_at=now
+                )
+                session.add(row)
+            else:
+                row.connection = connection
+                row.updated_at = now
+        return _vehicle(row)
+
+    def get_vehicle(self, vehicle_id: str) -> VehicleRecord | None:
+        """The vehicle with this id, or None."""
+        with self._sessions() as session:
+            row = session.get(_VehicleRow, vehicle_id)
+            return None if row is None else _vehicle(row)
+
+    def list_vehicles(self) -> list[VehicleRecord]:
+        """All registered vehicles, by id."""
+        with self._sessions() as session:
+            rows = session.scalars(select(_VehicleRow).order_by(_VehicleRow.vehicle_id)).all()
+            return [_vehicle(r) for r in rows]
+
+    # -- executions ----------------------------------------------------------------------------
+
+    def add_execution(
+        self, execution_id: str, plan_id: str, vehicle_id: str, state: str = "running"
+    ) -> ExecutionRecord:
+        """Store a new execution; returns after the commit."""
+        _check_state(state)
+        now = utc_now()
+        row = _ExecutionRow(
+            execution_id=execution_id,
+            plan_id=plan_id,
+            vehicle_id=vehicle_id,
+            state=state,
+            created_at=now,
+            updated_at=now,
+        )
+        with self._sessions.begin() as session:
+            session.add(row)
+        return _execution(row)
+
+    def set_execution_state(self, execution_id: str, state: str) -> None:
+        """Change an execution's state; returns after the commit."""
+        _check_state(state)
+        with self._sessions.begin() as session:
+            session.execute(
+                update(_ExecutionRow)
+                .where(_ExecutionRow.execution_id == execution_id)
+                .values(state=state, updated_at=utc_now())
+            )
+
+    def get_execution(self, execution_id: str) -> ExecutionRecord | None:
+        """The execution with this id, or None."""
+        with self._sessions() as session:
+            row = session.get(_ExecutionRow, execution_id)
+            return None if row is None else _execution(row)
+
+    def list_executions(
+        self, *, state: str | None = None, vehicle_id: str | None = None
+    ) -> list[ExecutionRecord]:
+        """Executions, oldest first, optionally filtered by state and vehicle."""
+        query = select(_ExecutionRow).order_by(_ExecutionRow.created_at)
+        if state is not None:
+            query = query.where(_ExecutionRow.state == state)
+        if vehicle_id is not None:
+            query = query.where(_ExecutionRow.vehicle_id == vehicle_id)
+        with self._sessions() as session:
+            return [_execution(r) for r in session.scalars(query).all()]
+
+    # -- events --------------------------------------------------------------------------------
+
+    def add_event(self, execution_id: str, data: Mapping[str, Any]) -> EventRecord:
+        """Append one event to an execution (``seq`` 0, 1, 2, ...); returns after the commit.
+
+        ``data`` must be JSON-serialisable; its ``kind`` and ``task_id`` are also stored in
+        their own columns.
+        """
+        doc = dict(data)
+        kind = str(doc.get("kind", "event"))
+        task_id = doc.get("task_id")
+        with self._event_lock, self._sessions.begin() as session:
+            last = session.execute(
+                select(func.max(_EventRow.seq)).where(_EventRow.execution_id == execution_id)
+            ).scalar_one()
+            row = _EventRow(
+                execution_id=execution_id,
+                seq=0 if last is None else int(last) + 1,
+                recorded_at=utc_now(),
+                kind=kind,
+                task_id=None if task_id is None else str(task_id),
+                data=doc,
+            )
+            session.add(row)
+        return _event(row)
+
+    def events(self, execution_id: str, *, after_seq: int = -1) -> list[EventRecord]:
+        """An execution's events with ``seq > after_seq``, in order."""
+        with self._sessions() as session:
+            rows = session.scalars(
+                select(_EventRow)
+                .where(_EventRow.execution_id == execution_id, _EventRow.seq > after_seq)
+                .order_by(_EventRow.seq)
+            ).all()
+            return [_event(r) for r in rows]
+
+
+def _check_state(state: str) -> None:
+    if state not in EXECUTION_STATES:
+        raise ValueError(f"execution state must be one of {EXECUTION_STATES}, got {state!r}")
+
+
+def store_from_settings(url: str, synchronous: str) -> Store:
+    """Open the store at ``url`` and log where it is (passwords masked)."""
+    store = Store(url, sqlite_synchronous=synchronous)
+    logger.info("store: %s", make_url(url).render_as_string(hide_password=True))
+    return store
+
+
+__all__: Sequence[str] = (
+    "EXECUTION_STATES",
+    "EventRecord",
+    "ExecutionRecord",
+    "PlanRecord",
+    "Store",
+    "VehicleRecord",
+    "store_from_settings",
+)

@@ -1,0 +1,118 @@
+"""api.store: records survive closing the store and a SIGKILL of the writing process."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from api.store import Store
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _url(tmp_path: Path) -> str:
+    return f"sqlite:///{tmp_path / 'socplan.db'}"
+
+
+def test_plan_vehicle_execution_and_events_survive_reopening(tmp_path: Path) -> None:
+    store = Store(_url(tmp_path))
+    store.add_plan("p1", {"tasks": [{"id": "t1"}]}, {"order": ["t1"], "final_soc": 0.5})
+    store.upsert_vehicle("v1", "tcp:127.0.0.1:1")
+    store.upsert_vehicle("v1", "tcp:127.0.0.1:2")  # update, not a second row
+    store.add_execution("e1", "p1", "v1")
+    for i in range(3):
+        store.add_event("e1", {"kind": "task_start", "task_id": f"t{i}", "n": i})
+    store.set_execution_state("e1", "done")
+    store.close()
+
+    again = Store(_url(tmp_path))
+    plan = again.get_plan("p1")
+    assert plan is not None and plan.document == {"order": ["t1"], "final_soc": 0.5}
+    assert plan.request == {"tasks": [{"id": "t1"}]}
+    assert [v.connection for v in again.list_vehicles()] == ["tcp:127.0.0.1:2"]
+    execution = again.get_execution("e1")
+    assert execution is not None and execution.state == "done"
+    events = again.events("e1")
+    assert [e.seq for e in events] == [0, 1, 2]
+    assert [e.data["n"] for e in events] == [0, 1, 2]
+    assert [e.task_id for e in events] == ["t0", "t1", "t2"]
+    assert again.events("e1", after_seq=1)[0].seq == 2
+    assert again.get_plan("nope") is None and again.get_execution("nope") is None
+    again.close()
+
+
+def test_sqlite_runs_in_wal_mode(tmp_path: Path) -> None:
+    store = Store(_url(tmp_path))
+    with store.engine.connect() as conn:
+        mode = conn.exec_driver_sql("PRAGMA journal_mode").scalar_one()
+    store.close()
+    assert mode == "wal"
+
+
+def test_list_plans_newest_first_with_count(tmp_path: Path) -> None:
+    store = Store(_url(tmp_path))
+    for i in range(5):
+        store.add_plan(f"p{i}", {}, {"i": i})
+    plans, total = store.list_plans(limit=2)
+    store.close()
+    assert total == 5
+    assert [p.plan_id for p in plans] == ["p4", "p3"]
+
+
+def test_bad_state_is_refused(tmp_path: Path) -> None:
+    store = Store(_url(tmp_path))
+    store.add_plan("p", {}, {})
+    with pytest.raises(ValueError, match="execution state"):
+        store.add_execution("e", "p", "v", state="flying")
+    store.close()
+
+
+_WRITER = textwrap.dedent(
+    """
+    import sys
+    from api.store import Store
+    store = Store(sys.argv[1])
+    store.add_plan("p", {}, {"order": []})
+    store.add_execution("e", "p", "v")
+    i = 0
+    while True:
+        store.add_event("e", {"kind": "tick", "i": i})
+        print(i, flush=True)  # acknowledged only after the commit returned
+        i += 1
+    """
+)
+
+
+def test_every_acknowledged_event_survives_sigkill(tmp_path: Path) -> None:
+    # A child writes events as fast as it can and prints each one after its commit; we SIGKILL
+    # it mid-stream. Every event it acknowledged must be in the database afterwards.
+    url = _url(tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _WRITER, url], stdout=subprocess.PIPE, text=True, env=env
+    )
+    assert proc.stdout is not None
+    acknowledged = -1
+    try:
+        for line in proc.stdout:
+            acknowledged = int(line)
+            if acknowledged >= 200:
+                break
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+    store = Store(url)
+    seqs = [e.seq for e in store.events("e")]
+    execution = store.get_execution("e")
+    store.close()
+    assert acknowledged >= 200
+    assert execution is not None and execution.state == "running"
+    assert len(seqs) >= acknowledged + 1
+    assert seqs == list(range(len(seqs)))  # dense, nothing half-written
