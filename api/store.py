@@ -35,7 +35,7 @@ from sqlalchemy import (
     update,
 )
 from sqlalchemy.engine import make_url
-from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
 
 logger = logging.getLogger(__name__)
 logger.addHandler(logging.NullHandler())
@@ -83,9 +83,7 @@ class _EventRow(_Base):
     __tablename__ = "events"
     __table_args__ = (UniqueConstraint("execution_id", "seq"),)
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
-    execution_id: Mapped[str] = mapped_column(
-        ForeignKey("executions.execution_id"), index=True
-    )
+    execution_id: Mapped[str] = mapped_column(ForeignKey("executions.execution_id"), index=True)
     seq: Mapped[int] = mapped_column(Integer)
     recorded_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     kind: Mapped[str] = mapped_column(String(64))
@@ -201,7 +199,9 @@ class Store:
 
     def __init__(self, url: str, *, sqlite_synchronous: str = "NORMAL") -> None:
         if sqlite_synchronous not in ("NORMAL", "FULL"):
-            raise ValueError(f"sqlite_synchronous must be NORMAL or FULL, got {sqlite_synchronous!r}")
+            raise ValueError(
+                f"sqlite_synchronous must be NORMAL or FULL, got {sqlite_synchronous!r}"
+            )
         parsed = make_url(url)
         self.url = url
         self.is_sqlite = parsed.get_backend_name() == "sqlite"
