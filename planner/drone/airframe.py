@@ -1,0 +1,257 @@
+"""Airframe parameters of a multirotor and the named presets.
+
+An :class:`Airframe` holds every constant of the seed paper's drone power model (eqs 4–10):
+masses, rotor geometry, thrust coefficient, drag areas, air density, the rotor-speed limit and
+the fitted motor-power polynomial of eq 9. The paper prints only some of them; every other value
+in a preset is labelled "assumption" in :attr:`Airframe.assumptions` with its reasoning (see
+``docs/drone.md`` and the reference ``battery-and-drone-models.md`` §8).
+
+Presets live in :data:`AIRFRAME_PRESETS` (name → :class:`Airframe`). Adding one is one entry::
+
+    AIRFRAME_PRESETS["paper"] = dataclasses.replace(ARDRONE2, name="paper", cd_af_m2=0.15)
+
+References
+----------
+.. [1] Seed paper, IEEE Trans. Vehicular Technology 2019, section VI-A, eqs (4)–(10).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from planner.errors import ParameterError
+
+__all__ = [
+    "AIRFRAME_PRESETS",
+    "ARDRONE2",
+    "STANDARD_GRAVITY_M_S2",
+    "Airframe",
+    "airframe_from_dict",
+    "airframe_to_dict",
+    "get_airframe",
+]
+
+#: Gravity used by the presets [m/s²] (reference §8.6: "9.81, standard").
+STANDARD_GRAVITY_M_S2 = 9.81
+
+#: Eq (9) of the seed paper, ascending powers of ω: g(ω) = c0 + c1·ω + c2·ω² + c3·ω³ [W].
+SEED_EQ9_POLY_W: tuple[float, ...] = (2.62, 5.14e-3, 3.87e-5, 2.26e-7)
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Airframe:
+    """Constants of the multirotor power model (seed eqs 4–10), SI units.
+
+    Parameters
+    ----------
+    name : str
+        Preset or user name.
+    empty_mass_kg : float
+        Take-off mass without payload, battery included (w_d of eq 4). [kg]
+    n_rotors : int
+        Number of rotors; total electrical power is ``n_rotors · g(ω)``. [-]
+    rotor_radius_m : float
+        Propeller radius r of eq 6. [m]
+    disk_area_m2 : float
+        A_p of eq 6, the **total** disk area of all rotors. [m²]
+    thrust_coefficient : float
+        C_t of eq 6 (the seed quotes 0.01–0.05). [-]
+    cd_af_m2 : float
+        C_d·A_f, drag area for horizontal flight (eq 4). [m²]
+    cd_at_m2 : float
+        C_d·A_t, drag area for vertical flight (eq 4). [m²]
+    air_density_kg_m3 : float
+        ρ. [kg/m³]
+    omega_max_rad_s : float
+        Maximum rotor angular speed; above it a flight condition is infeasible. [rad/s]
+    power_poly_w : tuple of float
+        Per-motor electrical power g(ω) = Σ c_k ω^k, ascending powers (eq 9). [W, ω in rad/s]
+    gravity_m_s2 : float
+        g. [m/s²]
+    source : str
+        Where the numbers come from.
+    assumptions : tuple of str
+        One line per value that no source prints, with the reasoning.
+
+    Raises
+    ------
+    ParameterError
+        A value is not finite and positive (``n_rotors`` not a positive int, an empty or
+        non-finite polynomial), naming the field.
+    """
+
+    name: str
+    empty_mass_kg: float
+    n_rotors: int
+    rotor_radius_m: float
+    disk_area_m2: float
+    thrust_coefficient: float
+    cd_af_m2: float
+    cd_at_m2: float
+    air_density_kg_m3: float = 1.225
+    omega_max_rad_s: float = 500.0
+    power_poly_w: tuple[float, ...] = SEED_EQ9_POLY_W
+    gravity_m_s2: float = STANDARD_GRAVITY_M_S2
+    source: str = ""
+    assumptions: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ParameterError(f"name must be a non-empty string, got {self.name!r}")
+        if (
+            isinstance(self.n_rotors, bool)
+            or not isinstance(self.n_rotors, int)
+            or self.n_rotors < 1
+        ):
+            raise ParameterError(f"n_rotors must be an integer ≥ 1, got {self.n_rotors!r}")
+        for name in (
+            "empty_mass_kg",
+            "rotor_radius_m",
+            "disk_area_m2",
+            "thrust_coefficient",
+            "cd_af_m2",
+            "cd_at_m2",
+            "air_density_kg_m3",
+            "omega_max_rad_s",
+            "gravity_m_s2",
+        ):
+            _positive(name, getattr(self, name))
+        poly = tuple(self.power_poly_w)
+        if not poly or not all(isinstance(c, int | float) and math.isfinite(c) for c in poly):
+            raise ParameterError(
+                "power_poly_w must be a non-empty tuple of finite numbers, "
+                f"got {self.power_poly_w!r}"
+            )
+        object.__setattr__(self, "power_poly_w", tuple(float(c) for c in poly))
+        object.__setattr__(self, "assumptions", tuple(str(a) for a in self.assumptions))
+
+    @property
+    def thrust_constant(self) -> float:
+        """K of F_T = K·ω², K = ½·ρ·A_p·C_t·r² (eq 6). [N·s²/rad²]"""
+        return (
+            0.5
+            * self.air_density_kg_m3
+            * self.disk_area_m2
+            * self.thrust_coefficient
+            * self.rotor_radius_m**2
+        )
+
+    @property
+    def max_thrust_n(self) -> float:
+        """Thrust at ω_max, K·ω_max² (eq 6). [N]"""
+        return self.thrust_constant * self.omega_max_rad_s**2
+
+    @property
+    def max_hover_payload_kg(self) -> float:
+        """Largest payload that can hover at ω ≤ ω_max (may be ≤ 0). [kg]"""
+        return self.max_thrust_n / self.gravity_m_s2 - self.empty_mass_kg
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dictionary of every field (lossless; see :func:`airframe_from_dict`)."""
+        return airframe_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Airframe:
+        """Inverse of :meth:`to_dict`."""
+        return airframe_from_dict(data)
+
+
+def airframe_to_dict(airframe: Airframe) -> dict[str, Any]:
+    """JSON-safe dictionary of an :class:`Airframe` (tuples become lists)."""
+    data = asdict(airframe)
+    data["power_poly_w"] = list(airframe.power_poly_w)
+    data["assumptions"] = list(airframe.assumptions)
+    return data
+
+
+def airframe_from_dict(data: dict[str, Any]) -> Airframe:
+    """Build an :class:`Airframe` from :func:`airframe_to_dict` output.
+
+    Raises
+    ------
+    ParameterError
+        ``data`` is not a mapping, has unknown keys or misses required ones, or a value is
+        invalid.
+    """
+    if not isinstance(data, dict):
+        raise ParameterError(f"airframe must be a mapping, got {type(data).__name__}")
+    known = {f.name for f in fields(Airframe)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ParameterError(f"airframe: unknown field(s) {', '.join(unknown)}")
+    kwargs = dict(data)
+    for key in ("power_poly_w", "assumptions"):
+        if key in kwargs:
+            if not isinstance(kwargs[key], list | tuple):
+                raise ParameterError(f"airframe.{key} must be a list, got {kwargs[key]!r}")
+            kwargs[key] = tuple(kwargs[key])
+    try:
+        return Airframe(**kwargs)
+    except TypeError as exc:  # missing required fields
+        raise ParameterError(f"airframe: {exc}") from None
+
+
+#: Parrot AR.Drone 2.0 with the constants suggested by battery-and-drone-models.md §8.6.
+ARDRONE2 = Airframe(
+    name="ardrone2",
+    empty_mass_kg=0.42,
+    n_rotors=4,
+    rotor_radius_m=0.10,
+    disk_area_m2=4.0 * math.pi * 0.10**2,
+    thrust_coefficient=0.05,
+    cd_af_m2=0.10,
+    cd_at_m2=0.20,
+    air_density_kg_m3=1.225,
+    omega_max_rad_s=500.0,
+    power_poly_w=SEED_EQ9_POLY_W,
+    gravity_m_s2=STANDARD_GRAVITY_M_S2,
+    source=(
+        "Seed paper sec. VI-A: mass 420 g without payload, ω_max 500 rad/s, C_t range 0.01–0.05, "
+        "eq (9) polynomial; other constants: battery-and-drone-models.md §8.6"
+    ),
+    assumptions=(
+        "rotor_radius_m = 0.10: AR.Drone 2.0 propeller ≈ 20 cm diameter (unverified, ref §8.1)",
+        "disk_area_m2 = 4πr²: A_p of eq 6 read as the total disk area of the 4 rotors; only "
+        "then does eq (9) give hover at ω ≈ 330 rad/s with C_t inside 0.01–0.05 (ref §8.3)",
+        "thrust_coefficient = 0.05: top of the seed's 0.01–0.05 range (ref §8.3, §8.6)",
+        "cd_af_m2 = 0.10 (e.g. C_d 1.0 × A_f 0.10 m²): the smallest drag area giving an interior "
+        "energy-optimal speed that rises with payload on the 1–11 m/s grid (ref §8.5)",
+        "cd_at_m2 = 0.20: vertical drag area taken as 2 × C_d·A_f (ref §8.5)",
+        "air_density_kg_m3 = 1.225: standard sea-level air, not printed in the seed",
+        "n_rotors × g(ω): eq (9) read as per-motor power; 4·g(ω) ≈ 65 W at hover matches the "
+        "≈ 50–55 W measured on the real drone, g(ω) alone would be 16 W (ref §8.4)",
+        "gravity_m_s2 = 9.81",
+    ),
+)
+
+#: Named airframes. Add a preset with one entry; :func:`get_airframe` looks names up here.
+AIRFRAME_PRESETS: dict[str, Airframe] = {
+    "ardrone2": ARDRONE2,
+}
+
+
+def get_airframe(name: str) -> Airframe:
+    """Return the preset airframe called ``name``.
+
+    Raises
+    ------
+    ParameterError
+        Unknown name (the message lists the known ones).
+
+    Examples
+    --------
+    >>> get_airframe("ardrone2").empty_mass_kg
+    0.42
+    """
+    try:
+        return AIRFRAME_PRESETS[name]
+    except (KeyError, TypeError):
+        known = ", ".join(sorted(AIRFRAME_PRESETS))
+        raise ParameterError(f"airframe: unknown preset {name!r}; known: {known}") from None
