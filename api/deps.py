@@ -10,17 +10,24 @@ right token is answered 401 whatever its body holds, and nothing else happens.
 
 from __future__ import annotations
 
+import logging
 import secrets
-from collections.abc import Callable, Coroutine
+import threading
+import uuid
+from collections.abc import Callable, Coroutine, Mapping
+from datetime import UTC, datetime
 from typing import Annotated, Any
 
 from fastapi import Depends, Request, Response
 from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from api.errors import Unauthorized
+from api.errors import ConflictError, FieldError, NotFoundError, Unauthorized
 from api.settings import Settings
-from api.store import Store
+from api.store import ExecutionRecord, PlanRecord, Store
+
+logger = logging.getLogger(__name__)
+logger.addHandler(logging.NullHandler())
 
 _bearer = HTTPBearer(auto_error=False, description="The service token (SOCPLAN_TOKEN).")
 
@@ -42,9 +49,10 @@ def get_table(request: Request) -> Any:
     return request.app.state.table
 
 
-def get_fleet(request: Request) -> Any:
-    """The registry of vehicle links and running executions (``api.fleet``-like object)."""
-    return request.app.state.fleet
+def get_fleet(request: Request) -> Fleet:
+    """The registry of vehicle links and running executions."""
+    fleet: Fleet = request.app.state.fleet
+    return fleet
 
 
 def check_token(request: Request) -> None:
@@ -89,5 +97,304 @@ class GuardedRoute(APIRoute):
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 StoreDep = Annotated[Store, Depends(get_store)]
 TableDep = Annotated[Any, Depends(get_table)]
-FleetDep = Annotated[Any, Depends(get_fleet)]
+FleetDep = Annotated["Fleet", Depends(get_fleet)]
 TokenDep = Depends(require_token)
+
+
+def now_iso() -> str:
+    """The current UTC time, ISO 8601 with microseconds."""
+    return datetime.now(UTC).isoformat()
+
+
+class Fleet:
+    """The live side of the service: one :class:`api.link.VehicleLink` per registered vehicle,
+    at most one running execution per vehicle, events recorded through the store.
+
+    Parameters
+    ----------
+    store
+        Where vehicles, executions and events are written (before any answer is sent).
+    table
+        The ΔSOC table executions plan with.
+    connect_timeout_s
+        Wall seconds to wait for a vehicle's first heartbeat when it is registered.
+    """
+
+    def __init__(self, store: Store, table: Any, *, connect_timeout_s: float = 10.0) -> None:
+        self.store = store
+        self.table = table
+        self.connect_timeout_s = connect_timeout_s
+        self._lock = threading.RLock()
+        self._links: dict[str, Any] = {}
+        self._running: dict[str, str] = {}  # vehicle_id -> execution_id
+        self._executors: dict[str, Any] = {}  # execution_id -> executor
+        self._closing = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._estimates: dict[str, dict[str, Any]] = {}  # vehicle_id -> last SOC estimate
+
+    # -- vehicles ------------------------------------------------------------------------------
+
+    def vehicle_ids(self) -> list[str]:
+        return [v.vehicle_id for v in self.store.list_vehicles()]
+
+    def _open_link(self, connection: str, options: Mapping[str, Any]) -> Any:
+        from api.link import VehicleLink
+
+        link = VehicleLink(connection, clock_scale=float(options.get("clock_scale", 1.0)))
+        link.connect(timeout_s=self.connect_timeout_s)
+        return link
+
+    def register(
+        self, vehicle_id: str, connection: str, options: Mapping[str, Any] | None = None
+    ) -> None:
+        """Connect to a vehicle and store it; on failure nothing is stored.
+
+        Raises
+        ------
+        FieldError
+            The connection cannot be opened or no heartbeat arrives (names ``connection``).
+        ConflictError
+            The vehicle is executing a plan (its link cannot be replaced now).
+        """
+        from api.link import LinkError
+
+        opts = dict(options or {})
+        with self._lock:
+            if vehicle_id in self._running:
+                raise ConflictError(
+                    f"vehicle {vehicle_id!r} is executing {self._running[vehicle_id]!r}; "
+                    "abort it or wait before re-registering"
+                )
+        try:
+            link = self._open_link(connection, opts)
+        except (LinkError, ValueError, OSError) as exc:
+            raise FieldError(("body", "connection"), f"cannot connect: {exc}") from exc
+        with self._lock:
+            old = self._links.pop(vehicle_id, None)
+            self._links[vehicle_id] = link
+            self.store.upsert_vehicle(vehicle_id, connection, opts)
+        if old is not None:
+            old.close()
+        logger.info("vehicle %s registered at %s", vehicle_id, connection)
+
+    def _reconnect_loop(self, vehicle_id: str, connection: str, options: dict[str, Any]) -> None:
+        from api.link import LinkError
+
+        while not self._closing.is_set():
+            with self._lock:
+                if vehicle_id in self._links:  # registered again meanwhile
+                    return
+            try:
+                link = self._open_link(connection, options)
+            except (LinkError, ValueError, OSError) as exc:
+                logger.warning("vehicle %s: %s; retrying", vehicle_id, exc)
+                self._closing.wait(5.0)
+                continue
+            with self._lock:
+                if self._closing.is_set() or vehicle_id in self._links:
+                    link.close()
+                    return
+                self._links[vehicle_id] = link
+            logger.info("vehicle %s reconnected at %s", vehicle_id, connection)
+            return
+
+    def link(self, vehicle_id: str) -> Any | None:
+        """The live link of a registered vehicle (None while it is reconnecting)."""
+        with self._lock:
+            return self._links.get(vehicle_id)
+
+    def executing(self, vehicle_id: str) -> str | None:
+        with self._lock:
+            return self._running.get(vehicle_id)
+
+    def running_count(self) -> int:
+        with self._lock:
+            return len(self._running)
+
+    def vehicle_view(self, vehicle_id: str) -> dict[str, Any]:
+        """``GET /vehicles/{id}``: the stored vehicle with its live link snapshot (SI).
+
+        Raises
+        ------
+        NotFoundError
+            No vehicle with this id.
+        """
+        record = self.store.get_vehicle(vehicle_id)
+        if record is None:
+            raise NotFoundError("vehicle", vehicle_id)
+        link = self.link(vehicle_id)
+        if link is None:
+            snapshot: dict[str, Any] = {"link_state": "connecting"}
+        else:
+            snapshot = link.snapshot().to_dict()
+        execution_id = self.executing(vehicle_id)
+        view: dict[str, Any] = {
+            "vehicle_id": record.vehicle_id,
+            "connection": record.connection,
+            "executing": execution_id,
+            "link": snapshot,
+        }
+        view["soc_estimate"] = self._estimates.get(vehicle_id)
+        return view
+
+    # -- executions ----------------------------------------------------------------------------
+
+    def start_execution(self, plan: PlanRecord, vehicle_id: str) -> ExecutionRecord:
+        """Store a new execution of ``plan`` on ``vehicle_id`` and start its executor.
+
+        Raises
+        ------
+        FieldError
+            Unknown vehicle (names ``vehicle_id``), or its link is not up yet.
+        ConflictError
+            The vehicle is already executing.
+        """
+        from api.executor import Executor
+        from api.routes.plans import planner_tasks_from_request
+
+        tasks, request = planner_tasks_from_request(plan.request, self.table)
+        with self._lock:
+            if self.store.get_vehicle(vehicle_id) is None:
+                raise FieldError(("body", "vehicle_id"), f"unknown vehicle {vehicle_id!r}")
+            link = self._links.get(vehicle_id)
+            if link is None:
+                raise FieldError(("body", "vehicle_id"), f"vehicle {vehicle_id!r} is not connected")
+            if vehicle_id in self._running:
+                raise ConflictError(
+                    f"vehicle {vehicle_id!r} is already executing {self._running[vehicle_id]!r}"
+                )
+            execution_id = uuid.uuid4().hex
+            record = self.store.add_execution(execution_id, plan.plan_id, vehicle_id)
+            self.store.add_event(
+                execution_id,
+                {
+                    "time": now_iso(),
+                    "kind": "accepted",
+                    "task_id": None,
+                    "decision": None,
+                    "reason": f"plan {plan.plan_id} accepted for {vehicle_id}",
+                },
+            )
+            base = request.base.as_tuple() if request.base is not None else None
+            executor = Executor(
+                tasks,
+                link,
+                self.table,
+                sink=lambda ev: self._record(execution_id, vehicle_id, ev),
+                reserve_soc=request.reserve_soc,
+                policy=request.policy,
+                base=base,
+            )
+            self._running[vehicle_id] = execution_id
+            self._executors[execution_id] = executor
+        executor.start()
+        watcher = threading.Thread(
+            target=self._follow,
+            args=(execution_id, vehicle_id, executor),
+            name=f"follow-{execution_id[:8]}",
+            daemon=True,
+        )
+        watcher.start()
+        return record
+
+    def _record(self, execution_id: str, vehicle_id: str, event: Any) -> None:
+        doc = event.to_dict() if hasattr(event, "to_dict") else dict(event)
+        doc.setdefault("time", doc.get("iso_time") or now_iso())
+        data = doc.get("data") or {}
+        if "soc" in data:
+            self._estimates[vehicle_id] = {
+                "soc": data.get("soc"),
+                "soc_std": data.get("soc_std"),
+                "time_s": doc.get("time_s"),
+                "execution_id": execution_id,
+            }
+        self.store.add_event(execution_id, doc)
+
+    def _follow(self, execution_id: str, vehicle_id: str, executor: Any) -> None:
+        while not executor.join(timeout=0.5):
+            if self._closing.is_set():
+                return  # shutting down: recover() closes it out at the next start
+        state = executor.state if executor.state in ("done", "aborted", "failed") else "failed"
+        self.store.set_execution_state(execution_id, state)
+        with self._lock:
+            if self._running.get(vehicle_id) == execution_id:
+                del self._running[vehicle_id]
+            self._executors.pop(execution_id, None)
+        logger.info("execution %s on %s: %s", execution_id, vehicle_id, state)
+
+    def abort(self, execution_id: str) -> ExecutionRecord:
+        """Ask a running execution to stop (the executor commands RTL if airborne).
+
+        Raises
+        ------
+        NotFoundError
+            No such execution.
+        ConflictError
+            It is not running any more.
+        """
+        record = self.store.get_execution(execution_id)
+        if record is None:
+            raise NotFoundError("execution", execution_id)
+        with self._lock:
+            executor = self._executors.get(execution_id)
+        if executor is None or record.state != "running":
+            raise ConflictError(f"execution {execution_id!r} is {record.state}, not running")
+        self.store.add_event(
+            execution_id,
+            {
+                "time": now_iso(),
+                "kind": "abort_requested",
+                "task_id": None,
+                "decision": "RTL",
+                "reason": "operator abort via the API",
+            },
+        )
+        executor.abort("operator abort via the API")
+        return record
+
+    # -- lifecycle -----------------------------------------------------------------------------
+
+    def recover(self, skip: set[str] | frozenset[str] = frozenset()) -> None:
+        """After a start: reconnect stored vehicles (but those in ``skip``, which the caller
+        registers itself) in the background, and close out executions a previous process
+        left ``running`` (their vehicle state is unknown)."""
+        for execution in self.store.list_executions(state="running"):
+            self.store.add_event(
+                execution.execution_id,
+                {
+                    "time": now_iso(),
+                    "kind": "interrupted",
+                    "task_id": None,
+                    "decision": None,
+                    "reason": "the service stopped while this execution was running; "
+                    "check the vehicle before flying again",
+                },
+            )
+            self.store.set_execution_state(execution.execution_id, "failed")
+            logger.warning(
+                "execution %s was running at the last stop: failed", execution.execution_id
+            )
+        for vehicle in self.store.list_vehicles():
+            if vehicle.vehicle_id in skip:
+                continue
+            t = threading.Thread(
+                target=self._reconnect_loop,
+                args=(vehicle.vehicle_id, vehicle.connection, vehicle.options),
+                name=f"reconnect-{vehicle.vehicle_id}",
+                daemon=True,
+            )
+            t.start()
+            self._threads.append(t)
+
+    def close(self) -> None:
+        """Stop following executions and close every link (nothing is commanded)."""
+        self._closing.set()
+        with self._lock:
+            executors = list(self._executors.values())
+            links = list(self._links.values())
+            self._links.clear()
+        del executors  # left flying their current task; recover() records it at the next start
+        for link in links:
+            link.close()
+        for t in self._threads:
+            t.join(timeout=1.0)

@@ -103,6 +103,13 @@ class VehicleIn(_In):
         description="pymavlink connection string, e.g. tcp:127.0.0.1:5760 or udpin:0.0.0.0:14550",
         examples=["tcp:127.0.0.1:5760"],
     )
+    clock_scale: float = Field(
+        default=1.0,
+        gt=0,
+        le=1000,
+        description="Vehicle seconds per wall second: 1 for a real vehicle, the speed-up of an "
+        "accelerated simulator.",
+    )
 
 
 class ExecuteRequest(_In):
@@ -138,11 +145,16 @@ class TableOut(_Out):
     path: str | None
 
 
+class GoNoGoOut(_Out):
+    """The decision for one task (``planner.schedule.go_no_go``), with the classic answer."""
+
+    decision: Literal["GO", "NO-GO"]
+
+
 class PlanOut(_Out):
     """The plan document of ``planner.schedule.Plan.to_dict()`` with its ``plan_id``."""
 
     plan_id: str
-    created_at: datetime | None = None
 
 
 class PlanList(_Out):

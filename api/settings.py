@@ -67,8 +67,12 @@ class Settings(BaseSettings):
         default=None,
         description="ΔSOC table file; default: the planner's cache path for the model below.",
     )
-    airframe: str = Field(default="paper", description="planner.drone airframe preset name.")
+    airframe: str = Field(default="ardrone2", description="planner.drone airframe preset name.")
     pack: str = Field(default="lipo3s5000", description="planner.battery pack preset name.")
+    table_axes: dict[str, Any] | None = Field(
+        default=None,
+        description="Table grid (planner.table.TableAxes.from_dict); default Algorithm 1's.",
+    )
     build_table_if_missing: bool = Field(
         default=True,
         description="Build (Algorithm 1) and cache the table when the file is missing.",

@@ -65,6 +65,7 @@ class _VehicleRow(_Base):
     __tablename__ = "vehicles"
     vehicle_id: Mapped[str] = mapped_column(String(64), primary_key=True)
     connection: Mapped[str] = mapped_column(Text)
+    options: Mapped[dict[str, Any]]
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
 
@@ -107,6 +108,7 @@ class VehicleRecord:
 
     vehicle_id: str
     connection: str
+    options: dict[str, Any]
     created_at: datetime
     updated_at: datetime
 
@@ -146,7 +148,11 @@ def _plan(row: _PlanRow) -> PlanRecord:
 
 def _vehicle(row: _VehicleRow) -> VehicleRecord:
     return VehicleRecord(
-        row.vehicle_id, row.connection, _aware(row.created_at), _aware(row.updated_at)
+        row.vehicle_id,
+        row.connection,
+        dict(row.options or {}),
+        _aware(row.created_at),
+        _aware(row.updated_at),
     )
 
 
@@ -260,18 +266,29 @@ class Store:
 
     # -- vehicles ------------------------------------------------------------------------------
 
-    def upsert_vehicle(self, vehicle_id: str, connection: str) -> VehicleRecord:
-        """Register a vehicle, or update its connection string; returns after the commit."""
+    def upsert_vehicle(
+        self, vehicle_id: str, connection: str, options: Mapping[str, Any] | None = None
+    ) -> VehicleRecord:
+        """Register a vehicle, or update its connection; returns after the commit.
+
+        ``options`` are the link options (e.g. ``clock_scale`` of an accelerated simulator).
+        """
         now = utc_now()
+        opts = dict(options or {})
         with self._sessions.begin() as session:
             row = session.get(_VehicleRow, vehicle_id)
             if row is None:
                 row = _VehicleRow(
-                    vehicle_id=vehicle_id, connection=connection, created_at=now, updated_at=now
+                    vehicle_id=vehicle_id,
+                    connection=connection,
+                    options=opts,
+                    created_at=now,
+                    updated_at=now,
                 )
                 session.add(row)
             else:
                 row.connection = connection
+                row.options = opts
                 row.updated_at = now
         return _vehicle(row)
 

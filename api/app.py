@@ -1,0 +1,234 @@
+"""The FastAPI application: ``create_app(settings)`` and its lifespan.
+
+The lifespan, in order: creates the data directory, opens the store, loads the ΔSOC table
+(building and caching it with Algorithm 1 when the file is missing, progress in the log),
+re-opens the links of the registered vehicles, marks executions left ``running`` by a previous
+process as ``failed`` (with an ``interrupted`` event: the vehicle's state is not known any more),
+and registers the vehicles passed by the caller (``socplan serve --sim`` passes ``sim-1``).
+On shutdown it aborts nothing in the air: it stops following executions, closes the links and
+the store. Interactive documentation is at ``/docs``, the schema at ``/openapi.json``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import secrets
+import time
+from collections.abc import AsyncIterator, Callable, Mapping
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, FastAPI
+
+import planner
+from api.deps import GuardedRoute
+from api.errors import install_error_handlers
+from api.settings import Settings, get_settings
+from api.store import Store, store_from_settings
+
+logger = logging.getLogger("api.app")
+logger.addHandler(logging.NullHandler())
+
+API_PREFIX = "/v1"
+
+
+def generate_token() -> str:
+    """A fresh random bearer token (32 URL-safe characters)."""
+    return secrets.token_urlsafe(24)
+
+
+def drone_model(settings: Settings) -> Any:
+    """The ``planner.table.DroneModel`` the service plans with (airframe and pack presets)."""
+    from planner.battery import get_pack
+    from planner.drone.airframe import get_airframe
+    from planner.table import DroneModel
+
+    return DroneModel(airframe=get_airframe(settings.airframe), pack=get_pack(settings.pack))
+
+
+def table_axes(settings: Settings) -> Any:
+    """The table grid: ``settings.table_axes`` or Algorithm 1's (``TableAxes.paper()``)."""
+    from planner.table import TableAxes
+
+    if settings.table_axes is None:
+        return TableAxes.paper()
+    return TableAxes.from_dict(settings.table_axes)
+
+
+def table_path_for(settings: Settings, model: Any, axes: Any) -> Path:
+    """Where the table lives: ``settings.table_path`` or the planner's cache path in the data
+    directory (the file name carries the configuration hash)."""
+    from planner.table import default_table_path
+
+    if settings.table_path is not None:
+        return settings.table_path
+    return Path(default_table_path(settings.data_dir, model, axes))
+
+
+def load_table(settings: Settings) -> tuple[Any, Path]:
+    """Load the ΔSOC table, or build it (Algorithm 1) and cache it when the file is missing.
+
+    Build progress goes to the log, every 10 %.
+
+    Raises
+    ------
+    planner.errors.ConfigMismatchError
+        ``table_path`` was set explicitly and holds a table of another configuration.
+    FileNotFoundError
+        The file is missing and ``build_table_if_missing`` is off.
+    """
+    from planner.table import load_or_build
+    from planner.table import load_table as _load
+
+    model = drone_model(settings)
+    axes = table_axes(settings)
+    path = table_path_for(settings, model, axes)
+    t0 = time.perf_counter()
+    if path.is_file() and (settings.table_path is not None or not settings.build_table_if_missing):
+        # An explicit file is the operator's: never overwrite it, say what does not match.
+        table = _load(path, expect=model, expect_axes=axes)
+        logger.info("table: loaded %s in %.2f s", path, time.perf_counter() - t0)
+        return table, path
+    if not path.is_file() and not settings.build_table_if_missing:
+        raise FileNotFoundError(f"table file {path} is missing (build_table_if_missing is off)")
+    if path.is_file():
+        table = load_or_build(model, axes, path)
+        logger.info("table: loaded %s in %.2f s", path, time.perf_counter() - t0)
+        return table, path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    logger.info("table: %s missing; building it (Algorithm 1, %d runs) ...", path, axes.size)
+    last = [-10]
+
+    def progress(done: int, total: int) -> None:
+        pct = int(100 * done / max(total, 1))
+        if pct >= last[0] + 10 or done == total:
+            last[0] = pct
+            logger.info("table: building %3d %% (%d/%d runs)", pct, done, total)
+
+    table = load_or_build(model, axes, path, progress=progress)
+    logger.info("table: built and cached at %s in %.1f s", path, time.perf_counter() - t0)
+    return table, path
+
+
+#: One router per resource, included under /v1 in this order. ``api.routes.range`` is written
+#: by the range-estimation issue and included when present.
+ROUTER_MODULES: tuple[str, ...] = (
+    "api.routes.health",
+    "api.routes.table",
+    "api.routes.plans",
+    "api.routes.go_no_go",
+    "api.routes.vehicles",
+    "api.routes.executions",
+    "api.routes.missions",
+    "api.routes.range",
+)
+_OPTIONAL_ROUTERS = frozenset({"api.routes.range"})
+
+
+def _routers() -> list[APIRouter]:
+    routers = []
+    for name in ROUTER_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name and name in _OPTIONAL_ROUTERS:
+                continue
+            raise
+        routers.append(module.router)
+    return routers
+
+
+def _vehicle_specs(
+    vehicles: Mapping[str, str | tuple[str, Mapping[str, Any]]] | None,
+) -> dict[str, tuple[str, Mapping[str, Any]]]:
+    out: dict[str, tuple[str, Mapping[str, Any]]] = {}
+    for vehicle_id, spec in (vehicles or {}).items():
+        out[vehicle_id] = (spec, {}) if isinstance(spec, str) else (spec[0], spec[1])
+    return out
+
+
+def create_app(
+    settings: Settings | None = None,
+    *,
+    table: Any = None,
+    table_path: Path | None = None,
+    vehicles: Mapping[str, str | tuple[str, Mapping[str, Any]]] | None = None,
+    on_shutdown: Callable[[], None] | None = None,
+    extra_state: Mapping[str, Any] | None = None,
+) -> FastAPI:
+    """Build the service.
+
+    Parameters
+    ----------
+    settings
+        Configuration; default :func:`api.settings.get_settings`.
+    table, table_path
+        A ``planner.table.SocTable`` (and the file it came from) to use instead of loading
+        one in the lifespan (the CLI loads it first; tests and benchmarks pass their own).
+    vehicles
+        ``vehicle_id → connection`` or ``→ (connection, link options)`` to register at start
+        (``socplan serve --sim`` passes ``{"sim-1": (url, {"clock_scale": speedup})}``).
+    on_shutdown
+        Called last when the app shuts down (the CLI stops its embedded simulator there).
+    extra_state
+        Put on ``app.state`` as is (e.g. ``sims`` for the embedded simulators' ground truth).
+    """
+    settings = settings if settings is not None else get_settings()
+    token = settings.token.get_secret_value() if settings.token else generate_token()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        from api.deps import Fleet
+
+        t0 = time.perf_counter()
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        store: Store = store_from_settings(
+            settings.resolved_database_url, settings.sqlite_synchronous
+        )
+        app.state.store = store
+        if table is not None:
+            app.state.table, app.state.table_path = table, table_path
+        else:
+            app.state.table, app.state.table_path = load_table(settings)
+        fleet = Fleet(store, app.state.table)
+        app.state.fleet = fleet
+        fleet.recover(skip=set(vehicles or {}))
+        for vehicle_id, (connection, options) in _vehicle_specs(vehicles).items():
+            fleet.register(vehicle_id, connection, options)
+        app.state.started_s = time.perf_counter() - t0
+        logger.info(
+            "ready in %.2f s (table hash %s)",
+            app.state.started_s,
+            getattr(app.state.table, "content_hash", "?"),
+        )
+        try:
+            yield
+        finally:
+            fleet.close()
+            store.close()
+            if on_shutdown is not None:
+                on_shutdown()
+
+    app = FastAPI(
+        title="socplan",
+        version=planner.__version__,
+        description=(
+            "Battery-aware delivery planning for electric drones: plans, go/no-go decisions, "
+            "vehicles and executions. SI units in every field name; SOC is a fraction 0–1. "
+            "Commanding endpoints need `Authorization: Bearer <token>`."
+        ),
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.token = token
+    app.state.table = table
+    for key, value in (extra_state or {}).items():
+        setattr(app.state, key, value)
+    install_error_handlers(app)
+    api = APIRouter(prefix=API_PREFIX, route_class=GuardedRoute)
+    for router in _routers():
+        api.include_router(router)
+    app.include_router(api)
+    return app

@@ -1,0 +1,119 @@
+"""Executions: fly a stored plan on a registered vehicle (token), follow it, abort it (token).
+
+``POST /v1/plans/{plan_id}/execute`` stores the execution and its first event before it answers
+202; the executor then records every decision (estimate, re-plan, GO/NO-GO, upload, verify,
+progress, RTL, done) as an event, each committed as it happens. ``GET /v1/executions/{id}``
+returns the state and all events so far (``?after_seq=N`` for the new ones only).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Query
+
+from api.deps import FleetDep, GuardedRoute, StoreDep, TokenDep
+from api.errors import NotFoundError
+from api.schemas import ExecuteRequest, ExecutionCreated, ExecutionOut
+from api.store import EventRecord, Store
+
+router = APIRouter(tags=["executions"], route_class=GuardedRoute)
+
+_AUTH = {401: {"description": "Missing or wrong token"}}
+
+
+def event_doc(event: EventRecord) -> dict[str, Any]:
+    """A stored event as the API shows it: ``seq``, ``time`` and the executor's fields."""
+    doc = dict(event.data)
+    doc["seq"] = event.seq
+    doc.setdefault("time", event.recorded_at.isoformat())
+    doc.setdefault("kind", event.kind)
+    doc.setdefault("task_id", event.task_id)
+    if doc.get("task_id") is not None:
+        doc["task_id"] = str(doc["task_id"])
+    return doc
+
+
+def execution_doc(store: Store, execution_id: str, after_seq: int = -1) -> dict[str, Any]:
+    record = store.get_execution(execution_id)
+    if record is None:
+        raise NotFoundError("execution", execution_id)
+    return {
+        "execution_id": record.execution_id,
+        "plan_id": record.plan_id,
+        "vehicle_id": record.vehicle_id,
+        "state": record.state,
+        "created_at": record.created_at,
+        "updated_at": record.updated_at,
+        "events": [event_doc(e) for e in store.events(execution_id, after_seq=after_seq)],
+    }
+
+
+@router.post(
+    "/plans/{plan_id}/execute",
+    status_code=202,
+    response_model=ExecutionCreated,
+    dependencies=[TokenDep],
+    summary="Fly a stored plan on a vehicle",
+    responses={
+        **_AUTH,
+        404: {"description": "No such plan"},
+        409: {"description": "The vehicle is already executing"},
+    },
+)
+def execute_plan(plan_id: str, body: ExecuteRequest, store: StoreDep, fleet: FleetDep) -> Any:
+    """Before each task the executor estimates the SOC from the vehicle's voltage and current,
+    re-plans the remaining tasks from it, and flies the next one only on GO."""
+    plan = store.get_plan(plan_id)
+    if plan is None:
+        raise NotFoundError("plan", plan_id)
+    record = fleet.start_execution(plan, body.vehicle_id)
+    return {"execution_id": record.execution_id, "state": record.state}
+
+
+@router.get(
+    "/executions/{execution_id}",
+    response_model=ExecutionOut,
+    summary="State and events of an execution",
+    responses={404: {"description": "No such execution"}},
+)
+def get_execution(
+    execution_id: str,
+    store: StoreDep,
+    after_seq: int = Query(default=-1, ge=-1, le=2**31, description="Only events after this"),
+) -> Any:
+    return execution_doc(store, execution_id, after_seq)
+
+
+@router.get("/executions", summary="Executions, oldest first (without events)")
+def list_executions(store: StoreDep) -> Any:
+    rows = store.list_executions()
+    data = [
+        {
+            "execution_id": r.execution_id,
+            "plan_id": r.plan_id,
+            "vehicle_id": r.vehicle_id,
+            "state": r.state,
+            "created_at": r.created_at.isoformat(),
+            "updated_at": r.updated_at.isoformat(),
+        }
+        for r in rows
+    ]
+    return {"data": data, "count": len(data)}
+
+
+@router.post(
+    "/executions/{execution_id}/abort",
+    status_code=202,
+    response_model=ExecutionCreated,
+    dependencies=[TokenDep],
+    summary="Abort an execution (RTL if airborne)",
+    responses={
+        **_AUTH,
+        404: {"description": "No such execution"},
+        409: {"description": "Not running"},
+    },
+)
+def abort_execution(execution_id: str, fleet: FleetDep) -> Any:
+    record = fleet.abort(execution_id)
+    return {"execution_id": record.execution_id, "state": record.state}

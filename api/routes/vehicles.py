@@ -1,0 +1,100 @@
+"""``/v1/vehicles``: register vehicles (token), read their live state, stream it (SSE).
+
+A vehicle is registered only once its link is up (first heartbeat within the connect timeout);
+otherwise the answer is 422 naming ``connection`` and nothing is stored. The live state is the
+link's telemetry snapshot in SI units (battery voltage [V], current [A], consumed charge [Ah],
+position [deg, m], mission progress), plus the running execution's SOC estimate when there is
+one.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import AsyncIterator
+from typing import Any
+
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
+
+from api.deps import FleetDep, GuardedRoute, TokenDep
+from api.errors import NotFoundError
+from api.schemas import VehicleIn, VehicleList, VehicleOut
+
+router = APIRouter(tags=["vehicles"], route_class=GuardedRoute)
+
+
+@router.post(
+    "/vehicles",
+    status_code=201,
+    response_model=VehicleOut,
+    dependencies=[TokenDep],
+    summary="Register (connect) a vehicle",
+    responses={401: {"description": "Missing or wrong token"}},
+)
+def register_vehicle(body: VehicleIn, fleet: FleetDep) -> Any:
+    """Open the pymavlink ``connection``, wait for the vehicle's heartbeat, store it. An
+    existing ``vehicle_id`` is re-connected with the new string (409 while it executes)."""
+    fleet.register(body.vehicle_id, body.connection, {"clock_scale": body.clock_scale})
+    return fleet.vehicle_view(body.vehicle_id)
+
+
+@router.get("/vehicles", response_model=VehicleList, summary="Registered vehicles")
+def list_vehicles(fleet: FleetDep) -> Any:
+    views = [fleet.vehicle_view(v) for v in fleet.vehicle_ids()]
+    return {"data": views, "count": len(views)}
+
+
+@router.get(
+    "/vehicles/{vehicle_id}",
+    response_model=VehicleOut,
+    summary="One vehicle's live state (SI units)",
+    responses={404: {"description": "No such vehicle"}},
+)
+def get_vehicle(vehicle_id: str, fleet: FleetDep) -> Any:
+    return fleet.vehicle_view(vehicle_id)
+
+
+@router.get(
+    "/vehicles/{vehicle_id}/stream",
+    summary="Live state as server-sent events",
+    response_class=StreamingResponse,
+    responses={
+        200: {"content": {"text/event-stream": {}}, "description": "`event: vehicle` frames"},
+        404: {"description": "No such vehicle"},
+    },
+)
+async def stream_vehicle(
+    vehicle_id: str,
+    request: Request,
+    fleet: FleetDep,
+    interval_s: float = Query(default=1.0, ge=0.05, le=60, description="Wall seconds [s]"),
+    count: int | None = Query(
+        default=None, ge=1, le=100000, description="Stop after this many frames"
+    ),
+) -> StreamingResponse:
+    """One ``event: vehicle`` frame with the same document as ``GET /vehicles/{id}`` every
+    ``interval_s``, until the client goes away (or ``count`` frames were sent)."""
+    first = await run_in_threadpool(fleet.vehicle_view, vehicle_id)  # 404 before streaming
+
+    async def frames() -> AsyncIterator[str]:
+        view, sent = first, 0
+        while True:
+            yield f"event: vehicle\nid: {sent}\ndata: {json.dumps(view, default=str)}\n\n"
+            sent += 1
+            if count is not None and sent >= count:
+                return
+            await asyncio.sleep(interval_s)
+            if await request.is_disconnected():
+                return
+            try:
+                view = await run_in_threadpool(fleet.vehicle_view, vehicle_id)
+            except NotFoundError:
+                return
+
+    return StreamingResponse(
+        frames(),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )

@@ -1,0 +1,102 @@
+"""POST/GET /v1/plans, /v1/go-no-go and /v1/table against the planner called directly."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from planner.schedule import Task, go_no_go, plan
+
+
+def _tasks(request: dict[str, Any]) -> list[Task]:
+    return [Task(t["id"], t["payload_kg"], t["distance_m"]) for t in request["tasks"]]
+
+
+@pytest.mark.parametrize("policy", ["hlf", "optimal", "given", "worst"])
+def test_post_plan_is_the_planners_document_with_an_id(
+    client: TestClient, api_table: Any, table_ix: dict[str, Any], policy: str
+) -> None:
+    # Independent computation: planner.schedule.plan on the same table gives the same document.
+    body = {**table_ix, "policy": policy, "initial_soc": 0.8}
+    r = client.post("/v1/plans", json=body)
+    assert r.status_code == 201, r.text
+    doc = r.json()
+    expected = plan(_tasks(body), api_table, policy=policy, initial_soc=0.8, reserve_soc=0.1)
+    assert doc.pop("plan_id")
+    assert doc == expected.to_dict()
+    assert r.headers["location"].endswith(r.json()["plan_id"])
+
+
+def test_table_ix_plan_has_every_documented_field_and_round_trips(
+    client: TestClient, table_ix: dict[str, Any]
+) -> None:
+    r = client.post("/v1/plans", json=table_ix)
+    assert r.status_code == 201
+    doc = r.json()
+    for key in ("plan_id", "order", "tasks", "final_soc", "classic_final_soc", "sorties"):
+        assert key in doc
+    assert sorted(doc["order"]) == ["1", "2", "3", "4", "5", "6"]
+    for row in doc["tasks"]:
+        for key in ("speed_mps", "soc_start", "delta_soc", "soc_end", "decision", "reason"):
+            assert key in row
+        assert row["decision"] in ("GO", "NO-GO")
+        assert "soc_end" in row["classic"]
+    # HLF (seed VI-D4): payload descending, then distance descending.
+    assert doc["order"] == ["5", "3", "4", "1", "6", "2"]
+    got = client.get(f"/v1/plans/{doc['plan_id']}")
+    assert got.status_code == 200 and got.json() == doc
+    listing = client.get("/v1/plans").json()
+    assert listing["count"] == 1 and listing["data"][0] == doc
+
+
+def test_destination_tasks_use_the_geodesic_distance_from_base(
+    client: TestClient, api_table: Any
+) -> None:
+    # 0.0045° of latitude at 45° N is 500.0 m on WGS-84 (geographiclib); the plan must be the
+    # one for a 500 m task within the 2 % agreement the mission builder allows.
+    body = {
+        "tasks": [{"id": "a", "payload_kg": 0.2, "destination": {"lat": 45.0045, "lon": 7.6}}],
+        "base": {"lat": 45.0, "lon": 7.6},
+    }
+    r = client.post("/v1/plans", json=body)
+    assert r.status_code == 201, r.text
+    row = r.json()["tasks"][0]
+    assert row["distance_m"] == pytest.approx(500.0, rel=0.01)
+    assert row["destination"] == [45.0045, 7.6]
+    direct = plan([Task("a", 0.2, row["distance_m"])], api_table)
+    assert row["soc_end"] == pytest.approx(direct.tasks[0].soc_end, abs=1e-12)
+
+
+def test_go_no_go_matches_the_planner_and_gives_the_classic_answer(
+    client: TestClient, api_table: Any
+) -> None:
+    body = {"payload_kg": 0.2, "distance_m": 900, "soc": 0.3, "reserve_soc": 0.1}
+    r = client.post("/v1/go-no-go", json=body)
+    assert r.status_code == 200, r.text
+    got = r.json()
+    d = go_no_go(api_table, 0.2, 900.0, 0.3, reserve_soc=0.1)
+    assert got["decision"] == d.decision
+    assert got["soc_end"] == pytest.approx(d.soc_end, abs=1e-12)
+    assert got["margin_soc"] == pytest.approx(d.soc_end - 0.1, abs=1e-12)
+    assert got["speed_mps"] == pytest.approx(d.speed_mps, abs=1e-12)
+    classic = api_table.best_speed(0.2, 900.0, 0.3, classic=True)
+    assert got["classic"]["soc_end"] == pytest.approx(0.3 - classic.delta_soc, abs=1e-12)
+
+
+def test_table_endpoint_describes_the_loaded_table(client: TestClient, api_table: Any) -> None:
+    r = client.get("/v1/table")
+    assert r.status_code == 200
+    doc = r.json()
+    assert doc["content_hash"] == api_table.content_hash
+    assert doc["config_hash"] == api_table.model.config_hash()
+    assert doc["axes"]["distance_m"] == list(api_table.axes.distance_m)
+    assert doc["model"] == api_table.model.to_dict()
+
+
+def test_health(client: TestClient, api_table: Any) -> None:
+    r = client.get("/v1/health")
+    assert r.status_code == 200
+    assert r.json()["status"] == "ok"
+    assert r.json()["table_hash"] == api_table.content_hash
