@@ -65,6 +65,7 @@ from planner.errors import (
     InfeasibleError,
     OutOfTableError,
     ParameterError,
+    PlannerError,
 )
 from planner.types import ArrayLike, BoolArray, FloatArray
 
@@ -1024,8 +1025,10 @@ def load_table(
             if missing:
                 raise ParameterError(f"{path}: missing array(s) {', '.join(missing)}")
             arrays = {name: data[name] for name in _ARRAYS}
-    except (zipfile.BadZipFile, EOFError, OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        if isinstance(exc, FileNotFoundError | IsADirectoryError | PermissionError):
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+        # ValueError covers numpy's "pickled data" refusal and bad JSON or UTF-8.
+        passthrough = FileNotFoundError | IsADirectoryError | PermissionError | PlannerError
+        if isinstance(exc, passthrough):
             raise
         raise ParameterError(f"{path}: not a readable socplan ΔSOC table ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != FILE_FORMAT:

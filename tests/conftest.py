@@ -1,0 +1,45 @@
+"""Shared fixtures for the whole test suite.
+
+``default_table`` is the paper's Algorithm 1 table (4400 cells) for the default model
+(``ardrone2`` airframe, ``lipo3s5000`` pack, seed mission, dt 1 s), built once per session
+(≈ 0.2 s). It is immutable (its arrays are read-only), so every test may share it.
+``default_table_file`` is the same table saved once to a session temporary directory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pytest
+
+if TYPE_CHECKING:  # imported lazily so that collecting unrelated tests never needs them
+    from planner.table import DeltaSocTable, DroneModel
+
+
+@pytest.fixture(scope="session")
+def default_model() -> DroneModel:
+    """The default drone model (:meth:`planner.table.DroneModel.default`)."""
+    from planner.table import DroneModel
+
+    return DroneModel.default()
+
+
+@pytest.fixture(scope="session")
+def default_table(default_model: DroneModel) -> DeltaSocTable:
+    """The default ΔSOC table over the paper's grid, built once per session."""
+    from planner.table import TableAxes, build_table
+
+    return build_table(default_model, TableAxes.paper())
+
+
+@pytest.fixture(scope="session")
+def default_table_file(
+    default_table: DeltaSocTable, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    """``default_table`` saved with :func:`planner.table.save_table` (read-only use)."""
+    from planner.table import save_table
+
+    path = tmp_path_factory.mktemp("dsoc-table") / "default.npz"
+    save_table(default_table, path)
+    return path
