@@ -33,6 +33,8 @@ log.addHandler(logging.NullHandler())
 STATES = ("idle", "running", "done", "aborted", "failed")
 #: MAV_LANDED_STATE_ON_GROUND (EXTENDED_SYS_STATE).
 LANDED_ON_GROUND = 1
+#: MISSION_CURRENT.mission_state COMPLETE (mavlink.md 1.1).
+MISSION_STATE_COMPLETE = 5
 
 
 @dataclass(frozen=True, slots=True)
@@ -630,7 +632,12 @@ class Executor:
                 link.rtl()
                 rtl_sent = True
             # finished: disarmed on the ground after having flown
-            if armed_seen and snap.armed is False:
+            complete = (
+                armed_seen
+                and snap.mission_state == MISSION_STATE_COMPLETE
+                and snap.landed_state == LANDED_ON_GROUND
+            )
+            if (armed_seen and snap.armed is False) or complete:
                 soc_end, _ = self._soc()
                 self._emit(
                     "task_done",
