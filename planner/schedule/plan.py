@@ -1,0 +1,756 @@
+"""Plans: ordered tasks with the battery-aware and the classic prediction side by side.
+
+A plan chains the tasks as the seed paper does (Section VI-C3): task i starts at the effective
+SOC its predecessor ended at, flies at the battery-aware best speed for *its own* start SOC, and
+ends at ``soc_start − ΔSOC``. The classic (linear, SOC-independent) model is chained the same way
+from the same initial SOC with its own best speed (the minimum-energy speed).
+
+Go/no-go (before each task): GO when the predicted end SOC is at or above the reserve and the
+battery does not reach cut-off during the task; otherwise NO-GO with the reason and the margin
+``soc_end − reserve_soc``. The classic model gets the same test without the cut-off (it has none;
+its end SOC below 0 means "runs out").
+
+Once a task is NO-GO the rest of the plan is still predicted *as if flown* (so the operator sees
+where the battery would run flat, as in the seed's Figs. 11–12) until a task reaches cut-off or
+the SOC leaves the model's range; tasks after that have no prediction. Since the SOC only falls
+along a plan, every task after the first NO-GO is NO-GO as well, and the safely feasible tasks
+are the ones before it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from planner.errors import InfeasibleScheduleError, ParameterError
+from planner.schedule.cost import CostModel
+from planner.schedule.order import (
+    EXACT_LIMIT,
+    OrderResult,
+    hlf_order,
+    optimal_order,
+    worst_order,
+)
+from planner.schedule.tasks import Task, TaskId, validate_task_list
+
+__all__ = [
+    "DEFAULT_RESERVE_SOC",
+    "POLICIES",
+    "SORTIE_EXACT_LIMIT",
+    "ClassicPrediction",
+    "Decision",
+    "Plan",
+    "PlannedTask",
+    "Sortie",
+    "decide",
+    "go_no_go_cost",
+    "plan_cost",
+    "plan_sorties_cost",
+]
+
+#: Default reserve: GO only if at least 10 % effective SOC is predicted after the task (issue 4).
+DEFAULT_RESERVE_SOC = 0.10
+POLICIES = ("hlf", "optimal", "given", "worst")
+#: Largest task count for which the fewest-sorties partition is exact (O(3ⁿ) subset cover).
+SORTIE_EXACT_LIMIT = 10
+GO = "GO"
+NO_GO = "NO-GO"
+
+
+def _check_soc(name: str, value: float, *, upper_open: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{name} must be a number in [0, 1], got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0.0 or v > 1.0 or (upper_open and v >= 1.0):
+        interval = "[0, 1)" if upper_open else "[0, 1]"
+        raise ParameterError(f"{name} must be a fraction in {interval}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """Go/no-go for one task from one start SOC (battery-aware model).
+
+    Attributes
+    ----------
+    go : bool
+        True if the task may start.
+    reason : str
+        Why, with the numbers.
+    margin_soc : float or None
+        ``soc_end − reserve_soc`` (negative for NO-GO); None without a prediction. [1]
+    soc_start, soc_end, delta_soc : float or None
+        Start SOC, predicted end SOC and drop at ``speed_mps``. [1]
+    speed_mps : float or None
+        Battery-aware best speed. [m/s]
+    hits_cutoff : bool
+        True if the battery reaches cut-off during the task.
+    reserve_soc : float
+        The reserve the decision used. [1]
+    """
+
+    go: bool
+    reason: str
+    margin_soc: float | None
+    soc_start: float | None
+    soc_end: float | None
+    delta_soc: float | None
+    speed_mps: float | None
+    hits_cutoff: bool
+    reserve_soc: float
+
+    @property
+    def decision(self) -> str:
+        """``"GO"`` or ``"NO-GO"``."""
+        return GO if self.go else NO_GO
+
+
+def decide(
+    soc_start: float,
+    soc_end: float,
+    delta_soc: float,
+    speed_mps: float,
+    hits_cutoff: bool,
+    reserve_soc: float,
+) -> Decision:
+    """The go/no-go rule on one prediction (see the module docstring)."""
+    margin = soc_end - reserve_soc
+    if hits_cutoff:
+        go, reason = (
+            False,
+            (
+                f"battery reaches cut-off during the task (start SOC {soc_start:.3f}, drop "
+                f"{delta_soc:.3f} until cut-off)"
+            ),
+        )
+    elif margin < 0.0:
+        go, reason = (
+            False,
+            (f"end SOC {soc_end:.3f} below reserve {reserve_soc:.3f} (margin {margin:+.3f})"),
+        )
+    else:
+        go, reason = (
+            True,
+            (f"end SOC {soc_end:.3f} ≥ reserve {reserve_soc:.3f} (margin {margin:+.3f})"),
+        )
+    return Decision(
+        go, reason, margin, soc_start, soc_end, delta_soc, speed_mps, hits_cutoff, reserve_soc
+    )
+
+
+def _no_prediction(soc_start: float | None, reason: str, reserve_soc: float) -> Decision:
+    return Decision(False, reason, None, soc_start, None, None, None, False, reserve_soc)
+
+
+def go_no_go_cost(
+    cost: CostModel,
+    payload_kg: float,
+    distance_m: float,
+    soc: float,
+    reserve_soc: float = DEFAULT_RESERVE_SOC,
+) -> Decision:
+    """Go/no-go of one task from ``soc`` on a :class:`CostModel`.
+
+    See :func:`planner.schedule.go_no_go`.
+    """
+    soc = _check_soc("soc", soc)
+    reserve_soc = _check_soc("reserve_soc", reserve_soc, upper_open=True)
+    task = Task("task", payload_kg, distance_m)
+    cost.check_task(task)
+    low, high = cost.soc_range
+    if soc < low - 1e-12:
+        return _no_prediction(
+            soc,
+            f"start SOC {soc:.3f} is below the lowest SOC the model predicts from ({low:.3f})",
+            reserve_soc,
+        )
+    choice = cost.best_speed(payload_kg, distance_m, min(soc, high))
+    return decide(
+        soc,
+        float(choice.soc_end),
+        float(choice.delta_soc),
+        float(choice.speed_mps),
+        bool(choice.hits_cutoff),
+        reserve_soc,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class ClassicPrediction:
+    """The classic (linear) model's prediction for one task of a plan.
+
+    Attributes
+    ----------
+    speed_mps : float
+        Classic best (minimum-energy) speed. [m/s]
+    soc_start, delta_soc, soc_end : float
+        Chained along the plan under the classic model; ``soc_end`` may go below 0. [1]
+    go : bool
+        ``soc_end ≥ reserve_soc``.
+    """
+
+    speed_mps: float
+    soc_start: float
+    delta_soc: float
+    soc_end: float
+    go: bool
+
+    @property
+    def decision(self) -> str:
+        return GO if self.go else NO_GO
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "speed_mps": self.speed_mps,
+            "soc_start": self.soc_start,
+            "delta_soc": self.delta_soc,
+            "soc_end": self.soc_end,
+            "decision": self.decision,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedTask:
+    """One row of a plan: the task, its battery-aware prediction and decision, and the classic.
+
+    Fits :class:`planner.mission.PlannedTaskLike` (``distance_m``, ``speed_mps``, ``id``,
+    ``bearing_deg``, ``destination``, ``dwell_s``). ``speed_mps`` and the SOC fields are None
+    for tasks the model cannot predict (after a cut-off, or from a SOC outside its range).
+    """
+
+    task: Task
+    decision_detail: Decision
+    classic: ClassicPrediction
+
+    @property
+    def id(self) -> TaskId:
+        return self.task.id
+
+    @property
+    def payload_kg(self) -> float:
+        return self.task.payload_kg
+
+    @property
+    def distance_m(self) -> float:
+        return self.task.distance_m
+
+    @property
+    def bearing_deg(self) -> float:
+        return self.task.bearing_deg
+
+    @property
+    def destination(self) -> tuple[float, float] | None:
+        return self.task.destination
+
+    @property
+    def dwell_s(self) -> float:
+        return self.task.dwell_s
+
+    @property
+    def speed_mps(self) -> float | None:
+        return self.decision_detail.speed_mps
+
+    @property
+    def soc_start(self) -> float | None:
+        return self.decision_detail.soc_start
+
+    @property
+    def delta_soc(self) -> float | None:
+        return self.decision_detail.delta_soc
+
+    @property
+    def soc_end(self) -> float | None:
+        return self.decision_detail.soc_end
+
+    @property
+    def hits_cutoff(self) -> bool:
+        return self.decision_detail.hits_cutoff
+
+    @property
+    def go(self) -> bool:
+        return self.decision_detail.go
+
+    @property
+    def decision(self) -> str:
+        return self.decision_detail.decision
+
+    @property
+    def reason(self) -> str:
+        return self.decision_detail.reason
+
+    def to_dict(self) -> dict[str, Any]:
+        """The task row of the plan document (issue 4, item 6) plus ``margin_soc`` and
+        ``hits_cutoff``."""
+        d = self.decision_detail
+        out: dict[str, Any] = {
+            "id": self.task.id,
+            "payload_kg": self.task.payload_kg,
+            "distance_m": self.task.distance_m,
+            "speed_mps": d.speed_mps,
+            "soc_start": d.soc_start,
+            "delta_soc": d.delta_soc,
+            "soc_end": d.soc_end,
+            "decision": d.decision,
+            "reason": d.reason,
+            "margin_soc": d.margin_soc,
+            "hits_cutoff": d.hits_cutoff,
+            "classic": self.classic.to_dict(),
+        }
+        if self.task.bearing_deg != 0.0:
+            out["bearing_deg"] = self.task.bearing_deg
+        if self.task.destination is not None:
+            out["destination"] = list(self.task.destination)
+        if self.task.dwell_s != 0.0:
+            out["dwell_s"] = self.task.dwell_s
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Sortie:
+    """One battery's worth of tasks, planned with the plan's policy.
+
+    Attributes
+    ----------
+    index : int
+        1-based position in the sortie list.
+    battery : str
+        ``"current"`` (the battery the plan started with) or ``"fresh"`` (after a swap).
+    initial_soc : float
+        SOC the sortie starts from (1.0 for a fresh battery). [1]
+    tasks : tuple of PlannedTask
+        The sortie's rows, in order.
+    """
+
+    index: int
+    battery: str
+    initial_soc: float
+    tasks: tuple[PlannedTask, ...]
+
+    @property
+    def order(self) -> list[TaskId]:
+        return [row.id for row in self.tasks]
+
+    @property
+    def final_soc(self) -> float | None:
+        return self.tasks[-1].soc_end if self.tasks else self.initial_soc
+
+    @property
+    def classic_final_soc(self) -> float:
+        return self.tasks[-1].classic.soc_end if self.tasks else self.initial_soc
+
+    @property
+    def all_go(self) -> bool:
+        return all(row.go for row in self.tasks)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "battery": self.battery,
+            "initial_soc": self.initial_soc,
+            "order": self.order,
+            "final_soc": self.final_soc,
+            "classic_final_soc": self.classic_final_soc,
+            "tasks": [row.to_dict() for row in self.tasks],
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """A planned task sequence (the plan document is :meth:`to_dict`).
+
+    Attributes
+    ----------
+    policy : str
+        ``"hlf"``, ``"optimal"``, ``"given"`` or ``"worst"``.
+    order_method : str
+        How the order was found (``"exact-dp"``, ``"hlf"``, …, or a labelled heuristic).
+    initial_soc, reserve_soc : float
+        Start SOC and go/no-go reserve. [1]
+    tasks : tuple of PlannedTask
+        The rows in flight order.
+    sorties : tuple of Sortie
+        Fewest battery swaps delivering every servable task (one sortie when all are GO).
+    sortie_method : str
+        ``"single"``, ``"exact"`` or ``"first-fit (heuristic)"``.
+    unservable : tuple of TaskId
+        Tasks that are NO-GO even alone on a full battery (no sortie can deliver them).
+    model_hash : str
+        Content hash of the ΔSOC table (or cost model) the plan was made with.
+    """
+
+    policy: str
+    order_method: str
+    initial_soc: float
+    reserve_soc: float
+    tasks: tuple[PlannedTask, ...]
+    sorties: tuple[Sortie, ...] = ()
+    sortie_method: str = "single"
+    unservable: tuple[TaskId, ...] = ()
+    model_hash: str = ""
+    _first: int | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        first = next((i for i, row in enumerate(self.tasks) if not row.go), None)
+        object.__setattr__(self, "_first", first)
+
+    @property
+    def order(self) -> list[TaskId]:
+        """Task ids in flight order."""
+        return [row.id for row in self.tasks]
+
+    @property
+    def final_soc(self) -> float | None:
+        """Battery-aware SOC after the last predicted task (None if none was predicted). [1]"""
+        ends = [row.soc_end for row in self.tasks if row.soc_end is not None]
+        return ends[-1] if ends else None
+
+    @property
+    def classic_final_soc(self) -> float:
+        """Classic SOC after the last task. [1]"""
+        return self.tasks[-1].classic.soc_end
+
+    @property
+    def first_no_go(self) -> TaskId | None:
+        """Id of the first NO-GO task, or None if every task is GO."""
+        return None if self._first is None else self.tasks[self._first].id
+
+    @property
+    def feasible_task_ids(self) -> list[TaskId]:
+        """Tasks that can be flown safely in this order: those before the first NO-GO."""
+        stop = len(self.tasks) if self._first is None else self._first
+        return [row.id for row in self.tasks[:stop]]
+
+    @property
+    def all_go(self) -> bool:
+        return self._first is None
+
+    @property
+    def depleted_during(self) -> TaskId | None:
+        """Task during which the battery-aware model reaches cut-off, if any."""
+        return next((row.id for row in self.tasks if row.hits_cutoff), None)
+
+    @property
+    def battery_swaps(self) -> int:
+        """Fresh batteries the sorties use."""
+        return sum(1 for s in self.sorties if s.battery == "fresh")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan document shared by ``socplan plan --json`` and ``POST /v1/plans``.
+
+        Keys of issue 4, item 6 (``order``, ``tasks``, ``final_soc``, ``classic_final_soc``,
+        ``sorties``) plus ``policy``, ``order_method``, ``initial_soc``, ``reserve_soc``,
+        ``first_no_go``, ``feasible_task_ids``, ``all_go``, ``depleted_during``,
+        ``battery_swaps``, ``sortie_method``, ``unservable_task_ids`` and ``table_hash``.
+        All values are JSON-safe (numbers, strings, lists, None).
+        """
+        return {
+            "policy": self.policy,
+            "order_method": self.order_method,
+            "initial_soc": self.initial_soc,
+            "reserve_soc": self.reserve_soc,
+            "order": self.order,
+            "tasks": [row.to_dict() for row in self.tasks],
+            "final_soc": self.final_soc,
+            "classic_final_soc": self.classic_final_soc,
+            "first_no_go": self.first_no_go,
+            "feasible_task_ids": self.feasible_task_ids,
+            "all_go": self.all_go,
+            "depleted_during": self.depleted_during,
+            "sorties": [s.to_dict() for s in self.sorties],
+            "battery_swaps": self.battery_swaps,
+            "sortie_method": self.sortie_method,
+            "unservable_task_ids": list(self.unservable),
+            "table_hash": self.model_hash,
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# chaining
+
+
+def _classic(
+    cost: CostModel, task: Task, cache: dict[tuple[float, float], tuple[float, float]]
+) -> tuple[float, float]:
+    """(speed, ΔSOC) of the classic model; it does not depend on SOC, so it is asked at the top
+    of the model's SOC range."""
+    key = (task.payload_kg, task.distance_m)
+    if key not in cache:
+        choice = cost.best_speed(task.payload_kg, task.distance_m, cost.soc_range[1], classic=True)
+        cache[key] = (float(choice.speed_mps), float(choice.delta_soc))
+    return cache[key]
+
+
+def chain(
+    cost: CostModel,
+    tasks: Sequence[Task],
+    order: Sequence[int],
+    initial_soc: float,
+    reserve_soc: float,
+) -> tuple[PlannedTask, ...]:
+    """Predict ``tasks`` in ``order`` from ``initial_soc`` under both models (no validation)."""
+    low, high = cost.soc_range
+    classic_cache: dict[tuple[float, float], tuple[float, float]] = {}
+    rows: list[PlannedTask] = []
+    soc: float | None = initial_soc
+    soc_c = initial_soc
+    stop_reason = ""
+    for i in order:
+        task = tasks[i]
+        if soc is None:
+            detail = _no_prediction(None, stop_reason, reserve_soc)
+        elif soc < low - 1e-12:
+            detail = _no_prediction(
+                soc,
+                f"start SOC {soc:.3f} is below the lowest SOC the model predicts from ({low:.3f})",
+                reserve_soc,
+            )
+            stop_reason = (
+                f"not reachable: the battery-aware prediction ended before task {task.id!r}"
+            )
+            soc = None
+        else:
+            choice = cost.best_speed(task.payload_kg, task.distance_m, min(soc, high))
+            detail = decide(
+                soc,
+                float(choice.soc_end),
+                float(choice.delta_soc),
+                float(choice.speed_mps),
+                bool(choice.hits_cutoff),
+                reserve_soc,
+            )
+            if detail.hits_cutoff:
+                stop_reason = f"not reachable: the battery reaches cut-off during task {task.id!r}"
+                soc = None
+            else:
+                soc = float(choice.soc_end)
+        if rows and not rows[-1].go and detail.go:  # cannot happen with a falling SOC; be safe
+            detail = _no_prediction(detail.soc_start, "follows a NO-GO task", reserve_soc)
+        speed_c, delta_c = _classic(cost, task, classic_cache)
+        end_c = soc_c - delta_c
+        classic = ClassicPrediction(speed_c, soc_c, delta_c, end_c, end_c >= reserve_soc)
+        soc_c = end_c
+        rows.append(PlannedTask(task, detail, classic))
+    return tuple(rows)
+
+
+def _order_for(cost: CostModel, tasks: Sequence[Task], policy: str, soc0: float) -> OrderResult:
+    # The key of a fixed order is not needed for planning; (-1, nan) marks "not computed".
+    if policy == "hlf":
+        return OrderResult(hlf_order(tasks), "hlf", True, (-1, math.nan))
+    if policy == "given":
+        return OrderResult(tuple(range(len(tasks))), "given", True, (-1, math.nan))
+    if policy == "optimal":
+        return optimal_order(cost, tasks, soc0)
+    return worst_order(cost, tasks, soc0)
+
+
+def _validate(
+    cost: CostModel, tasks: Sequence[Task], policy: str, initial_soc: float, reserve_soc: float
+) -> tuple[list[Task], float, float]:
+    if policy not in POLICIES:
+        raise ParameterError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
+    initial = _check_soc("initial_soc", initial_soc)
+    reserve = _check_soc("reserve_soc", reserve_soc, upper_open=True)
+    checked = validate_task_list(tasks)
+    for task in checked:
+        cost.check_task(task)
+    return checked, initial, reserve
+
+
+def _sequence(
+    cost: CostModel, tasks: Sequence[Task], policy: str, initial_soc: float, reserve_soc: float
+) -> tuple[tuple[PlannedTask, ...], str]:
+    result = _order_for(cost, tasks, policy, initial_soc)
+    return chain(cost, tasks, result.order, initial_soc, reserve_soc), result.method
+
+
+def plan_cost(
+    tasks: Sequence[Task],
+    cost: CostModel,
+    *,
+    policy: str = "hlf",
+    initial_soc: float = 1.0,
+    reserve_soc: float = DEFAULT_RESERVE_SOC,
+    sorties: bool = True,
+) -> Plan:
+    """:func:`planner.schedule.plan` on any :class:`CostModel`."""
+    checked, initial, reserve = _validate(cost, tasks, policy, initial_soc, reserve_soc)
+    rows, method = _sequence(cost, checked, policy, initial, reserve)
+    plan0 = Plan(policy, method, initial, reserve, rows, model_hash=cost.content_hash)
+    if plan0.all_go:
+        single = (Sortie(1, "current", initial, rows),)
+        return Plan(policy, method, initial, reserve, rows, single, "single", (), cost.content_hash)
+    if not sorties:
+        return Plan(
+            policy, method, initial, reserve, rows, (), "not computed", (), cost.content_hash
+        )
+    found, how, unservable = _sorties(cost, checked, policy, initial, reserve)
+    return Plan(policy, method, initial, reserve, rows, found, how, unservable, cost.content_hash)
+
+
+def plan_sorties_cost(
+    tasks: Sequence[Task],
+    cost: CostModel,
+    *,
+    policy: str = "hlf",
+    initial_soc: float = 1.0,
+    reserve_soc: float = DEFAULT_RESERVE_SOC,
+) -> tuple[Sortie, ...]:
+    """Sorties that deliver every task (see :func:`planner.schedule.plan_sorties`)."""
+    checked, initial, reserve = _validate(cost, tasks, policy, initial_soc, reserve_soc)
+    found, _, unservable = _sorties(cost, checked, policy, initial, reserve)
+    if unservable:
+        raise InfeasibleScheduleError(
+            "task(s) " + ", ".join(repr(t) for t in unservable) + " cannot be delivered even "
+            f"alone on a full battery with reserve {reserve:.2f}"
+        )
+    return found
+
+
+# ---------------------------------------------------------------------------------------------
+# sorties
+
+
+def _feasible_subsets(
+    cost: CostModel, tasks: Sequence[Task], policy: str, soc0: float, reserve: float
+) -> list[bool]:
+    """For every subset mask: is the subset all-GO from ``soc0`` when planned with ``policy``?"""
+    from planner.schedule.order import fixed_order_values, subset_values
+
+    if policy == "optimal":
+        value, _ = subset_values(cost, tasks, soc0, "max")
+    elif policy == "worst":
+        value, _ = subset_values(cost, tasks, soc0, "min")
+    else:
+        rank = hlf_order(tasks) if policy == "hlf" else tuple(range(len(tasks)))
+        value = fixed_order_values(cost, tasks, rank, soc0)
+    ok = value >= reserve  # −inf (failure) is never feasible; the SOC falls along a plan
+    result: list[bool] = ok.tolist()
+    result[0] = True
+    return result
+
+
+def _exact_partition(
+    n: int, feas_fresh: list[bool], feas_current: list[bool]
+) -> tuple[int, list[int]] | None:
+    """Fewest fresh batteries covering all tasks; returns (swaps, [current-battery mask, fresh
+    masks...]) or None when some task fits no battery."""
+    full = (1 << n) - 1
+    inf = n + 1
+    cover = [inf] * (1 << n)
+    choice = [0] * (1 << n)
+    cover[0] = 0
+    for s in range(1, 1 << n):
+        low = s & -s
+        rest = s ^ low
+        sub = rest
+        best, pick = inf, 0
+        while True:
+            t = sub | low
+            if feas_fresh[t] and cover[s ^ t] + 1 < best:
+                best, pick = cover[s ^ t] + 1, t
+            if sub == 0:
+                break
+            sub = (sub - 1) & rest
+        cover[s], choice[s] = best, pick
+    best_total, best_first = inf, -1
+    sub = full
+    while True:  # the current battery takes a subset `sub` first (possibly none)
+        if feas_current[sub]:
+            total = cover[full ^ sub]
+            if total < best_total or (
+                total == best_total and bin(sub).count("1") > bin(best_first).count("1")
+            ):
+                best_total, best_first = total, sub
+        if sub == 0:
+            break
+        sub = (sub - 1) & full
+    if best_total >= inf:
+        return None
+    masks = [best_first]
+    s = full ^ best_first
+    while s:
+        masks.append(choice[s])
+        s ^= choice[s]
+    return best_total, masks
+
+
+def _sorties(
+    cost: CostModel, tasks: Sequence[Task], policy: str, initial: float, reserve: float
+) -> tuple[tuple[Sortie, ...], str, tuple[TaskId, ...]]:
+    n = len(tasks)
+    # A task that is not GO alone on a full battery cannot be delivered by any sortie.
+    alone = [chain(cost, tasks, (i,), 1.0, reserve)[0].go for i in range(n)]
+    unservable = tuple(tasks[i].id for i in range(n) if not alone[i])
+    servable = [i for i in range(n) if alone[i]]
+    if not servable:
+        return (), "none", unservable
+    sub = [tasks[i] for i in servable]
+    if len(sub) <= min(SORTIE_EXACT_LIMIT, EXACT_LIMIT):
+        fresh = _feasible_subsets(cost, sub, policy, 1.0, reserve)
+        current = (
+            fresh if initial == 1.0 else _feasible_subsets(cost, sub, policy, initial, reserve)
+        )
+        found = _exact_partition(len(sub), fresh, current)
+        if found is None:  # cannot happen: every servable task fits a fresh battery alone
+            raise InfeasibleScheduleError("no partition into sorties found")
+        groups = [[sub[b] for b in range(len(sub)) if m >> b & 1] for m in found[1]]
+        how = "exact"
+    else:
+        groups = _first_fit(cost, sub, policy, initial, reserve)
+        how = "first-fit (heuristic)"
+    out: list[Sortie] = []
+    for k, group in enumerate(groups):
+        if not group:
+            continue
+        battery = "current" if k == 0 else "fresh"
+        soc0 = initial if k == 0 else 1.0
+        rows, _ = _sequence(cost, group, policy, soc0, reserve)
+        out.append(Sortie(len(out) + 1, battery, soc0, rows))
+    return tuple(out), how, unservable
+
+
+def _first_fit(
+    cost: CostModel, tasks: Sequence[Task], policy: str, initial: float, reserve: float
+) -> list[list[Task]]:
+    """First-fit in the policy's rank order (given order for ``given``, HLF otherwise).
+
+    Sortie 0 is the current battery (it may stay empty); every later one starts full. A task
+    joins the first sortie that stays all-GO when planned with the policy.
+    """
+    rank = range(len(tasks)) if policy == "given" else hlf_order(tasks)
+    groups: list[list[Task]] = [[]]
+    ends: list[float] = [initial]
+    for i in rank:
+        task = tasks[i]
+        placed = False
+        for g, group in enumerate(groups):
+            if ends[g] < reserve:
+                continue
+            if policy in ("hlf", "given"):  # the task goes last in the sortie's order
+                soc = ends[g]
+                if soc < cost.soc_range[0]:
+                    continue
+                choice = cost.best_speed(
+                    task.payload_kg, task.distance_m, min(soc, cost.soc_range[1])
+                )
+                if choice.hits_cutoff or choice.soc_end < reserve:
+                    continue
+                group.append(task)
+                ends[g] = float(choice.soc_end)
+            else:
+                soc0 = initial if g == 0 else 1.0
+                rows, _ = _sequence(cost, [*group, task], policy, soc0, reserve)
+                if not all(row.go for row in rows):
+                    continue
+                group.append(task)
+                ends[g] = rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf
+            placed = True
+            break
+        if not placed:
+            groups.append([task])
+            rows, _ = _sequence(cost, [task], policy, 1.0, reserve)
+            ends.append(rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf)
+    return groups
