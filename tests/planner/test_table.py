@@ -363,3 +363,98 @@ def test_small_custom_table(tmp_path: Path) -> None:
     assert table.delta_soc[1, 1, 2, 0] == pytest.approx(direct[0], rel=1e-12)
     with pytest.raises(ParameterError, match="model"):
         build_table("ardrone2", SMALL_AXES)  # type: ignore[arg-type]
+
+
+# ---- the CLI on top of the table (api/cli/table.py) -----------------------------------------
+
+
+def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    from api.cli import main
+
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_build_info_and_best_speed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    monkeypatch.setenv("SOCPLAN_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.delenv("SOCPLAN_SETTINGS_FILE", raising=False)
+    config = tmp_path / "model.json"
+    config.write_text(
+        json.dumps({"airframe": "ardrone2", "pack": "lipo3s5000", "axes": SMALL_AXES.to_dict()})
+    )
+    out_file = tmp_path / "t.npz"
+    code, out, _ = _cli(
+        ["table", "build", "--config", str(config), "--out", str(out_file), "--json"], capsys
+    )
+    assert code == 0 and out_file.is_file()
+    summary = json.loads(out)
+    assert summary["cells"] == 24 and summary["file"] == str(out_file)
+    code, out, _ = _cli(["table", "info", str(out_file)], capsys)
+    assert code == 0 and "cells: 24" in out and summary["content_hash"] in out
+    code, out, _ = _cli(
+        [
+            "best-speed",
+            "--payload-kg",
+            "0.2",
+            "--distance-m",
+            "300",
+            "--soc",
+            "0.9",
+            "--table",
+            str(out_file),
+            "--json",
+        ],
+        capsys,
+    )
+    assert code == 0
+    doc = json.loads(out)
+    table = load_table(out_file)
+    expected = table.best_speed(0.2, 300.0, 0.9)
+    assert doc["speed_mps"] == expected.speed_mps and doc["delta_soc"] == expected.delta_soc
+    assert doc["soc_end"] == pytest.approx(0.9 - expected.delta_soc)
+    assert doc["classic"]["speed_mps"] == table.best_speed(0.2, 300.0, 0.9, classic=True).speed_mps
+    # outside the grid: one line, exit 2, no traceback
+    code, _, err = _cli(
+        [
+            "best-speed",
+            "--payload-kg",
+            "0.5",
+            "--distance-m",
+            "300",
+            "--soc",
+            "0.9",
+            "--table",
+            str(out_file),
+        ],
+        capsys,
+    )
+    assert code == 2 and err.count("\n") == 1 and "payload_kg" in err
+    config.write_text("{not json")
+    code, _, err = _cli(["table", "build", "--config", str(config)], capsys)
+    assert code == 2 and "not valid" in err
+
+
+def test_cli_plots_write_png(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("matplotlib")
+    for what in ("power", "energy"):
+        out = tmp_path / f"{what}.png"
+        code, _, _ = _cli(["plot", what, "--out", str(out), "--airframe", "ardrone2"], capsys)
+        assert code == 0 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_plot_without_matplotlib_says_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    code, _, err = _cli(
+        ["plot", "power", "--out", str(tmp_path / "p.png"), "--airframe", "ardrone2"], capsys
+    )
+    assert code == 2 and "matplotlib" in err and "plot" in err
+    assert not (tmp_path / "p.png").exists()
