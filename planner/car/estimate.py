@@ -103,6 +103,8 @@ class DriveEstimate:
         Driving time of the route, or time to run-out. [s]
     ranges : tuple of RangeResult
         One per requested budget, in the order given.
+    delta_soc : float
+        SOC consumed to the end of the route, or to the run-out point. [-]
     """
 
     soc: FloatArray
@@ -111,14 +113,17 @@ class DriveEstimate:
     distance_reached_m: float
     driving_time_s: float
     ranges: tuple[RangeResult, ...]
+    delta_soc: float
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON form: ``soc_end``, ``distance_reached_m``, ``driving_time_s``, ``ranges``."""
+        """The JSON form: ``soc_end``, ``distance_reached_m``, ``driving_time_s``, ``ranges``,
+        ``delta_soc``."""
         return {
             "soc_end": self.soc_end,
             "distance_reached_m": self.distance_reached_m,
             "driving_time_s": self.driving_time_s,
             "ranges": [r.to_dict() for r in self.ranges],
+            "delta_soc": self.delta_soc,
         }
 
 
@@ -213,13 +218,16 @@ def _estimate(
     ranges = []
     for b in budgets:
         t = _first_crossing(consumed, b, prof.time_s)
-        if t is not None and (not ran_out or t <= t_end) and t <= prof.duration_s:
-            ranges.append(RangeResult(b, prof.distance_at(t), t, "budget"))
+        if t is not None and (not ran_out or t <= t_end):
+            # (a crossing in the last, partly padded step is clamped to the route's end)
+            ranges.append(RangeResult(b, prof.distance_at(t), min(t, prof.duration_s), "budget"))
         elif ran_out:
             ranges.append(RangeResult(b, dist_end, t_end, "cutoff"))
         else:
             ranges.append(RangeResult(b, None, None, "route_end"))
-    soc_end = None if ran_out else float(np.interp(prof.duration_s, prof.time_s, soc))
+    # the last step carries the route's remaining energy, so the last grid SOC is the end SOC
+    soc_end = None if ran_out else float(soc[-1])
+    soc_last = float(np.interp(t_end, prof.time_s, soc)) if ran_out else float(soc[-1])
     return DriveEstimate(
         soc=soc,
         soc_end=soc_end,
@@ -227,6 +235,7 @@ def _estimate(
         distance_reached_m=float(dist_end),
         driving_time_s=float(t_end),
         ranges=tuple(ranges),
+        delta_soc=soc0 - soc_last,
     )
 
 
@@ -448,9 +457,9 @@ def compare_routes(
                 res.route_distance_m,
                 res.route_duration_s,
                 a.soc_end,
-                res.initial_soc - float(np.interp(a.driving_time_s, res.profile.time_s, a.soc)),
+                a.delta_soc,
                 c.soc_end,
-                res.initial_soc - float(np.interp(c.driving_time_s, res.profile.time_s, c.soc)),
+                c.delta_soc,
                 not a.ran_out,
             )
         )
