@@ -73,7 +73,9 @@ class LoadFrequencyEstimator:
     """The same estimate, live, for samples at a variable interval (sitl_mock, executor).
 
     ``update(current_a, dt_s)`` records one sample held for ``dt_s`` seconds and returns the
-    level-change rate over the last ``window_s`` seconds [Hz].
+    level-change rate over the last ``window_s`` seconds [Hz]: a change counts while the
+    sample at which it happened starts in ``[t − window_s, t)``, ``t`` being the time after
+    the update. At a constant ``dt`` this is exactly :func:`load_frequency_hz`.
     """
 
     def __init__(self, *, window_s: float = 600.0, threshold_a: float) -> None:

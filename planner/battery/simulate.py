@@ -180,41 +180,45 @@ _Evaluator = Callable[[FloatArray], _Params]
 
 
 def _exact_params(pack: PackParams, soc_eff: FloatArray, dt_s: FloatArray | float) -> _Params:
-    """(voc, r0, r_ts, r_tl, decay_ts, decay_tl) at SOC_eff, from the exact curves."""
+    """(voc, r0, decay_ts, gain_ts, decay_tl, gain_tl) at SOC_eff, from the exact curves.
+
+    The exact RC update over a step is ``v ← v·decay + i·gain`` with ``decay = e^(−dt/RC)`` and
+    ``gain = R·(1 − decay)``.
+    """
     voc = pack.voc_v(soc_eff)
     r0 = pack.r_series_ohm(soc_eff)
     r_ts, c_ts, r_tl, c_tl = pack.rc(soc_eff)
-    return (
-        np.asarray(voc),
-        np.asarray(r0),
-        r_ts,
-        r_tl,
-        np.exp(-np.asarray(dt_s) / (r_ts * c_ts)),
-        np.exp(-np.asarray(dt_s) / (r_tl * c_tl)),
-    )
+    dt = np.asarray(dt_s, dtype=np.float64)
+    e_ts = np.expm1(-dt / (r_ts * c_ts))
+    e_tl = np.expm1(-dt / (r_tl * c_tl))
+    return (np.asarray(voc), np.asarray(r0), 1.0 + e_ts, -r_ts * e_ts, 1.0 + e_tl, -r_tl * e_tl)
 
 
 def parameter_table(pack: PackParams, dt_s: float, grid_points: int) -> FloatArray:
-    """Lookup table over SOC ∈ [0, 1]: rows = grid points, columns = (voc, r0, r_ts, r_tl,
-    decay_ts, decay_tl), the exact values at each grid point (shape (grid_points, 6))."""
+    """Lookup table over SOC ∈ [0, 1]: rows = grid points, columns = (voc, r0, decay_ts,
+    gain_ts, decay_tl, gain_tl), the exact values at each grid point (shape (grid_points, 6))."""
     s = np.linspace(0.0, 1.0, grid_points)
     return np.stack(_exact_params(pack, s, dt_s), axis=1)
 
 
 def _table_evaluator(table: FloatArray) -> _Evaluator:
     m = table.shape[0] - 1
-    base = np.ascontiguousarray(table.T)  # (6, M+1)
-    slope = np.ascontiguousarray(np.diff(table, axis=0).T)  # (6, M)
+    cols = [np.ascontiguousarray(table[:, j]) for j in range(table.shape[1])]
+    # slope of each interval, with a zero appended so that SOC = 1 (index m) needs no clamp
+    slopes = [np.append(np.diff(c), 0.0) for c in cols]
 
     def evaluate(soc_eff: FloatArray) -> _Params:
-        x = np.clip(soc_eff, 0.0, 1.0) * m
-        i = np.minimum(x.astype(np.intp), m - 1)
+        x = np.clip(soc_eff, 0.0, 1.0)
+        x *= m
+        i = x.astype(np.intp)
         w = x - i
-        b = base[:, i]
-        d = slope[:, i]
-        d *= w
-        b += d
-        return b[0], b[1], b[2], b[3], b[4], b[5]
+        out = []
+        for c, d in zip(cols, slopes, strict=True):
+            y = d.take(i)
+            y *= w
+            y += c.take(i)
+            out.append(y)
+        return out[0], out[1], out[2], out[3], out[4], out[5]
 
     return evaluate
 
@@ -317,6 +321,8 @@ def _run(
     traces: bool,
     grid_points: int | None,
 ) -> SimResult:
+    """The batch loop. Profiles that stop (cut-off, or the end of their own length) leave the
+    working set, so later steps cost less and their state stays frozen exactly."""
     n, t = drive.shape
     cell = pack.cell
     q_as = pack.capacity_as
@@ -329,134 +335,209 @@ def _run(
 
         def params(se: FloatArray) -> _Params:
             return _exact_params(pack, se, dt)
+
     else:
         if grid_points < 3:
             raise ParameterError(f"grid_points must be ≥ 3 or None, got {grid_points}")
         params = _table_evaluator(parameter_table(pack, dt, int(grid_points)))
 
     rc_model = cell.rate_capacity if rate_capacity else None
+    kq = isinstance(rc_model, KimQiaoRateCapacity)
     kq_decay = kq_gain = 0.0
     if isinstance(rc_model, KimQiaoRateCapacity):
         d, g = rc_model.step_coefficients(dt)
         kq_decay, kq_gain = float(d), float(g)
+    usable = rc_model if isinstance(rc_model, UsableCapacityTable) else None
     ftable: FrequencyLossTable | None = cell.frequency_loss if frequency_loss else None
 
     # Inputs in step-major order (rows contiguous); battery-side power computed once.
-    if by_power:
-        drive_t = np.ascontiguousarray(battery_power_w(drive, pack.converter_efficiency).T)
-    else:
-        drive_t = np.ascontiguousarray(drive.T)
+    drive_t = np.ascontiguousarray(drive.T)
+    eta = pack.converter_efficiency
+    inv_eta = 1.0 / eta
 
-    soc = state0.soc.copy()
-    cu = state0.c_unavail_as.copy()
-    vts = state0.v_ts_v.copy()
-    vtl = state0.v_tl_v.copy()
-    floss = np.zeros(n)
-
-    active = lengths > 0
-    padded = bool(np.any(lengths < t))
+    # Full-size results, written when a profile leaves the working set.
+    soc_end = state0.soc.copy()
+    cu_end = state0.c_unavail_as.copy()
+    vts_end = state0.v_ts_v.copy()
+    vtl_end = state0.v_tl_v.copy()
+    se0 = state0.soc - state0.c_unavail_as * inv_q
+    se_end = se0.copy()
     hit = np.zeros(n, dtype=bool)
     undeliv = np.zeros(n, dtype=bool)
     cutoff_t = np.full(n, np.nan)
+    # Voltage before the first step: the open-circuit value of the initial state (held for
+    # profiles that never run).
+    v_end = np.asarray(pack.voc_v(se0)) - state0.v_ts_v - state0.v_tl_v
+    i_end = np.zeros(n)
+
+    # Working set.
+    idx = np.flatnonzero(lengths > 0)
+    soc = soc_end[idx]
+    cu = cu_end[idx]
+    vts = vts_end[idx]
+    vtl = vtl_end[idx]
+    lens = lengths[idx]
+    v_w = v_end[idx]  # voltage and current of the last step of the working set
+    i_w = i_end[idx]
+    next_end = int(lens.min()) if idx.size else t
+    floss = np.zeros(idx.size)
 
     if ftable is not None:
         w_steps = max(1, round(ftable.window_s / dt))
         thr_a = ftable.threshold_c_rate * pack.capacity_ah
-        counts = np.zeros((t + 1, n), dtype=np.int64)
-        prev_i = np.zeros(n)
-        freq_tr = np.zeros((t, n))
         inv_2w = 1.0 / (2.0 * ftable.window_s)
+        hist = np.zeros((t + 1, n), dtype=np.int64)  # cumulative level-change counts
+        cum = np.zeros(idx.size, dtype=np.int64)
+        prev_i = np.zeros(idx.size)
+        freq_tr = np.zeros((t, n))
+        floss_end = np.zeros(n)
 
-    se0 = soc - cu * inv_q
     if traces:
         soc_tr = np.empty((t + 1, n))
         se_tr = np.empty((t + 1, n))
         v_tr = np.empty((t, n))
-        i_tr = np.empty((t, n))
-        soc_tr[0] = soc
+        i_tr = np.zeros((t, n))
+        soc_tr[0] = state0.soc
         se_tr[0] = se0
-    v_last = np.full(n, np.nan)
-    i_last = np.zeros(n)
 
+    def leave(mask: BoolArray) -> None:
+        """Move the profiles in ``mask`` (working-set positions) to the full-size results."""
+        gone = idx[mask]
+        soc_end[gone] = soc[mask]
+        cu_end[gone] = cu[mask]
+        vts_end[gone] = vts[mask]
+        vtl_end[gone] = vtl[mask]
+        se_end[gone] = soc[mask] - cu[mask] * inv_q - floss[mask]
+        v_end[gone] = v_w[mask]
+        i_end[gone] = i_w[mask]
+        if ftable is not None:
+            floss_end[gone] = floss[mask]
+
+    k_done = t
     for k in range(t):
-        if padded:
-            active &= lengths > k
+        if k >= next_end:
+            # Profiles whose own length ends here: their state is final.
+            ended = lens <= k
+            leave(ended)
+            keep = ~ended
+            idx, lens = idx[keep], lens[keep]
+            soc, cu, vts, vtl, floss = soc[keep], cu[keep], vts[keep], vtl[keep], floss[keep]
+            v_w, i_w = v_w[keep], i_w[keep]
+            if ftable is not None:
+                cum, prev_i = cum[keep], prev_i[keep]
+            next_end = int(lens.min()) if idx.size else t
+        if idx.size == 0:
+            k_done = k
+            break
+        full = idx.size == n
+        drive_k = drive_t[k] if full else drive_t[k].take(idx)
+        regen = bool(drive_k.min() < 0.0)
+        if by_power:
+            # Battery-side power: P/η discharging, P·η regenerating.
+            if regen:
+                drive_k = np.where(drive_k > 0.0, drive_k * inv_eta, drive_k * eta)
+            else:
+                drive_k = drive_k * inv_eta
+
         se = soc - cu * inv_q
         if ftable is not None:
-            f_now = (counts[k] - counts[max(0, k - w_steps)]) * inv_2w
-            freq_tr[k] = f_now
+            f_now = (cum - hist[max(0, k - w_steps)].take(idx)) * inv_2w
+            if traces:
+                freq_tr[k, idx] = f_now
             floss = ftable.loss(f_now)
             se -= floss
-        voc, r0, r_ts, r_tl, d_ts, d_tl = params(se)
-        e = voc - vts - vtl
+        voc, r0, d_ts, g_ts, d_tl, g_tl = params(se)
+        e = voc - vts
+        e -= vtl
+        ok: BoolArray | None = None
         if by_power:
-            i, ok = current_from_power(drive_t[k], e, r0)
+            disc = e * e
+            tmp = r0 * drive_k
+            tmp *= 4.0
+            disc -= tmp
+            if disc.min() >= 0.0 and e.min() > 0.0:
+                np.sqrt(disc, out=disc)
+                disc += e
+                i = 2.0 * drive_k
+                i /= disc
+            else:
+                i, ok = current_from_power(drive_k, e, r0)
         else:
-            i = drive_t[k]
-            ok = None
+            i = drive_k
         v = e - i * r0
-        discharging = i >= 0.0
-        stop = ((v < v_cut) | (se <= 0.0)) & discharging
+        # Stop: below cut-off or empty while discharging, or undeliverable power.
+        stop = v < v_cut
+        if se.min() <= 0.0:
+            stop |= se <= 0.0
+        if regen:
+            stop &= i >= 0.0
         if ok is not None:
             stop |= ~ok
-        stop &= active
-        if stop.any():
-            hit |= stop
-            if ok is not None:
-                undeliv |= stop & ~ok
-            cutoff_t[stop] = k * dt
-            active &= ~stop
-        all_active = bool(active.all())
-        if not all_active:
-            i = np.where(active, i, 0.0)
-            v = np.where(active | stop, v, v_last)
-        v_last = v
-        i_last = i
-        # State update (frozen where inactive).
-        ir_ts = i * r_ts
-        ir_tl = i * r_tl
-        new_vts = ir_ts + (vts - ir_ts) * d_ts
-        new_vtl = ir_tl + (vtl - ir_tl) * d_tl
-        new_soc = soc - i * dt_over_q
-        if bool((i < 0.0).any()):
-            np.minimum(new_soc, 1.0, out=new_soc)
-        if isinstance(rc_model, KimQiaoRateCapacity):
-            new_cu = cu * kq_decay + kq_gain * np.maximum(i, 0.0)
-        elif isinstance(rc_model, UsableCapacityTable):
-            new_cu = rc_model.lost_frac(i / pack.capacity_ah) * q_as
-        else:
-            new_cu = cu
-        if all_active:
-            soc, cu, vts, vtl = new_soc, new_cu, new_vts, new_vtl
-        else:
-            soc = np.where(active, new_soc, soc)
-            cu = np.where(active, new_cu, cu)
-            vts = np.where(active, new_vts, vts)
-            vtl = np.where(active, new_vtl, vtl)
-        if ftable is not None:
-            changed = (np.abs(i - prev_i) > thr_a) & active
-            counts[k + 1] = counts[k] + changed
-            prev_i = np.where(active, i, prev_i)
+        any_stop = bool(stop.any())
+        if any_stop:
+            i = np.where(stop, 0.0, i)
         if traces:
-            soc_tr[k + 1] = soc
-            se_tr[k + 1] = soc - cu * inv_q - floss
-            v_tr[k] = v
-            i_tr[k] = i
-        if not active.any() and not padded:
-            # Everything stopped: the rest of the traces is frozen.
-            if traces:
-                se_end = soc - cu * inv_q - floss
-                soc_tr[k + 2 :] = soc
-                se_tr[k + 2 :] = se_end
-                v_tr[k + 1 :] = v
-                i_tr[k + 1 :] = 0.0
-                if ftable is not None:
-                    freq_tr[k + 1 :] = freq_tr[k]
-            break
+            if full:
+                v_tr[k] = v
+                i_tr[k] = i
+            else:
+                v_tr[k] = v_tr[k - 1] if k > 0 else v_end
+                v_tr[k, idx] = v
+                i_tr[k, idx] = i
+        if any_stop:
+            gone = idx[stop]
+            hit[gone] = True
+            cutoff_t[gone] = k * dt
+            if ok is not None:
+                undeliv[gone] = ~ok[stop]
+            v_w, i_w = v, i  # the stopping voltage, zero current
+            leave(stop)
+            keep = ~stop
+            idx, lens = idx[keep], lens[keep]
+            soc, cu, vts, vtl, floss = soc[keep], cu[keep], vts[keep], vtl[keep], floss[keep]
+            i, v = i[keep], v[keep]
+            d_ts, g_ts, d_tl, g_tl = d_ts[keep], g_ts[keep], d_tl[keep], g_tl[keep]
+            if ftable is not None:
+                cum, prev_i = cum[keep], prev_i[keep]
+            full = False
+        v_w, i_w = v, i
+        # State update of the working set.
+        vts = vts * d_ts
+        vts += i * g_ts
+        vtl = vtl * d_tl
+        vtl += i * g_tl
+        soc = soc - i * dt_over_q
+        if regen:
+            np.minimum(soc, 1.0, out=soc)
+        if kq:
+            cu = cu * kq_decay
+            cu += kq_gain * (np.maximum(i, 0.0) if regen else i)
+        elif usable is not None:
+            cu = usable.lost_frac(i / pack.capacity_ah) * q_as
+        if ftable is not None:
+            cum = cum + (np.abs(i - prev_i) > thr_a)
+            prev_i = i
+            hist[k + 1] = hist[k]
+            hist[k + 1, idx] = cum
+        if traces:
+            if full:
+                soc_tr[k + 1] = soc
+                se_tr[k + 1] = soc - cu * inv_q - floss
+            else:
+                soc_tr[k + 1] = soc_tr[k]
+                se_tr[k + 1] = se_tr[k]
+                soc_tr[k + 1, idx] = soc
+                se_tr[k + 1, idx] = soc - cu * inv_q - floss
+    leave(np.ones(idx.size, dtype=bool))
+    if traces and k_done < t:
+        # Nothing left to simulate: the rest of the traces is frozen.
+        soc_tr[k_done + 1 :] = soc_tr[k_done]
+        se_tr[k_done + 1 :] = se_tr[k_done]
+        v_tr[k_done:] = v_tr[k_done - 1] if k_done > 0 else v_end
+        i_tr[k_done:] = 0.0
 
-    se_final = soc - cu * inv_q - floss
-    final_state = BatteryState(soc=soc, c_unavail_as=cu, v_ts_v=vts, v_tl_v=vtl)
-    delta = se0 - se_final
+    final_state = BatteryState(soc=soc_end, c_unavail_as=cu_end, v_ts_v=vts_end, v_tl_v=vtl_end)
+    delta = se0 - se_end
     if traces:
         time_s = np.arange(t + 1) * dt
         soc_out, se_out = soc_tr.T, se_tr.T
@@ -465,10 +546,10 @@ def _run(
         freq_out = freq_tr.T if ftable is not None else None
     else:
         time_s = np.array([0.0, t * dt])
-        soc_out = np.stack([state0.soc, soc], axis=1)
-        se_out = np.stack([se0, se_final], axis=1)
-        v_out = v_last[:, np.newaxis]
-        i_out = i_last[:, np.newaxis]
+        soc_out = np.stack([state0.soc, soc_end], axis=1)
+        se_out = np.stack([se0, se_end], axis=1)
+        v_out = v_end[:, np.newaxis]
+        i_out = i_end[:, np.newaxis]
         end_index = np.ones(n, dtype=np.int64)
         freq_out = None
     return SimResult(
@@ -621,7 +702,7 @@ def _step(
     if cell.frequency_loss is not None:
         floss = cell.frequency_loss.loss(load_frequency_hz)
     se = state.soc - state.c_unavail_as * inv_q - floss
-    voc, r0, r_ts, r_tl, d_ts, d_tl = _exact_params(pack, se, dt)
+    voc, r0, d_ts, g_ts, d_tl, g_tl = _exact_params(pack, se, dt)
     e = voc - state.v_ts_v - state.v_tl_v
     if by_power:
         i, ok = current_from_power(battery_power_w(drive, pack.converter_efficiency), e, r0)
@@ -630,8 +711,8 @@ def _step(
     v = e - i * r0
     stop = (((v < pack.v_cutoff_v) | (se <= 0.0)) & (i >= 0.0)) | ~ok
     i = np.where(stop, 0.0, i)
-    new_vts = np.where(stop, state.v_ts_v, i * r_ts + (state.v_ts_v - i * r_ts) * d_ts)
-    new_vtl = np.where(stop, state.v_tl_v, i * r_tl + (state.v_tl_v - i * r_tl) * d_tl)
+    new_vts = np.where(stop, state.v_ts_v, state.v_ts_v * d_ts + i * g_ts)
+    new_vtl = np.where(stop, state.v_tl_v, state.v_tl_v * d_tl + i * g_tl)
     new_soc = np.clip(state.soc - i * dt * inv_q, 0.0, 1.0)
     rc_model = cell.rate_capacity if rate_capacity else None
     if isinstance(rc_model, KimQiaoRateCapacity):
