@@ -1,0 +1,199 @@
+"""Flight kinematics: straight legs on the WGS-84 ellipsoid with speed and acceleration limits.
+
+The vehicle is a point mass that moves along a geodesic (``geographiclib``) toward a target
+at a limited ground speed and, independently, toward a target altitude at a limited climb or
+descent rate. Each axis follows a trapezoidal speed profile (accelerate at ``a`` up to the
+limit, brake so as to stop at the target: v ≤ sqrt(2·a·d)). Within a simulation step every
+phase change (end of acceleration, arrival) is resolved exactly in time, so energy integrals
+do not depend on the step length when the accelerations are large.
+
+Each primitive's ``advance(ctx, tau_s)`` moves the body for at most ``tau_s`` and returns the
+time it used and whether it has finished; it reports every piece of motion to
+``ctx.account(duration_s, groundspeed_mps, course_deg, climb_mps)`` for the power integral.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from geographiclib.geodesic import Geodesic
+
+GEOD = Geodesic.WGS84
+G_MPS2 = 9.80665
+ARRIVE_M = 1e-3  # distance treated as arrived (numerical threshold) [m]
+
+
+@dataclass
+class Body:
+    """Kinematic state (alt above home, climb positive up)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+    groundspeed_mps: float = 0.0
+    course_deg: float = 0.0
+    climb_mps: float = 0.0
+
+
+class FlightContext(Protocol):
+    body: Body
+
+    def account(
+        self, duration_s: float, groundspeed_mps: float, course_deg: float, climb_mps: float
+    ) -> None: ...
+
+
+@dataclass(frozen=True, slots=True)
+class _Piece:
+    duration_s: float
+    v0: float
+    v1: float
+
+
+def _axis(
+    v: float, d: float, vmax: float, a: float, tau: float
+) -> tuple[list[_Piece], float, float | None, float]:
+    """1-D motion toward a target ``d`` ahead, from speed ``v`` ≥ 0, for at most ``tau``.
+
+    Returns (pieces, distance moved, arrival time or None, speed at the end).
+    """
+    if d <= ARRIVE_M:
+        return [], d, 0.0, 0.0
+    vmax = max(vmax, 1e-3)
+    a = max(a, 1e-3)
+    v_target = min(vmax, math.sqrt(2.0 * a * d))
+    dv = v_target - v
+    t1 = min(tau, abs(dv) / a)
+    acc = math.copysign(a, dv) if dv != 0 else 0.0
+    v1 = v + acc * t1
+    s1 = 0.5 * (v + v1) * t1
+    if s1 >= d:  # arrive while accelerating / braking: d = v t + ½ acc t²
+        if acc == 0.0:
+            t_arr = d / max(v, 1e-9)
+        else:
+            disc = max(v * v + 2.0 * acc * d, 0.0)
+            t_arr = (-v + math.sqrt(disc)) / acc
+            t_arr = min(max(t_arr, 0.0), t1)
+        v_arr = v + acc * t_arr
+        return [_Piece(t_arr, v, v_arr)], d, t_arr, 0.0
+    pieces = [_Piece(t1, v, v1)] if t1 > 0 else []
+    rem = tau - t1
+    if rem > 0:
+        if v1 > 0 and s1 + v1 * rem >= d:
+            t2 = (d - s1) / v1
+            pieces.append(_Piece(t2, v1, v1))
+            return pieces, d, t1 + t2, 0.0
+        pieces.append(_Piece(rem, v1, v1))
+        return pieces, s1 + v1 * rem, None, v1
+    return pieces, s1, None, v1
+
+
+def _speed_at(pieces: list[_Piece], t: float) -> float:
+    start = 0.0
+    for p in pieces:
+        if t <= start + p.duration_s:
+            if p.duration_s <= 0:
+                return p.v1
+            return p.v0 + (p.v1 - p.v0) * (t - start) / p.duration_s
+        start += p.duration_s
+    return 0.0
+
+
+def _breaks(pieces: list[_Piece]) -> list[float]:
+    out, t = [], 0.0
+    for p in pieces:
+        t += p.duration_s
+        out.append(t)
+    return out
+
+
+class Primitive:
+    def advance(self, ctx: FlightContext, tau_s: float) -> tuple[float, bool]:
+        raise NotImplementedError
+
+
+class GoTo(Primitive):
+    """Fly to (lat, lon, alt above home); speeds and accelerations are read at every step.
+
+    ``limits()`` returns (groundspeed max, climb max, descent max, horizontal acceleration,
+    vertical acceleration) [m/s, m/s²].
+    """
+
+    def __init__(self, lat_deg: float, lon_deg: float, alt_m: float, limits: Limits) -> None:
+        self.lat_deg, self.lon_deg, self.alt_m = lat_deg, lon_deg, alt_m
+        self.limits = limits
+
+    def advance(self, ctx: FlightContext, tau_s: float) -> tuple[float, bool]:
+        b = ctx.body
+        inv = GEOD.Inverse(b.lat_deg, b.lon_deg, self.lat_deg, self.lon_deg)
+        d = float(inv["s12"])
+        azi = float(inv["azi1"]) if d > ARRIVE_M else b.course_deg
+        vh_max, vup, vdn, ah, az = self.limits()
+        dz = self.alt_m - b.alt_m
+        # keep the along-track speed if still heading the same way
+        v_h0 = b.groundspeed_mps if abs(((azi - b.course_deg + 180) % 360) - 180) < 45 else 0.0
+        v_z0 = max(b.climb_mps * math.copysign(1.0, dz), 0.0) if abs(dz) > ARRIVE_M else 0.0
+        hp, hs, ht, hv = _axis(v_h0, d, vh_max, ah, tau_s)
+        vp, vs, vt, vv = _axis(v_z0, abs(dz), vup if dz > 0 else vdn, az, tau_s)
+        arrived = ht is not None and vt is not None
+        used = max(ht or 0.0, vt or 0.0) if arrived else tau_s
+        # energy: integrate piecewise over the union of phase boundaries
+        cuts = sorted({0.0, used, *[t for t in _breaks(hp) + _breaks(vp) if 0.0 < t < used]})
+        sign = 1.0 if dz >= 0 else -1.0
+        for t0, t1 in itertools.pairwise(cuts):
+            if t1 - t0 <= 0:
+                continue
+            tm = 0.5 * (t0 + t1)
+            ctx.account(t1 - t0, _speed_at(hp, tm), azi, sign * _speed_at(vp, tm))
+        # move
+        if hs > 0:
+            if ht is not None:
+                b.lat_deg, b.lon_deg = self.lat_deg, self.lon_deg
+            else:
+                direct = GEOD.Direct(b.lat_deg, b.lon_deg, azi, hs)
+                b.lat_deg, b.lon_deg = float(direct["lat2"]), float(direct["lon2"])
+        b.alt_m = self.alt_m if vt is not None else b.alt_m + sign * vs
+        b.groundspeed_mps = 0.0 if ht is not None else hv
+        b.course_deg = azi
+        b.climb_mps = 0.0 if vt is not None else sign * vv
+        return used, arrived
+
+
+class Limits(Protocol):
+    def __call__(self) -> tuple[float, float, float, float, float]: ...
+
+
+class Wait(Primitive):
+    """Stay (hover in the air, idle on the ground) for ``duration_s`` (inf = until replaced)."""
+
+    def __init__(self, duration_s: float) -> None:
+        self.remaining_s = duration_s
+
+    def advance(self, ctx: FlightContext, tau_s: float) -> tuple[float, bool]:
+        b = ctx.body
+        used = min(tau_s, self.remaining_s)
+        b.groundspeed_mps, b.climb_mps = 0.0, 0.0
+        if used > 0:
+            ctx.account(used, 0.0, b.course_deg, 0.0)
+        self.remaining_s -= used
+        return used, self.remaining_s <= 1e-9
+
+
+class Fall(Primitive):
+    """Unpowered fall (motors stopped) until the ground; drag neglected."""
+
+    def advance(self, ctx: FlightContext, tau_s: float) -> tuple[float, bool]:
+        b = ctx.body
+        v0 = -b.climb_mps  # downward speed
+        h = b.alt_m
+        # h = v0 t + ½ g t²
+        t_hit = (-v0 + math.sqrt(v0 * v0 + 2.0 * G_MPS2 * max(h, 0.0))) / G_MPS2
+        used = min(tau_s, t_hit)
+        b.alt_m = max(0.0, h - (v0 * used + 0.5 * G_MPS2 * used * used))
+        b.climb_mps = -(v0 + G_MPS2 * used)
+        b.groundspeed_mps = 0.0
+        ctx.account(used, 0.0, b.course_deg, b.climb_mps)
+        return used, used >= t_hit - 1e-12

@@ -1,0 +1,192 @@
+"""Mission builders and a small pymavlink client for the sitl_mock tests."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import deque
+from typing import Any, NamedTuple
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from geographiclib.geodesic import Geodesic
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+HOME = (45.0, 7.6, 250.0)
+
+
+class Item(NamedTuple):
+    frame: int
+    command: int
+    p1: float = 0.0
+    p2: float = 0.0
+    p3: float = 0.0
+    p4: float = 0.0
+    lat: float = 0.0
+    lon: float = 0.0
+    z: float = 0.0
+
+
+def offset(lat: float, lon: float, bearing_deg: float, distance_m: float) -> tuple[float, float]:
+    d = Geodesic.WGS84.Direct(lat, lon, bearing_deg, distance_m)
+    return float(d["lat2"]), float(d["lon2"])
+
+
+def delivery_items(
+    stops: list[tuple[float, float]],
+    home: tuple[float, float],
+    alt_m: float,
+    speed_mps: float,
+    autopilot: str,
+    delay_s: float = 1.0,
+) -> list[Item]:
+    """Land-and-release at each stop, then back home: len(stops) + 1 legs (pattern A)."""
+    rel = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    mf = mavlink.MAV_FRAME_MISSION
+    items: list[Item] = []
+    if autopilot == "ardupilot":
+        items.append(Item(0, mavlink.MAV_CMD_NAV_WAYPOINT, lat=home[0], lon=home[1]))
+    for lat, lon in [*stops, home]:
+        items.append(Item(rel, mavlink.MAV_CMD_NAV_TAKEOFF, z=alt_m))
+        items.append(Item(mf, mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, speed_mps, -1))
+        items.append(Item(rel, mavlink.MAV_CMD_NAV_WAYPOINT, lat=lat, lon=lon, z=alt_m))
+        items.append(Item(rel, mavlink.MAV_CMD_NAV_LAND, lat=lat, lon=lon))
+        if (lat, lon) != home:
+            items.append(Item(mf, mavlink.MAV_CMD_DO_GRIPPER, 1, 0))
+            items.append(Item(mf, mavlink.MAV_CMD_NAV_DELAY, delay_s, -1, -1, -1))
+    return items
+
+
+def encode(items: list[Item]) -> list[dict[str, Any]]:
+    """MISSION_ITEM_INT fields per item; exactly one current=1 (seq 0)."""
+    out = []
+    for seq, it in enumerate(items):
+        out.append(
+            {
+                "seq": seq,
+                "frame": it.frame,
+                "command": it.command,
+                "current": int(seq == 0),
+                "autocontinue": 1,
+                "param1": float(it.p1),
+                "param2": float(it.p2),
+                "param3": float(it.p3),
+                "param4": float(it.p4),
+                "x": round(it.lat * 1e7),
+                "y": round(it.lon * 1e7),
+                "z": float(it.z),
+                "mission_type": 0,
+            }
+        )
+    return out
+
+
+class Client:
+    """A pymavlink GCS with one receive loop feeding per-type queues (see reference §7)."""
+
+    def __init__(self, url: str, sysid: int = 245, compid: int = 190) -> None:
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=sysid, source_component=compid, dialect="common", autoreconnect=False
+        )
+        self.queues: dict[str, deque[Any]] = {}
+        self.target = (1, 1)
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def pump(self, timeout_s: float = 0.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            msg = self.conn.recv_msg()
+            if msg is not None:
+                if msg.get_type() != "BAD_DATA":
+                    self.queues.setdefault(msg.get_type(), deque()).append(msg)
+                continue
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.002)
+
+    def wait(self, mtype: str | tuple[str, ...], timeout_s: float = 5.0, cond: Any = None) -> Any:
+        types = (mtype,) if isinstance(mtype, str) else mtype
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for t in types:
+                q = self.queues.get(t)
+                while q:
+                    m = q.popleft()
+                    if cond is None or cond(m):
+                        return m
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no {types} within {timeout_s} s")
+            self.pump(0.01)
+
+    def drain(self, mtype: str) -> list[Any]:
+        self.pump(0.0)
+        q = self.queues.pop(mtype, deque())
+        return list(q)
+
+    def heartbeat(self, timeout_s: float = 5.0) -> Any:
+        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        hb = self.wait("HEARTBEAT", timeout_s)
+        self.target = (hb.get_srcSystem(), hb.get_srcComponent())
+        return hb
+
+    def command(self, cmd: int, *params: float, timeout_s: float = 3.0) -> Any:
+        p = [*params, *([0.0] * (7 - len(params)))]
+        self.conn.mav.command_long_send(self.target[0], self.target[1], cmd, 0, *p)
+        return self.wait("COMMAND_ACK", timeout_s, cond=lambda m: m.command == cmd)
+
+    def set_param(self, name: str, value: float, ptype: int = mavlink.MAV_PARAM_TYPE_REAL32) -> Any:
+        self.conn.mav.param_set_send(self.target[0], self.target[1], name.encode(), value, ptype)
+        return self.wait("PARAM_VALUE", 3.0, cond=lambda m: m.param_id == name)
+
+    def upload(
+        self, fields: list[dict[str, Any]], timeout_s: float = 10.0
+    ) -> tuple[int, list[str]]:
+        """Upload; answer MISSION_REQUEST and MISSION_REQUEST_INT with MISSION_ITEM_INT.
+
+        Returns (final MISSION_ACK type, list of request message types seen).
+        """
+        self.drain("MISSION_ACK")
+        seen: list[str] = []
+        self.conn.mav.mission_count_send(self.target[0], self.target[1], len(fields), 0)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            m = self.wait(
+                ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"),
+                deadline - time.monotonic(),
+            )
+            if m.get_type() == "MISSION_ACK":
+                return m.type, seen
+            seen.append(m.get_type())
+            f = fields[m.seq]
+            self.conn.mav.mission_item_int_send(
+                self.target[0],
+                self.target[1],
+                f["seq"],
+                f["frame"],
+                f["command"],
+                f["current"],
+                f["autocontinue"],
+                f["param1"],
+                f["param2"],
+                f["param3"],
+                f["param4"],
+                f["x"],
+                f["y"],
+                f["z"],
+                0,
+            )
+        raise TimeoutError("upload did not finish")
+
+    def download(self, timeout_s: float = 5.0) -> list[Any]:
+        self.drain("MISSION_COUNT")
+        self.conn.mav.mission_request_list_send(self.target[0], self.target[1], 0)
+        n = self.wait("MISSION_COUNT", timeout_s).count
+        items = []
+        for seq in range(n):
+            self.conn.mav.mission_request_int_send(self.target[0], self.target[1], seq, 0)
+            items.append(self.wait("MISSION_ITEM_INT", timeout_s, cond=lambda m, s=seq: m.seq == s))
+        self.conn.mav.mission_ack_send(self.target[0], self.target[1], 0, 0)
+        return items
