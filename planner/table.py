@@ -629,6 +629,17 @@ class DeltaSocTable:
             us[classic] = (u, _hermite_slopes(grid[2], u, valid, axis=2))
         object.__setattr__(self, "_u", us)
 
+    def interpolant_nodes(self, *, classic: bool = False) -> tuple[FloatArray, FloatArray]:
+        """The interpolant's node values ``u = v·ΔSOC`` and speed slopes ``du/dv``.
+
+        Both of shape (n_payload, n_distance, n_speed, n_soc), read-only; for callers that
+        evaluate the same interpolant vectorised (``planner.schedule``).
+        """
+        u, m = self._u[classic]
+        u.setflags(write=False)
+        m.setflags(write=False)
+        return u, m
+
     def _arrays(self) -> dict[str, np.ndarray]:
         return {name: getattr(self, name) for name in _ARRAYS}
 
