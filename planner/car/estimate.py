@@ -352,7 +352,7 @@ def estimate_drive(
     """
     return estimate_drives(
         route,
-        [initial_soc],
+        [_check_soc("initial_soc", initial_soc)],
         car=car,
         pack=pack,
         budgets=budgets,

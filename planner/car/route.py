@@ -172,22 +172,46 @@ class Route:
         }
 
 
-def route_from_dict(data: Mapping[str, Any]) -> Route:
-    """Build a :class:`Route` from ``{"segments": [...], "name": ..., "source": ...}``.
+def route_from_dict(
+    data: Mapping[str, Any],
+    *,
+    slope_tolerance_frac: float = SLOPE_TOLERANCE_FRAC,
+    accel_mps2: float | None = None,
+    start_stop: bool = True,
+) -> Route:
+    """Build a :class:`Route` from its JSON form: explicit segments, or points to discretise.
 
-    Each segment gives ``speed_mps``, ``duration_s`` or ``distance_m`` (one of the two), and
-    optionally ``slope_rad`` *or* ``slope_frac`` (rise over run, tan θ) and ``accel_mps2``.
+    ``{"name": ..., "source": ..., "segments": [...]}``: each segment gives ``speed_mps``,
+    ``duration_s`` or ``distance_m`` (one of the two), and optionally ``slope_rad`` *or*
+    ``slope_frac`` (rise over run, tan θ) and ``accel_mps2``; used as given.
+
+    ``{"name": ..., "points": [...]}``: each point gives ``distance_m``, ``speed_limit_mps``,
+    ``altitude_m`` and optionally ``traffic_factor`` (0–1, default 1), as the CSV columns; the
+    points are discretised by :func:`route_from_points` with the keyword options.
 
     Raises
     ------
     ParameterError
-        Naming the segment index and field.
+        Naming the segment or point index and field.
     """
     if not isinstance(data, Mapping):
         raise ParameterError(f"route must be a mapping, got {type(data).__name__}")
-    raw = data.get("segments")
+    name, source = str(data.get("name", "")), str(data.get("source", ""))
+    if ("segments" in data) == ("points" in data):
+        raise ParameterError("route: give exactly one of segments and points")
+    key = "segments" if "segments" in data else "points"
+    raw = data[key]
     if not isinstance(raw, Sequence) or isinstance(raw, str) or not raw:
-        raise ParameterError("route segments must be a non-empty list")
+        raise ParameterError(f"route {key} must be a non-empty list")
+    if key == "points":
+        return _route_from_point_dicts(
+            raw,
+            slope_tolerance_frac=slope_tolerance_frac,
+            accel_mps2=accel_mps2,
+            start_stop=start_stop,
+            name=name,
+            source=source,
+        )
     segments = []
     allowed = {"speed_mps", "slope_rad", "slope_frac", "duration_s", "distance_m", "accel_mps2"}
     for i, item in enumerate(raw):
@@ -200,8 +224,28 @@ def route_from_dict(data: Mapping[str, Any]) -> Route:
             segments.append(_segment_from_mapping(item))
         except ParameterError as exc:
             raise ParameterError(f"segments[{i}]: {exc}") from None
-    name, source = str(data.get("name", "")), str(data.get("source", ""))
     return Route(tuple(segments), name=name, source=source)
+
+
+def _route_from_point_dicts(raw: Sequence[Any], **options: Any) -> Route:
+    cols: dict[str, list[float]] = {c: [] for c in CSV_COLUMNS}
+    for i, item in enumerate(raw):
+        if not isinstance(item, Mapping):
+            raise ParameterError(f"points[{i}] must be a mapping")
+        unknown = sorted(set(item) - set(CSV_COLUMNS))
+        if unknown:
+            raise ParameterError(f"points[{i}]: unknown field(s) {unknown}")
+        for c in CSV_COLUMNS:
+            value = item.get(c, 1.0 if c == "traffic_factor" else None)
+            if value is None or isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(f"points[{i}]: {c} must be a number, got {value!r}")
+            cols[c].append(float(value))
+        if not 0 <= cols["traffic_factor"][-1] <= 1:
+            raise ParameterError(f"points[{i}]: traffic_factor must be in [0, 1]")
+        if cols["speed_limit_mps"][-1] < 0:
+            raise ParameterError(f"points[{i}]: speed_limit_mps must be >= 0")
+    speed = np.asarray(cols["speed_limit_mps"]) * np.asarray(cols["traffic_factor"])
+    return route_from_points(cols["distance_m"], speed, cols["altitude_m"], **options)
 
 
 def _segment_from_mapping(item: Mapping[str, Any]) -> Segment:

@@ -122,8 +122,8 @@ def test_budget_beyond_run_out_is_limited_by_cutoff() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"initial_soc": 0.0}, "initial_socs"),
-        ({"initial_soc": 1.2}, "initial_socs"),
+        ({"initial_soc": 0.0}, "initial_soc "),
+        ({"initial_soc": 1.2}, "initial_soc "),
         ({"initial_soc": 0.5, "budgets": (0.1, -0.2)}, r"budgets\[1\]"),
         ({"initial_soc": 0.5, "dt_s": -1.0}, "dt_s"),
     ],

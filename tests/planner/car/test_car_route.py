@@ -264,3 +264,18 @@ def test_profile_names_the_segment_that_exceeds_the_power_limit() -> None:
         route_power_profile(MODEL_S, Route(segs))
     with pytest.raises(ParameterError, match="dt_s"):
         route_power_profile(MODEL_S, Route(segs[:1]), dt_s=0.0)
+
+
+def test_route_from_dict_points_equals_the_csv_route() -> None:
+    points = [
+        {"distance_m": 0, "speed_limit_mps": 36.0, "traffic_factor": 0.5, "altitude_m": 10},
+        {"distance_m": 1000, "speed_limit_mps": 36.0, "traffic_factor": 0.5, "altitude_m": 20},
+        {"distance_m": 2000, "speed_limit_mps": 25.0, "altitude_m": 30},
+        {"distance_m": 3000, "speed_limit_mps": 25.0, "traffic_factor": 1.0, "altitude_m": 30},
+    ]
+    r = route_from_dict({"name": "x", "points": points})
+    assert r == parse_route_csv(CSV, name="x")
+    with pytest.raises(ParameterError, match="exactly one of segments and points"):
+        route_from_dict({"points": points, "segments": []})
+    with pytest.raises(ParameterError, match=r"points\[1\]: altitude_m"):
+        route_from_dict({"points": [points[0], {"distance_m": 5, "speed_limit_mps": 3}]})
