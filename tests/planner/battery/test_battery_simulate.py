@@ -101,13 +101,13 @@ def test_shapes_and_time_axis() -> None:
 def test_rate_capacity_delivered_capacity_falls_with_c_rate() -> None:
     # Issue 2: capacity delivered to cut-off falls as the C-rate rises (Kim & Qiao default).
     rates = np.array([0.5, 1.0, 2.0, 4.0])
-    current = np.outer(rates * 0.85, np.ones(8000))
-    with_rc = simulate_current(CELL, current, 1.0, 1.0)
+    current = np.outer(rates * 0.85, np.ones(2000))
+    with_rc = simulate_current(CELL, current, 4.0, 1.0)  # 4 s steps: ≤ 0.5 % time resolution
     assert with_rc.hit_cutoff.all()
     delivered_ah = rates * 0.85 * with_rc.cutoff_time_s / 3600
     assert np.all(np.diff(delivered_ah) < 0)
     # and the Kim & Qiao term is what makes it fall by more than the ohmic drop alone does
-    without = simulate_current(CELL, current, 1.0, 1.0, rate_capacity=False)
+    without = simulate_current(CELL, current, 4.0, 1.0, rate_capacity=False)
     delivered_without = rates * 0.85 * without.cutoff_time_s / 3600
     assert np.all(delivered_ah < delivered_without)
     loss_extra = 1 - delivered_ah / delivered_without
@@ -130,8 +130,9 @@ def test_rate_capacity_rest_gives_charge_back() -> None:
 def test_kim_qiao_unavailable_charge_closed_form() -> None:
     # Constant current I from a rested start: C_unavail(t) = ((1−c)/c)·I·(1 − e^(−k'·t))/k'
     # (Kim & Qiao eq. 17), approaching ((1−c)/c)·I/k' for t ≫ 1/k'.
+    # The update is exact for piecewise-constant current, so 10 s steps give the closed form.
     i, t = 0.1, 20000
-    r = simulate_current(CELL, np.full(t, i), 1.0, 1.0, grid_points=None)
+    r = simulate_current(CELL, np.full(t // 10, i), 10.0, 1.0, grid_points=None)
     cu = (r.soc[0, -1] - r.soc_eff[0, -1]) * 0.85 * 3600
     expected = (1 - 0.9248) / 0.9248 * i / 0.0008 * (1 - math.exp(-0.0008 * t))
     assert cu == pytest.approx(expected, rel=1e-9)
