@@ -97,6 +97,70 @@ def _expected_duration_s(task: Any, speed_mps: float, cfg: pm.DeliveryConfig) ->
     return vertical + 2.0 * float(task.distance_m) / speed_mps + dwell
 
 
+class RestVoltageEstimator:
+    """Fallback SOC estimator: open-circuit voltage at rest, coulomb counting under load.
+
+    Used only when :mod:`planner.battery.estimator` (the EKF) is not available. At rest
+    (|I| below ``rest_current_a`` for ``rest_window_s``) the SOC is re-anchored by inverting
+    the pack's Voc(SOC) at ``V + I·R_series``; under load it integrates the current over the
+    pack's capacity. Uncertainty (assumption): 0.02 at an anchor, growing by 0.01 per 10 % of
+    capacity counted since.
+
+    Parameters
+    ----------
+    pack : PackParams
+        ``voc_v(soc)``, ``r_series_ohm(soc)``, ``capacity_ah``.
+    voltage_v, current_a : float
+        First sample [V], [A] (discharge positive).
+    """
+
+    name = "rest-voltage + coulomb counting (fallback)"
+
+    def __init__(
+        self,
+        pack: Any,
+        voltage_v: float,
+        current_a: float,
+        *,
+        rest_current_a: float = 0.5,
+        rest_window_s: float = 3.0,
+    ) -> None:
+        self.pack = pack
+        self.rest_current_a = rest_current_a
+        self.rest_window_s = rest_window_s
+        self._rest_s = 0.0
+        self._counted_frac = 0.0
+        self.soc = self._from_voltage(voltage_v, current_a)
+
+    def _from_voltage(self, voltage_v: float, current_a: float) -> float:
+        lo, hi = 0.0, 1.0
+        for _ in range(40):  # bisection: Voc rises with SOC
+            mid = 0.5 * (lo + hi)
+            emf = voltage_v + current_a * float(self.pack.r_series_ohm(mid))
+            if float(self.pack.voc_v(mid)) < emf:
+                lo = mid
+            else:
+                hi = mid
+        self._counted_frac = 0.0
+        return 0.5 * (lo + hi)
+
+    @property
+    def soc_std(self) -> float:
+        return 0.02 + 0.1 * self._counted_frac
+
+    def update(self, dt_s: float, voltage_v: float, current_a: float) -> None:
+        """Advance by one sample interval [s] with the sample's voltage [V] and current [A]."""
+        dq = current_a * dt_s / (float(self.pack.capacity_ah) * 3600.0)
+        self.soc = min(max(self.soc - dq, 0.0), 1.0)
+        self._counted_frac += abs(dq)
+        if abs(current_a) < self.rest_current_a:
+            self._rest_s += dt_s
+            if self._rest_s >= self.rest_window_s:
+                self.soc = self._from_voltage(voltage_v, current_a)
+        else:
+            self._rest_s = 0.0
+
+
 class Executor:
     """Fly a plan on one vehicle, re-planning before each task from the measured SOC.
 
@@ -291,11 +355,16 @@ class Executor:
     def _make_estimator(self, voltage_v: float, current_a: float) -> Any:
         if self.estimator_factory is not None:
             return self.estimator_factory(self.pack, voltage_v, current_a)
-        from planner.battery import estimator as est
-
         if self.pack is None:
             raise ValueError("pack: the SOC estimator needs the battery pack (table.model.pack)")
-        return est.SocEstimator.from_rest_voltage(self.pack, voltage_v)
+        try:
+            from planner.battery import estimator as est  # the EKF (issue 6, item 3)
+        except ImportError:
+            est = None
+        factory = getattr(est, "for_executor", None) if est is not None else None
+        if factory is not None:
+            return factory(self.pack, voltage_v, current_a)
+        return RestVoltageEstimator(self.pack, voltage_v, current_a)
 
     def _feed_estimator(self) -> None:
         """Feed every battery sample since the last one to the estimator."""
@@ -443,6 +512,7 @@ class Executor:
             voltage_v=snap.battery_voltage_v,
             current_a=snap.battery_current_a,
             autopilot_remaining_frac=snap.battery_remaining_frac,
+            estimator=getattr(self._estimator, "name", type(self._estimator).__name__),
         )
         # 3. re-plan the remaining tasks from the measured SOC.
         soc_plan = min(max(soc, 0.0), 1.0)

@@ -173,6 +173,9 @@ class VehicleLink:
         self.max_retries = max_retries
         self.request_streams = request_streams
         self._t0 = time.monotonic()
+        self._clock_lock = threading.Lock()
+        self._vclock: tuple[float, float] | None = None
+        self._last_now = 0.0
         self.telemetry = TelemetryState(
             self.now_s, stale_after_s=stale_after_s, lost_after_s=lost_after_s
         )
@@ -193,8 +196,38 @@ class VehicleLink:
     # ----------------------------------------------------------------- lifecycle
 
     def now_s(self) -> float:
-        """Link time [s]: wall seconds since creation × ``clock_scale``."""
-        return (time.monotonic() - self._t0) * self.clock_scale
+        """Link time [s].
+
+        Real vehicles (``clock_scale == 1``): wall seconds since the link was created. With a
+        simulator (``clock_scale != 1``) the clock follows the vehicle's ``time_boot_ms``
+        and extrapolates at ``clock_scale`` between messages (and through silences), so
+        ages stay in vehicle seconds even when the simulator runs slower than asked.
+        Monotonic.
+        """
+        mono = time.monotonic()
+        with self._clock_lock:
+            if self._vclock is None:
+                t = (mono - self._t0) * self.clock_scale
+            else:
+                vt, vwall = self._vclock
+                t = vt + (mono - vwall) * self.clock_scale
+            t = max(t, self._last_now)
+            self._last_now = t
+            return t
+
+    def _sync_clock(self, time_boot_s: float) -> None:
+        mono = time.monotonic()
+        first = False
+        with self._clock_lock:
+            if self._vclock is None:
+                first = True
+                old = max((mono - self._t0) * self.clock_scale, self._last_now)
+            self._vclock = (time_boot_s, mono)
+        if first:
+            # Re-base timestamps taken on the provisional wall clock (no ages jump).
+            self.telemetry.shift_times(time_boot_s - old)
+            with self._clock_lock:
+                self._last_now = max(time_boot_s, 0.0)
 
     @property
     def autopilot(self) -> str | None:
@@ -313,6 +346,10 @@ class VehicleLink:
                 self.telemetry.system_id = src_sys
         if self.target_system is None or src_sys != self.target_system:
             return
+        if self.clock_scale != 1.0:
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if isinstance(boot_ms, int) and boot_ms > 0:
+                self._sync_clock(boot_ms * 1e-3)
         prev = self.telemetry.heartbeat()
         self.telemetry.update(mtype, msg)
         if mtype == "HEARTBEAT":
@@ -502,7 +539,7 @@ class VehicleLink:
         """Arm and start the uploaded mission the way each autopilot needs it.
 
         ArduPilot: GUIDED → arm → AUTO → MAV_CMD_MISSION_START (needs ``auto_armed``).
-        PX4: arm → DO_SET_MODE AUTO.MISSION (mavlink.md section 2).
+        PX4: DO_SET_MODE AUTO.MISSION → arm (mavlink.md section 2).
         """
         ap = self.autopilot
         start = first_seq if first_seq is not None else (1 if ap == "ardupilot" else 0)
@@ -518,9 +555,11 @@ class VehicleLink:
             self.set_mode("AUTO")
             self.send_command(MAV_CMD_MISSION_START, 0, 0)
         else:
+            # Mode first, then arm: an armed PX4 idling on the ground auto-disarms
+            # (COM_DISARM_PRFLT); arming in AUTO.MISSION starts the mission.
+            self.set_mode("AUTO.MISSION")
             if not self.snapshot().armed:
                 self.arm()
-            self.set_mode("AUTO.MISSION")
 
     def rtl(self) -> None:
         """Return to launch (mode RTL / AUTO.RTL)."""

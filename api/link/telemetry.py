@@ -134,6 +134,26 @@ class TelemetryState:
             )
         )
 
+    def shift_times(self, delta_s: float) -> None:
+        """Move every stored timestamp by ``delta_s`` (when the link clock is re-based)."""
+        with self._lock:
+            self._last = {k: t + delta_s for k, t in self._last.items()}
+            if self._battery_t is not None:
+                self._battery_t += delta_s
+            self._samples = deque(
+                (
+                    BatterySample(
+                        s.time_s + delta_s,
+                        s.voltage_v,
+                        s.current_a,
+                        s.consumed_ah,
+                        s.remaining_frac,
+                    )
+                    for s in self._samples
+                ),
+                maxlen=self._samples.maxlen,
+            )
+
     def reset_reached(self) -> None:
         """Forget the last MISSION_ITEM_REACHED (before a new mission starts)."""
         with self._lock:

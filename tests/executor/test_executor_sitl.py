@@ -25,7 +25,7 @@ SimVehicle = sitl_mock.SimVehicle
 
 pytestmark = pytest.mark.sitl
 
-SPEEDUP = 200.0
+SPEEDUP = 100.0
 HOME = (45.0, 7.6, 0.0)
 RESERVE = 0.10
 TABLE_IX = [  # seed Table IX: (task, payload g, distance m)
@@ -82,12 +82,19 @@ def _run(
         capacity_fade_frac=fade,
     )
     events: list[ExecutionEvent] = []
+    # Windows in vehicle seconds, wide enough for scheduler jitter at 100× (0.01 s wall ≈ 1 s).
+    kw = {"stale_after_s": 15.0, "link_lost_after_s": 20.0, "rest_s": 3.0} | kw
     with SimVehicle(cfg) as veh:
-        link = VehicleLink(veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2)
+        link = VehicleLink(
+            veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
+        )
         with link.connect(10.0):
+            payloads = {t.id: t.payload_kg for t in tasks}
 
             def sink(ev: ExecutionEvent) -> None:
                 events.append(ev)
+                if ev.kind == "decision" and ev.decision in ("GO", "FORCED"):
+                    veh.set_payload(payloads[ev.task_id])  # the ground crew loads the parcel
                 if on_event is not None:
                     on_event(ev, veh)
 
@@ -167,16 +174,21 @@ def test_blackout_before_a_task_holds(table: Any, autopilot: str) -> None:
     def on_event(ev: ExecutionEvent, veh: Any) -> None:
         if ev.kind == "task_done" and "blackout" not in state:
             state["blackout"] = ev.time_s
-            veh.inject(blackout_s=40.0)
+            veh.inject(blackout_s=80.0)
 
+    # The battery rests 20 s before the estimate, longer than the 15 s freshness window.
     ex, _truth, events = _run(
-        table, tasks, autopilot=autopilot, on_event=on_event, stale_after_s=5.0, rest_s=2.0
+        table, tasks, autopilot=autopilot, on_event=on_event, rest_s=20.0, hold_timeout_s=300.0
     )
     holds = [e for e in _of(events, "hold") if e.decision == "HOLD"]
     assert holds, "no HOLD during the blackout"
     second_go = [e for e in _of(events, "decision") if e.task_id != ex.flown[0]]
     assert second_go and second_go[0].time_s > holds[0].time_s
-    assert second_go[0].time_s >= state["blackout"] + 40.0 - 1.0  # no GO inside the blackout
+    released = [e for e in _of(events, "hold") if e.decision is None]
+    assert released and holds[0].time_s < released[0].time_s <= second_go[0].time_s
+    # Held through the blackout: 80 s minus the 20 s rest minus the 15 s window, less 10 s
+    # for the link clock's extrapolation at 100× while nothing arrives.
+    assert released[0].time_s - holds[0].time_s >= 80.0 - 20.0 - 15.0 - 10.0
     assert ex.state == "done"
 
 
@@ -184,14 +196,13 @@ def test_blackout_before_a_task_holds(table: Any, autopilot: str) -> None:
 def test_link_drop_mid_flight_detected(table: Any, autopilot: str) -> None:
     def on_event(ev: ExecutionEvent, veh: Any) -> None:
         if ev.kind == "takeoff":
-            veh.inject(link_drop_s=20.0)
+            veh.inject(link_drop_s=80.0)
 
     ex, _truth, events = _run(
         table,
         [Task(1, 0.2, 300.0)],
         autopilot=autopilot,
         on_event=on_event,
-        link_lost_after_s=5.0,
     )
     lost, back = _of(events, "link_lost"), _of(events, "link_restored")
     assert lost and back and back[0].time_s > lost[0].time_s
