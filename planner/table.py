@@ -1050,12 +1050,15 @@ def load_table(
             f"{FILE_VERSION}; rebuild it with `socplan table build`"
         )
     if expect is not None:
-        diffs = _differences(expect.to_dict(), meta["model"], "model")
+        # Compare in JSON form, as stored (tuples become lists, floats round-trip exactly).
+        expected = json.loads(_canonical_json(expect.to_dict()))
+        diffs = _differences(expected, meta["model"], "model")
         if diffs:
             more = f" (and {len(diffs) - 1} more)" if len(diffs) > 1 else ""
             raise ConfigMismatchError(f"{path}: table built for another model: {diffs[0]}{more}")
     if expect_axes is not None:
-        diffs = _differences(expect_axes.to_dict(), meta["axes"], "axes")
+        expected_axes = json.loads(_canonical_json(expect_axes.to_dict()))
+        diffs = _differences(expected_axes, meta["axes"], "axes")
         if diffs:
             raise ConfigMismatchError(f"{path}: table has other axes: {diffs[0]}")
     model = DroneModel.from_dict(meta["model"])
