@@ -7,6 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.drone import (
     ARDRONE2,
@@ -141,3 +143,37 @@ def test_airframe_registry_and_dict_round_trip() -> None:
         get_airframe("no-such-drone")
     with pytest.raises(ParameterError, match="unknown field"):
         Airframe.from_dict({**af.to_dict(), "wingspan_m": 1.0})
+
+
+def test_docstring_examples_run() -> None:
+    import doctest
+
+    import planner.drone.airframe
+    import planner.drone.power
+    import planner.drone.profile
+
+    for module in (planner.drone.airframe, planner.drone.power, planner.drone.profile):
+        result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
+        assert result.failed == 0, module.__name__
+
+
+payloads = st.floats(min_value=0.0, max_value=0.6, allow_nan=False)
+speeds = st.floats(min_value=0.0, max_value=15.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(payloads, payloads, speeds)
+def test_power_invariants(w1: float, w2: float, v: float) -> None:
+    lo, hi = sorted((w1, w2))
+    p_lo, p_hi = horizontal_power_w(AF, lo, v), horizontal_power_w(AF, hi, v)
+    # feasibility is monotone: a heavier drone is never feasible where a lighter one is not
+    if is_feasible_horizontal(AF, hi, v):
+        assert is_feasible_horizontal(AF, lo, v)
+        assert p_lo <= p_hi
+    for w, p in ((lo, p_lo), (hi, p_hi)):
+        if is_feasible_horizontal(AF, w, v):
+            # at least the idle draw n·g(0), at most n·g(ω_max)
+            assert 4 * 2.62 < p <= 4 * rotor_power_w(AF, 500.0) * (1 + 1e-12)
+            assert v <= max_horizontal_speed_mps(AF, w) * (1 + 1e-12)
+        else:
+            assert math.isnan(p)
