@@ -69,6 +69,33 @@ def main() -> int:
     per_cell = sample_s / len(cells)
     extrapolated = per_cell * axes.size
 
+    # A second, stronger baseline: one call per (payload, distance, speed) profile with its
+    # 10 start SOCs batched (Algorithm 1's innermost loop vectorised), sampled likewise.
+    n_profiles = axes.shape[0] * axes.shape[1] * axes.shape[2]
+    profiles = [
+        tuple(int(rng.integers(0, n)) for n in axes.shape[:3])
+        for _ in range(max(1, args.sample // 10))
+    ]
+    t0 = time.perf_counter()
+    for iw, i_d, iv in profiles:
+        w, d, v = axes.payload_kg[iw], axes.distance_m[i_d], axes.speed_mps[iv]
+        try:
+            prof = delivery_profile(model.airframe, w, d, v, model.mission, model.dt_s)
+        except ValueError:
+            continue
+        rows = np.repeat(prof.power_w[np.newaxis, :], len(axes.soc), axis=0)
+        simulate_power(
+            model.pack,
+            rows,
+            model.dt_s,
+            np.asarray(axes.soc),
+            traces=False,
+            rate_capacity=model.rate_capacity,
+            frequency_loss=model.frequency_loss,
+        )
+    per_profile = (time.perf_counter() - t0) / len(profiles)
+    by_profile = per_profile * n_profiles
+
     print(f"cpus: {os.cpu_count()}, cells: {axes.size}")
     print(
         f"batched build_table: best {batched * 1e3:.1f} ms of {len(times)} "
@@ -81,6 +108,11 @@ def main() -> int:
         f"the baseline)"
     )
     print(f"ratio cell-by-cell / batched: {extrapolated / batched:.1f}x; target ≥ 20x")
+    print(
+        f"per profile (SOCs batched): {len(profiles)} sampled profiles, "
+        f"{per_profile * 1e3:.2f} ms/profile, extrapolated to {n_profiles} profiles: "
+        f"{by_profile:.2f} s; ratio {by_profile / batched:.1f}x (informational)"
+    )
     print(f"largest |ΔSOC| difference on the sample: {worst:.2e}")
     return 0
 
