@@ -204,6 +204,18 @@ def main() -> int:
     t1 = time.perf_counter()
     car = fit(train, wheel_r)
     fit_s = time.perf_counter() - t1
+    # speed: the model on every training sample against FASTSim on the same cycles (the
+    # paper's reason for the simple model: simulators are too slow on board)
+    from planner.car.power import traction_power_w
+
+    t_sim_train = time.perf_counter()
+    _stack([_run_cycle(fsim, *spec[1:]) for spec in TRAIN])
+    t_sim_train = time.perf_counter() - t_sim_train
+    reps = 20
+    t2 = time.perf_counter()
+    for _ in range(reps):
+        traction_power_w(car, train["speed_mps"], train["slope_rad"], train["accel_mps2"])
+    t_model = (time.perf_counter() - t2) / reps
     result = {
         "fastsim_version": getattr(fsim, "__version__", "?"),
         "vehicle": VEHICLE,
@@ -218,6 +230,11 @@ def main() -> int:
         "paper_nrmse": PAPER_NRMSE,
         "fastsim_time_s": sim_s,
         "fit_time_s": fit_s,
+        "speed": {
+            "fastsim_train_cycles_s": t_sim_train,
+            "model_train_samples_s": t_model,
+            "ratio_fastsim_over_model": t_sim_train / t_model,
+        },
     }
     if args.json:
         print(json.dumps(result, indent=2))
@@ -239,6 +256,12 @@ def main() -> int:
             f"   energy {100 * e['energy_error_frac']:+.2f} %"
         )
     print(f"paper (ADVISOR, Model S): NRMSE {100 * PAPER_NRMSE:.2f} % (normalisation not stated)")
+    sp = result["speed"]
+    print(
+        f"speed: FASTSim {1e3 * sp['fastsim_train_cycles_s']:.1f} ms for the training cycles, "
+        f"model {1e3 * sp['model_train_samples_s']:.3f} ms for the same samples "
+        f"(ratio {sp['ratio_fastsim_over_model']:.0f}×, same run)"
+    )
     return 0
 
 
