@@ -11,7 +11,9 @@ the subset DP of the ``optimal`` policy and a plan of a few tasks cheap.
 :meth:`SocTable.best_speed` at random points, so the two cannot drift apart unnoticed.
 
 The classic ΔSOC does not depend on SOC (it is stored constant along the SOC axis); it is asked
-from the table once per task.
+from the table once per task, at the top of the SOC axis. (The table's cut-off-aware speed
+slopes make its classic interpolant vary with SOC by up to ~1e-3 between nodes; the scheduler
+uses the SOC-independent value.)
 """
 
 from __future__ import annotations
@@ -38,13 +40,7 @@ _CACHE_SIZE = 256
 
 def _table_nodes(table: SocTable) -> tuple[FloatArray, FloatArray]:
     """(u, du/dv) of the battery-aware interpolant at every table node, shape (W, D, V, S)."""
-    nodes = getattr(table, "_u", None)  # SocTable's prepared interpolant (planner.table)
-    if not isinstance(nodes, dict) or False not in nodes:
-        raise ParameterError(
-            "table: this SocTable does not expose its interpolant nodes (_u); "
-            "planner.schedule needs them for vectorised queries"
-        )
-    u, m = nodes[False]
+    u, m = table.interpolant_nodes(classic=False)
     return np.asarray(u, dtype=np.float64), np.asarray(m, dtype=np.float64)
 
 

@@ -1,0 +1,277 @@
+"""``socplan plan`` and ``socplan reproduce``.
+
+::
+
+    socplan plan TASKS.json [--soc 1.0] [--policy hlf|optimal|given|worst] [--reserve 0.1]
+                            [--preset default|paper] [--table FILE] [--json]
+    socplan reproduce [--out-dir DIR] [--preset paper] [--json]
+
+A task file is a JSON list of ``{"id", "payload_kg", "distance_m"}`` objects (optionally
+``bearing_deg``, ``destination``, ``dwell_s``), or an object with a ``tasks`` list. ``plan``
+prints the plan as a table, or with ``--json`` the plan document (:meth:`Plan.to_dict`, the same
+document ``POST /v1/plans`` returns). The ΔSOC table is built in memory for the preset (well
+under a few seconds), or read from ``--table``.
+
+``reproduce`` plans the seed paper's Tables VIII and IX, prints them beside the paper's numbers
+and writes the SOC/current plots of Figs. 11–12 as PNG into ``--out-dir`` when matplotlib (the
+``plot`` extra) is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from api.cli import CliError
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "plan",
+        help="order, speed and go/no-go for a list of delivery tasks",
+        description="Plan delivery tasks with the battery-aware ΔSOC table (seed VI-C3).",
+    )
+    p.add_argument("tasks", type=Path, metavar="TASKS.json", help="task file (JSON)")
+    p.add_argument("--soc", type=float, default=1.0, help="start SOC, 0–1 (default 1.0)")
+    p.add_argument(
+        "--policy",
+        default="hlf",
+        choices=("hlf", "optimal", "given", "worst"),
+        help="task order (default hlf: heaviest-longest-first)",
+    )
+    p.add_argument(
+        "--reserve",
+        type=float,
+        default=0.1,
+        help="GO only if the predicted end SOC is at least this (default 0.1)",
+    )
+    p.add_argument("--preset", default="default", help="drone model preset: default, paper")
+    p.add_argument("--table", type=Path, metavar="FILE", help="a saved ΔSOC table (.npz)")
+    p.add_argument("--json", action="store_true", help="print the plan document as JSON")
+    p.set_defaults(func=cmd_plan)
+
+    r = subparsers.add_parser(
+        "reproduce",
+        help="the seed paper's Tables VIII–IX and Figs. 11–12",
+        description="Plan the paper's task sets and compare with its reported outcomes.",
+    )
+    r.add_argument(
+        "--out-dir",
+        type=Path,
+        default=Path("."),
+        metavar="DIR",
+        help="where to write fig11_set_a.png and fig12_table_ix.png (default .)",
+    )
+    r.add_argument("--preset", default="paper", help="drone model preset (default paper)")
+    r.add_argument("--no-plots", action="store_true", help="do not write PNG files")
+    r.add_argument("--json", action="store_true", help="print the results as JSON")
+    r.set_defaults(func=cmd_reproduce)
+
+
+def _table(preset: str, path: Path | None) -> Any:
+    from planner.schedule.presets import get_model_preset
+    from planner.table import build_table, load_table
+
+    if path is not None:
+        return load_table(path)
+    model, axes = get_model_preset(preset)
+    return build_table(model, axes)
+
+
+def _read_tasks(path: Path) -> list[Any]:
+    from planner.schedule import tasks_from_obj
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise CliError(f"{path}: not a UTF-8 text file") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CliError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    return tasks_from_obj(obj)
+
+
+def _pct(x: float | None) -> str:
+    return "—" if x is None or not math.isfinite(x) else f"{100 * x:6.2f}"
+
+
+def _num(x: float | None, fmt: str = "5.2f") -> str:
+    return "—" if x is None else format(x, fmt)
+
+
+def print_plan(doc: dict[str, Any]) -> None:
+    """The plan document as a table (SOC in %)."""
+    print(
+        f"policy {doc['policy']} ({doc['order_method']}), start SOC {_pct(doc['initial_soc'])} %,"
+        f" reserve {_pct(doc['reserve_soc'])} %"
+    )
+    head = (
+        f"{'task':>8} {'kg':>5} {'m':>6} │ {'v m/s':>6} {'start%':>7} {'Δ%':>6} "
+        f"{'end%':>7} {'':5} │ classic: {'v m/s':>6} {'end%':>7} {'':5}"
+    )
+    print(head)
+    print("─" * len(head))
+    for row in doc["tasks"]:
+        c = row["classic"]
+        print(
+            f"{row['id']!s:>8} {row['payload_kg']:5.2f} {row['distance_m']:6.0f} │ "
+            f"{_num(row['speed_mps'], '6.2f'):>6} {_pct(row['soc_start']):>7} "
+            f"{_pct(row['delta_soc']):>6} "
+            f"{'cut-off' if row['hits_cutoff'] else _pct(row['soc_end']):>7} {row['decision']:5} │ "
+            f"         {c['speed_mps']:6.2f} {_pct(c['soc_end']):>7} {c['decision']:5}"
+        )
+    print(
+        f"final SOC: battery-aware {_pct(doc['final_soc'])} %, classic "
+        f"{_pct(doc['classic_final_soc'])} %"
+    )
+    if doc["first_no_go"] is not None:
+        first = next(r for r in doc["tasks"] if r["id"] == doc["first_no_go"])
+        print(f"first NO-GO: task {doc['first_no_go']!s}: {first['reason']}")
+        print("safely feasible: " + (", ".join(str(t) for t in doc["feasible_task_ids"]) or "none"))
+    if len(doc["sorties"]) > 1 or doc["battery_swaps"]:
+        print(f"sorties ({doc['sortie_method']}, {doc['battery_swaps']} battery swap(s)):")
+        for s in doc["sorties"]:
+            print(
+                f"  {s['index']}. {s['battery']:7} battery from {_pct(s['initial_soc'])} %: "
+                + " → ".join(str(t) for t in s["order"])
+                + f"  (ends {_pct(s['final_soc'])} %)"
+            )
+    if doc["unservable_task_ids"]:
+        print(
+            "cannot be delivered even on a full battery: "
+            + ", ".join(str(t) for t in doc["unservable_task_ids"])
+        )
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from planner.schedule import plan
+
+    tasks = _read_tasks(args.tasks)
+    table = _table(args.preset, args.table)
+    doc = plan(
+        tasks, table, policy=args.policy, initial_soc=args.soc, reserve_soc=args.reserve
+    ).to_dict()
+    if args.json:
+        print(json.dumps(doc, indent=2, allow_nan=False))
+    else:
+        print_plan(doc)
+    return 0
+
+
+def _plots(result: dict[str, Any], table: Any, out_dir: Path) -> list[Path]:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    from planner.schedule.reproduce import classic_soc_trace
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    exps = result["experiments"]
+    written = []
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for ax, key, title in (
+        (axes[0], "A hlf", "best (HLF) order"),
+        (axes[1], "A mirrored", "mirrored (worst) order"),
+    ):
+        c = exps[key].continuous
+        t_min = c.time_s / 60.0
+        ax.plot(t_min, 100 * c.soc_eff, color="tab:blue", label="SOC (effective)")
+        ax.set_ylabel("SOC [%]")
+        ax2 = ax.twinx()
+        ax2.plot(t_min[1:], c.current_a, color="tab:red", lw=0.8, label="current")
+        ax2.set_ylabel("current [A]")
+        ax.set_title(f"Set A, {title}: " + " → ".join(str(i) for i in exps[key].plan.order))
+        ax.set_ylim(0, 100)
+    axes[1].set_xlabel("time [min]")
+    fig.tight_layout()
+    path = out_dir / "fig11_set_a.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    exp = exps["IX hlf"]
+    c = exp.continuous
+    ax.plot(c.time_s / 60.0, 100 * c.soc_eff, label="battery-aware (continuous simulation)")
+    tc, sc = classic_soc_trace(table, exp.plan)
+    ax.plot(tc / 60.0, 100 * sc, "--", label="classic (linear energy)")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("time [min]")
+    ax.set_ylabel("SOC [%]")
+    ax.set_title("Table IX, order " + " → ".join(str(i) for i in exp.plan.order))
+    ax.legend()
+    fig.tight_layout()
+    path = out_dir / "fig12_table_ix.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+    return written
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from planner.schedule.reproduce import reproduce
+
+    table = _table(args.preset, None)
+    result = reproduce(table)
+    summaries = {k: e.summary() for k, e in result["experiments"].items()}
+    if args.json:
+        doc = {
+            "preset": args.preset,
+            "experiments": summaries,
+            "best_orders": result["best_orders"],
+            "paper": result["paper"],
+            "table_hash": result["table_hash"],
+        }
+        print(json.dumps(doc, indent=2, allow_nan=False))
+    else:
+        paper = result["paper"]
+        print(f"preset {args.preset}; SOC in %; reserve 0 (pure predictions)\n")
+        print(
+            f"{'experiment':12} {'order':18} {'aware end':>9} {'classic':>8} "
+            f"{'runs flat in':>12} {'continuous':>10}  paper"
+        )
+        notes = {
+            "A hlf": f"6→5→2→4→3→1 ends {100 * paper['A_best_final_soc']:.2f} %",
+            "A optimal": "best order = HLF",
+            "A mirrored": "fails",
+            "B hlf": "similar to A",
+            "B optimal": "starts heaviest-longest",
+            "B worst": "—",
+            "IX hlf": f"5→3→4→1→6→2; classic {100 * paper['IX_classic_final_soc']:.0f} %, "
+            "aware flat in last task",
+        }
+        for key, s in summaries.items():
+            order = "→".join(str(i) for i in s["order"])
+            flat = "—" if s["depleted_during"] is None else f"task {s['depleted_during']}"
+            cont = s["continuous_soc_end"][-1]
+            cont_txt = (
+                f"flat in {s['continuous_cutoff_task']}"
+                if s["continuous_cutoff_task"] is not None
+                else _pct(cont)
+            )
+            print(
+                f"{key:12} {order:18} {_pct(s['final_soc']):>9} "
+                f"{_pct(s['classic_final_soc']):>8} {flat:>12} {cont_txt:>10}  {notes[key]}"
+            )
+        print("\nbest order by brute force over all 720 orders:")
+        for name, b in result["best_orders"].items():
+            print(
+                f"  {name:3} "
+                + "→".join(str(i) for i in b["order"])
+                + f"  final {_pct(b['final_soc'])} % ({b['tasks_done']} tasks done)"
+            )
+    if not args.no_plots:
+        written = _plots(result, table, args.out_dir)
+        if not args.json:
+            if written:
+                print("\nwrote " + ", ".join(str(p) for p in written))
+            else:
+                print("\nmatplotlib not installed (pip install socplan[plot]): no plots")
+    return 0
