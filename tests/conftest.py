@@ -43,3 +43,12 @@ def default_table_file(
     path = tmp_path_factory.mktemp("dsoc-table") / "default.npz"
     save_table(default_table, path)
     return path
+
+
+@pytest.fixture(scope="session")
+def paper_table() -> DeltaSocTable:
+    """The calibrated ``paper`` preset's table (issue 4, docs/reproduction.md), built once."""
+    from planner.schedule.presets import get_model_preset
+    from planner.table import build_table
+
+    return build_table(*get_model_preset("paper"))

@@ -18,7 +18,7 @@ References
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from planner.errors import ParameterError
@@ -234,6 +234,15 @@ ARDRONE2 = Airframe(
 #: Named airframes. Add a preset with one entry; :func:`get_airframe` looks names up here.
 AIRFRAME_PRESETS: dict[str, Airframe] = {
     "ardrone2": ARDRONE2,
+    # Issue 4 reproduction preset (owner: planner.schedule; docs/reproduction.md). The search of
+    # benchmarks/calibrate_paper.py keeps every airframe constant of ardrone2 (cd_af_m2 searched
+    # 0.08-0.14, 0.10 best); the calibration lives in the mission (65 s hover at the
+    # destination) and the pack (Kim & Qiao c = 0.78), see planner.schedule.presets.
+    "paper": replace(
+        ARDRONE2,
+        name="paper",
+        source=ARDRONE2.source + "; issue 4 calibration: docs/reproduction.md",
+    ),
 }
 
 
