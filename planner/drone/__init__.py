@@ -21,13 +21,27 @@ from planner.drone.power import (
     rotor_thrust_n,
     vertical_power_w,
 )
+from planner.drone.profile import (
+    SEGMENT_NAMES,
+    DeliveryMission,
+    PowerProfile,
+    Segment,
+    delivery_profile,
+    sample_segments,
+    segment_table,
+)
 
 __all__ = [
     "AIRFRAME_PRESETS",
     "ARDRONE2",
+    "SEGMENT_NAMES",
     "Airframe",
+    "DeliveryMission",
+    "PowerProfile",
+    "Segment",
     "airframe_from_dict",
     "airframe_to_dict",
+    "delivery_profile",
     "get_airframe",
     "horizontal_power_w",
     "hover_power_w",
@@ -38,5 +52,7 @@ __all__ = [
     "omega_vertical_rad_s",
     "rotor_power_w",
     "rotor_thrust_n",
+    "sample_segments",
+    "segment_table",
     "vertical_power_w",
 ]
