@@ -14,10 +14,12 @@ Usage: ``python benchmarks/bench_battery.py [--profiles 4400] [--loop-subset 440
 from __future__ import annotations
 
 import argparse
+import bisect
 import math
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout
 
 from planner.battery import get_pack, simulate_power
-from planner.battery.parameters import PackParams
+from planner.battery.parameters import ChenExpFit, KimQiaoRateCapacity, PackParams, SocTable
 
 
 def drone_like_profiles(n: int, t: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -55,28 +57,51 @@ def drone_like_profiles(n: int, t: int, seed: int = 0) -> tuple[np.ndarray, np.n
     return power, soc0
 
 
+def _scalar_curve(curve: ChenExpFit | SocTable) -> Callable[[float], float]:
+    """A plain-Python (math module) evaluation of a cell curve."""
+    if isinstance(curve, ChenExpFit):
+        a0, a1, a2, a3, a4, a5 = curve.a0, curve.a1, curve.a2, curve.a3, curve.a4, curve.a5
+        return lambda s: a0 * math.exp(-a1 * s) + a2 + s * (a3 + s * (-a4 + s * a5))
+    xs, ys = curve.soc, curve.values
+
+    def table(s: float) -> float:
+        if s <= xs[0]:
+            return ys[0]
+        if s >= xs[-1]:
+            return ys[-1]
+        j = bisect.bisect_right(xs, s)
+        w = (s - xs[j - 1]) / (xs[j] - xs[j - 1])
+        return ys[j - 1] + w * (ys[j] - ys[j - 1])
+
+    return table
+
+
 def python_loop(pack: PackParams, power: np.ndarray, dt: float, soc0: float) -> float:
-    """Scalar reference stepper for one profile; returns ΔSOC_eff (stops at cut-off)."""
+    """Scalar reference stepper for one profile (exact curves, math module); returns ΔSOC_eff
+    (stops at cut-off)."""
     cell = pack.cell
     ns, npar = pack.n_series, pack.n_parallel
     q_as = pack.capacity_as
     eta = pack.converter_efficiency
     rc = cell.rate_capacity
-    c, k = rc.c, rc.k_per_s  # type: ignore[union-attr]
+    assert isinstance(rc, KimQiaoRateCapacity)
+    c, k = rc.c, rc.k_per_s
     kd = math.exp(-k * dt)
     kg = (1 - c) / c * (1 - kd) / k
     v_cut = pack.v_cutoff_v
-    voc_f, r0_f = cell.voc_v, cell.r_series_ohm
-    f_rts, f_cts, f_rtl, f_ctl = cell.r_ts_ohm, cell.c_ts_f, cell.r_tl_ohm, cell.c_tl_f
+    voc_f, r0_f = _scalar_curve(cell.voc_v), _scalar_curve(cell.r_series_ohm)
+    f_rts, f_cts = _scalar_curve(cell.r_ts_ohm), _scalar_curve(cell.c_ts_f)
+    f_rtl, f_ctl = _scalar_curve(cell.r_tl_ohm), _scalar_curve(cell.c_tl_f)
+    floor = cell.rc_soc_floor
     scale_r = ns / npar
     soc, cu, v1, v2 = soc0, 0.0, 0.0, 0.0
-    for p in power:
+    for p in power.tolist():
         s = min(max(soc - cu / q_as, 0.0), 1.0)
-        sr = max(s, cell.rc_soc_floor)
+        sr = max(s, floor)
         voc = ns * voc_f(s)
         r0 = scale_r * r0_f(s)
-        r1, c1 = scale_r * f_rts(sr), f_cts(sr) / scale_r
-        r2, c2 = scale_r * f_rtl(sr), f_ctl(sr) / scale_r
+        r1, tau1 = scale_r * f_rts(sr), f_rts(sr) * f_cts(sr)
+        r2, tau2 = scale_r * f_rtl(sr), f_rtl(sr) * f_ctl(sr)
         pb = p / eta if p > 0 else p * eta
         e = voc - v1 - v2
         disc = e * e - 4 * r0 * pb
@@ -86,8 +111,8 @@ def python_loop(pack: PackParams, power: np.ndarray, dt: float, soc0: float) -> 
         if e - i * r0 < v_cut and i >= 0:
             break
         soc -= i * dt / q_as
-        d1 = math.exp(-dt / (r1 * c1))
-        d2 = math.exp(-dt / (r2 * c2))
+        d1 = math.exp(-dt / tau1)
+        d2 = math.exp(-dt / tau2)
         v1 = v1 * d1 + i * r1 * (1 - d1)
         v2 = v2 * d2 + i * r2 * (1 - d2)
         cu = cu * kd + kg * max(i, 0.0)

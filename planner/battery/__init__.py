@@ -4,6 +4,7 @@ See ``docs/battery.md`` for the equations, the parameters and their sources.
 """
 
 from planner.battery.classic import classic_delta_soc
+from planner.battery.estimator import SocEstimate, SocEstimator, soc_from_rest_voltage
 from planner.battery.frequency import LoadFrequencyEstimator, load_frequency_hz
 from planner.battery.parameters import (
     CellParams,
@@ -44,6 +45,8 @@ __all__ = [
     "PackParams",
     "SimResult",
     "SocCurve",
+    "SocEstimate",
+    "SocEstimator",
     "SocTable",
     "StepResult",
     "UsableCapacityTable",
@@ -59,6 +62,7 @@ __all__ = [
     "save_cell",
     "simulate_current",
     "simulate_power",
+    "soc_from_rest_voltage",
     "step_current",
     "step_power",
 ]

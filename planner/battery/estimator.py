@@ -1,0 +1,345 @@
+"""SOC from telemetry: an extended Kalman filter (EKF) on the ECM, with its uncertainty.
+
+States ``x = [SOC, V_TS, V_TL]`` (optionally a fourth, the inverse capacity ``1/Q``, when
+``estimate_capacity=True``); measurement: the terminal voltage under the measured current.
+The rate-capacity term (unavailable charge) is propagated deterministically from the measured
+current, as in the simulator, so that ``SOC_eff = SOC − C_unavail/Q`` drives Voc, R and the RC
+elements in the filter exactly as in :mod:`planner.battery.simulate`.
+
+Per ``update(voltage_v, current_a, dt_s)`` (the current is taken as constant over the ``dt_s``
+seconds that end at the sample):
+
+* predict: ``SOC ← SOC − I·dt/Q``, ``V_RC ← V_RC·e^(−dt/τ) + I·R·(1 − e^(−dt/τ))``,
+  ``P ← F·P·Fᵀ + Q_k`` with ``Q_k`` from the current-sensor noise and a SOC random walk;
+* correct: ``y = V_meas − (Voc(SOC_eff) − I·R_series(SOC_eff) − V_TS − V_TL)``,
+  ``H = [dVoc/dSOC − I·dR/dSOC, −1, −1 (, ∂V/∂(1/Q))]``, Joseph-form covariance update.
+
+The autopilot's ``battery_remaining`` is a coulomb count against the *nominal* capacity; it
+cannot see a faded battery. The EKF reads the fade through the voltage (tests quantify it).
+
+References
+----------
+.. [1] G. L. Plett, "Extended Kalman filtering for battery management systems of LiPB-based HEV
+   battery packs, Part 3", J. Power Sources 134(2), 2004, doi:10.1016/j.jpowsour.2004.02.033.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.battery.parameters import KimQiaoRateCapacity, PackParams, UsableCapacityTable
+from planner.errors import ParameterError
+from planner.types import FloatArray
+
+#: Finite-difference step for dVoc/dSOC and dR/dSOC [-].
+_DSOC = 1e-4
+
+#: Default voltage-measurement noise per cell [V] (assumption: 10 mV per cell covers the
+#: MAVLink mV resolution, ADC noise and ECM model error).
+VOLTAGE_SIGMA_PER_CELL_V = 0.01
+
+#: Default current-sensor noise as a fraction of the reading plus an offset (assumption:
+#: typical hobby-grade hall/shunt sensors, 2 % and 0.1 A).
+CURRENT_SIGMA_FRAC = 0.02
+CURRENT_SIGMA_OFFSET_A = 0.1
+
+#: Default SOC random walk [1/√s] (assumption, tuned on the tests' faded-battery flight for a
+#: 2σ coverage ≈ 0.9): lets the filter follow model error such as an unknown capacity fade.
+SOC_RANDOM_WALK_PER_SQRT_S = 5e-4
+
+
+@dataclass(frozen=True, slots=True)
+class SocEstimate:
+    """An SOC estimate with its uncertainty.
+
+    Attributes
+    ----------
+    soc : estimated SOC (the charge state, 0–1) [-]
+    sigma : its standard deviation [-]
+    soc_eff : ``soc − C_unavail/Q`` (what drives the voltage; ≤ soc; equal to soc at rest once
+        the unavailable charge has recovered) — the conservative start SOC for a re-plan [-]
+    capacity_ah : the capacity the filter uses (estimated when ``estimate_capacity``) [A·h]
+    voltage_residual_v : last measurement minus prediction (NaN before the first update) [V]
+    """
+
+    soc: float
+    sigma: float
+    soc_eff: float
+    capacity_ah: float
+    voltage_residual_v: float = math.nan
+
+
+def _finite(name: str, value: object) -> float:
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{name} must be finite, got {x}")
+    return x
+
+
+def soc_from_rest_voltage(pack: PackParams, voltage_v: float) -> float:
+    """Invert the open-circuit voltage of a rested pack: the SOC with ``Voc(SOC) = V`` [-].
+
+    Voltages outside ``[Voc(0), Voc(1)]`` give 0 or 1.
+
+    Raises
+    ------
+    ParameterError
+        If the voltage is not finite or not > 0, or Voc is not increasing in SOC.
+    """
+    v = _finite("voltage_v", voltage_v)
+    if v <= 0.0:
+        raise ParameterError(f"voltage_v must be > 0, got {v}")
+    s = np.linspace(0.0, 1.0, 10001)
+    voc = np.asarray(pack.voc_v(s))
+    if np.any(np.diff(voc) <= 0.0):
+        raise ParameterError(f"pack {pack.name!r}: Voc is not increasing in SOC; cannot invert")
+    x = float(np.interp(v, voc, s))
+    # one Newton polish on the exact curve
+    for _ in range(2):
+        f = float(pack.voc_v(x)) - v
+        df = (float(pack.voc_v(min(x + _DSOC, 1.0))) - float(pack.voc_v(max(x - _DSOC, 0.0)))) / (
+            min(x + _DSOC, 1.0) - max(x - _DSOC, 0.0)
+        )
+        if 0.0 < x < 1.0 and df > 0.0:
+            x = min(max(x - f / df, 0.0), 1.0)
+    return x
+
+
+class SocEstimator:
+    """Extended Kalman filter for the SOC of one pack from voltage and current samples.
+
+    Parameters
+    ----------
+    pack : the pack model (nominal; the truth may differ, e.g. by capacity fade)
+    initial_soc : starting SOC; None means unknown (0.5 with ``initial_sigma`` ≥ 0.3) [-]
+    initial_sigma : standard deviation of the starting SOC [-]
+    capacity_ah : capacity to use instead of ``pack.capacity_ah`` (a known fade) [A·h]
+    estimate_capacity : also estimate the capacity (a fourth state, 1/Q, random walk)
+    capacity_sigma_frac : prior standard deviation of the capacity, as a fraction [-]
+    voltage_sigma_v : measurement noise of the pack voltage [V]; default 10 mV per cell
+    current_sigma_frac, current_sigma_offset_a : current-sensor noise [-], [A]
+    soc_random_walk_per_sqrt_s : SOC process noise [1/√s]
+    rate_capacity : propagate the cell's rate-capacity term (as the simulator does)
+
+    Examples
+    --------
+    >>> from planner.battery.presets import get_pack
+    >>> pack = get_pack("lipo3s5000")
+    >>> ekf = SocEstimator.from_rest_voltage(pack, float(pack.voc_v(0.8)))
+    >>> round(ekf.estimate.soc, 3)
+    0.8
+    >>> est = ekf.update(voltage_v=11.4, current_a=6.0, dt_s=1.0)
+    >>> 0.0 < est.sigma < 0.2
+    True
+    """
+
+    def __init__(
+        self,
+        pack: PackParams,
+        *,
+        initial_soc: float | None = None,
+        initial_sigma: float = 0.1,
+        capacity_ah: float | None = None,
+        estimate_capacity: bool = False,
+        capacity_sigma_frac: float = 0.2,
+        voltage_sigma_v: float | None = None,
+        current_sigma_frac: float = CURRENT_SIGMA_FRAC,
+        current_sigma_offset_a: float = CURRENT_SIGMA_OFFSET_A,
+        soc_random_walk_per_sqrt_s: float = SOC_RANDOM_WALK_PER_SQRT_S,
+        rate_capacity: bool = True,
+    ) -> None:
+        if not isinstance(pack, PackParams):
+            raise ParameterError(f"pack must be a PackParams, got {type(pack).__name__}")
+        self.pack = pack
+        sigma0 = _finite("initial_sigma", initial_sigma)
+        if sigma0 <= 0.0:
+            raise ParameterError(f"initial_sigma must be > 0, got {sigma0}")
+        if initial_soc is None:
+            soc0, sigma0 = 0.5, max(sigma0, 0.3)
+        else:
+            soc0 = _finite("initial_soc", initial_soc)
+            if not 0.0 <= soc0 <= 1.0:
+                raise ParameterError(f"initial_soc must be in [0, 1], got {soc0}")
+        q_ah = pack.capacity_ah if capacity_ah is None else _finite("capacity_ah", capacity_ah)
+        if q_ah <= 0.0:
+            raise ParameterError(f"capacity_ah must be > 0, got {q_ah}")
+        cap_sigma = _finite("capacity_sigma_frac", capacity_sigma_frac)
+        if estimate_capacity and not 0.0 < cap_sigma < 1.0:
+            raise ParameterError(f"capacity_sigma_frac must be in (0, 1), got {cap_sigma}")
+        vs = (
+            VOLTAGE_SIGMA_PER_CELL_V * pack.n_series
+            if voltage_sigma_v is None
+            else _finite("voltage_sigma_v", voltage_sigma_v)
+        )
+        if vs <= 0.0:
+            raise ParameterError(f"voltage_sigma_v must be > 0, got {vs}")
+        self._cs_frac = _finite("current_sigma_frac", current_sigma_frac)
+        self._cs_off = _finite("current_sigma_offset_a", current_sigma_offset_a)
+        self._rw = _finite("soc_random_walk_per_sqrt_s", soc_random_walk_per_sqrt_s)
+        if self._cs_frac < 0.0 or self._cs_off < 0.0 or self._rw < 0.0:
+            raise ParameterError("current_sigma_* and soc_random_walk_per_sqrt_s must be ≥ 0")
+        self._r_meas = vs * vs
+        self._estimate_capacity = bool(estimate_capacity)
+        n = 4 if estimate_capacity else 3
+        self._x: FloatArray = np.zeros(n)
+        self._x[0] = soc0
+        self._p: FloatArray = np.diag([sigma0**2, (0.01 * vs) ** 2 + 1e-8, 1e-8] + [0.0] * (n - 3))
+        self._q_as_fixed = q_ah * 3600.0
+        if estimate_capacity:
+            self._x[3] = 1.0 / self._q_as_fixed
+            self._p[3, 3] = (cap_sigma * self._x[3]) ** 2
+        self._cu = 0.0  # unavailable charge [A·s], propagated from the measured current
+        self._rate_capacity = pack.cell.rate_capacity if rate_capacity else None
+        self._residual = math.nan
+
+    @classmethod
+    def from_rest_voltage(
+        cls, pack: PackParams, voltage_v: float, **kwargs: object
+    ) -> SocEstimator:
+        """Start from the voltage of a rested pack (OCV inverted; sigma from the OCV slope).
+
+        The starting sigma is the voltage noise divided by dVoc/dSOC there, but at least 0.02
+        (residual polarisation of a not fully rested pack; assumption), unless
+        ``initial_sigma`` is given.
+        """
+        if "initial_soc" in kwargs:
+            raise ParameterError("initial_soc: give either a rest voltage or an initial SOC")
+        soc = soc_from_rest_voltage(pack, voltage_v)
+        if "initial_sigma" not in kwargs:
+            vs = kwargs.get("voltage_sigma_v")
+            vs_f = VOLTAGE_SIGMA_PER_CELL_V * pack.n_series if vs is None else float(vs)  # type: ignore[arg-type]
+            lo, hi = max(soc - 0.01, 0.0), min(soc + 0.01, 1.0)
+            slope = (float(pack.voc_v(hi)) - float(pack.voc_v(lo))) / (hi - lo)
+            kwargs["initial_sigma"] = max(vs_f / max(slope, 1e-6), 0.02)
+        return cls(pack, initial_soc=soc, **kwargs)  # type: ignore[arg-type]
+
+    # --- the filter ------------------------------------------------------------------------
+    @property
+    def capacity_as(self) -> float:
+        """Capacity in use [A·s]."""
+        return 1.0 / float(self._x[3]) if self._estimate_capacity else self._q_as_fixed
+
+    @property
+    def estimate(self) -> SocEstimate:
+        """The current estimate."""
+        q_as = self.capacity_as
+        soc = float(self._x[0])
+        return SocEstimate(
+            soc=soc,
+            sigma=math.sqrt(max(float(self._p[0, 0]), 0.0)),
+            soc_eff=soc - self._cu / q_as,
+            capacity_ah=q_as / 3600.0,
+            voltage_residual_v=self._residual,
+        )
+
+    def _params(self, soc_eff: float, dt: float) -> tuple[float, float, float, float, float, float]:
+        pack = self.pack
+        s = min(max(soc_eff, 0.0), 1.0)
+        r_ts, c_ts, r_tl, c_tl = (float(a) for a in pack.rc(s))
+        d_ts = math.exp(-dt / (r_ts * c_ts))
+        d_tl = math.exp(-dt / (r_tl * c_tl))
+        return (
+            float(pack.voc_v(s)),
+            float(pack.r_series_ohm(s)),
+            d_ts,
+            r_ts * (1.0 - d_ts),
+            d_tl,
+            r_tl * (1.0 - d_tl),
+        )
+
+    def _slopes(self, soc_eff: float) -> tuple[float, float]:
+        pack = self.pack
+        lo, hi = max(soc_eff - _DSOC, 0.0), min(soc_eff + _DSOC, 1.0)
+        if hi <= lo:
+            return 0.0, 0.0
+        dvoc = (float(pack.voc_v(hi)) - float(pack.voc_v(lo))) / (hi - lo)
+        dr = (float(pack.r_series_ohm(hi)) - float(pack.r_series_ohm(lo))) / (hi - lo)
+        return dvoc, dr
+
+    def update(self, voltage_v: float, current_a: float, dt_s: float) -> SocEstimate:
+        """Take one telemetry sample and return the new estimate.
+
+        Parameters
+        ----------
+        voltage_v : measured pack voltage [V]
+        current_a : measured battery current, > 0 discharging [A]
+        dt_s : time since the previous sample, > 0 [s]
+
+        Raises
+        ------
+        ParameterError
+            On a non-finite or non-positive voltage, a non-finite current, or dt_s ≤ 0.
+        """
+        v_meas = _finite("voltage_v", voltage_v)
+        if v_meas <= 0.0:
+            raise ParameterError(f"voltage_v must be > 0, got {v_meas}")
+        i = _finite("current_a", current_a)
+        dt = _finite("dt_s", dt_s)
+        if dt <= 0.0:
+            raise ParameterError(f"dt_s must be > 0, got {dt}")
+        x, p = self._x, self._p
+        n = x.shape[0]
+        q_as = self.capacity_as
+
+        # --- predict --------------------------------------------------------------------
+        soc_eff = float(x[0]) - self._cu / q_as
+        _, _, d_ts, g_ts, d_tl, g_tl = self._params(soc_eff, dt)
+        f = np.eye(n)
+        f[1, 1] = d_ts
+        f[2, 2] = d_tl
+        inv_q = 1.0 / q_as
+        if self._estimate_capacity:
+            f[0, 3] = -i * dt  # ∂SOC'/∂(1/Q)
+        x_new = x.copy()
+        x_new[0] = x[0] - i * dt * inv_q
+        x_new[1] = x[1] * d_ts + i * g_ts
+        x_new[2] = x[2] * d_tl + i * g_tl
+        sigma_i = self._cs_frac * abs(i) + self._cs_off
+        qk = np.zeros((n, n))
+        qk[0, 0] = (sigma_i * dt * inv_q) ** 2 + self._rw**2 * dt
+        qk[1, 1] = (sigma_i * g_ts) ** 2
+        qk[2, 2] = (sigma_i * g_tl) ** 2
+        if self._estimate_capacity:
+            qk[3, 3] = (1e-6 * x[3]) ** 2 * dt  # slow random walk of 1/Q
+        p = f @ p @ f.T + qk
+        # unavailable charge, deterministic from the measured current
+        rc = self._rate_capacity
+        if isinstance(rc, KimQiaoRateCapacity):
+            decay, gain = rc.step_coefficients(dt)
+            self._cu = self._cu * float(decay) + float(gain) * max(i, 0.0)
+        elif isinstance(rc, UsableCapacityTable):
+            self._cu = float(rc.lost_frac(i / (q_as / 3600.0))) * q_as
+        x_new[0] = min(max(x_new[0], 0.0), 1.0)
+
+        # --- correct --------------------------------------------------------------------
+        q_as = self.capacity_as if not self._estimate_capacity else 1.0 / float(x_new[3])
+        soc_eff = float(x_new[0]) - self._cu / q_as
+        voc, r0, *_ = self._params(soc_eff, dt)
+        dvoc, dr = self._slopes(min(max(soc_eff, 0.0), 1.0))
+        v_pred = voc - i * r0 - float(x_new[1]) - float(x_new[2])
+        h = np.zeros(n)
+        h[0] = dvoc - i * dr
+        h[1] = -1.0
+        h[2] = -1.0
+        if self._estimate_capacity:
+            h[3] = -(dvoc - i * dr) * self._cu  # via SOC_eff = SOC − C_unavail·(1/Q)
+        y = v_meas - v_pred
+        ph = p @ h
+        s = float(h @ ph) + self._r_meas
+        k = ph / s
+        x_new = x_new + k * y
+        ikh = np.eye(n) - np.outer(k, h)
+        p = ikh @ p @ ikh.T + self._r_meas * np.outer(k, k)
+        x_new[0] = min(max(x_new[0], 0.0), 1.0)
+        if self._estimate_capacity:
+            x_new[3] = max(x_new[3], 1e-12)
+        self._x = x_new
+        self._p = 0.5 * (p + p.T)
+        self._residual = y
+        return self.estimate
