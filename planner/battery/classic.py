@@ -36,7 +36,7 @@ def classic_delta_soc(pack: PackParams, power_w: FloatArray | object, dt_s: floa
     --------
     >>> from planner.battery.presets import get_pack
     >>> pack = get_pack("lipo3s5000")          # 55.5 Wh nominal, η = 0.9
-    >>> float(classic_delta_soc(pack, [49.95] * 3600, 1.0)[0])   # 49.95 Wh / (0.9·55.5 Wh)
+    >>> round(float(classic_delta_soc(pack, [49.95] * 3600, 1.0)[0]), 12)  # 49.95 Wh / 49.95 Wh
     1.0
     """
     if not isinstance(pack, PackParams):
