@@ -135,25 +135,29 @@ def main() -> None:
     simulate_power(pack, power[:50], 1.0, soc0[:50])  # warm-up (imports, page faults)
     times = {}
     for traces in (True, False):
-        runs = []
+        runs, cpu = [], []
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             result = simulate_power(pack, power, 1.0, soc0, traces=traces)
             runs.append(time.perf_counter() - t0)
-        times[traces] = (min(runs), statistics.median(runs))
+            cpu.append(time.process_time() - c0)
+        times[traces] = (min(runs), min(cpu))
         print(
-            f"batch (traces={traces!s:5}): best {min(runs):.3f} s, "
-            f"median {statistics.median(runs):.3f} s over {args.repeat} runs"
+            f"batch (traces={traces!s:5}): wall best {min(runs):.3f} s, "
+            f"median {statistics.median(runs):.3f} s; CPU best {min(cpu):.3f} s "
+            f"over {args.repeat} runs"
         )
     print(f"  cut-off reached by {int(result.hit_cutoff.sum())} of {n} profiles")
 
     m = min(args.loop_subset, n)
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     ref = np.array([python_loop(pack, power[k], 1.0, float(soc0[k])) for k in range(m)])
     loop_s = (time.perf_counter() - t0) * n / m
+    loop_cpu = (time.process_time() - c0) * n / m
     err = float(np.max(np.abs(ref - result.delta_soc[:m])))
     print(
-        f"python loop: {loop_s:.2f} s for {n} profiles (measured on {m}); "
+        f"python loop: wall {loop_s:.2f} s, CPU {loop_cpu:.2f} s for {n} profiles "
+        f"(measured on {m}); "
         f"max |ΔSOC batch − loop| = {err:.1e}"
     )
 
@@ -164,10 +168,17 @@ def main() -> None:
     lib_s = (time.perf_counter() - t0) * n / m_lib
     print(f"library loop (simulate_power per profile): {lib_s:.2f} s for {n} (measured on {m_lib})")
 
-    best = times[True][0]
-    print(f"ratio python loop / batch: {loop_s / best:.0f}×   (target ≥ 20×)")
-    print(f"ratio library loop / batch: {lib_s / best:.0f}×")
-    print(f"batch target ≤ 0.2 s: {'met' if best <= 0.2 else 'NOT met'} (best {best:.3f} s)")
+    best, best_cpu = times[True]
+    print(
+        f"ratio python loop / batch: {loop_s / best:.0f}× wall, {loop_cpu / best_cpu:.0f}× CPU"
+        "   (target ≥ 20×)"
+    )
+    print(f"ratio library loop / batch: {lib_s / best:.0f}× wall")
+    verdict = "met" if best <= 0.2 else "NOT met"
+    print(
+        f"batch target ≤ 0.2 s: {verdict} on wall time (best {best:.3f} s; CPU {best_cpu:.3f} s —"
+        " wall includes waiting for a CPU when the machine is shared)"
+    )
 
 
 if __name__ == "__main__":
