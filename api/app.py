@@ -192,7 +192,7 @@ def create_app(
             app.state.table, app.state.table_path = table, table_path
         else:
             app.state.table, app.state.table_path = load_table(settings)
-        fleet = Fleet(store, app.state.table)
+        fleet = Fleet(store, app.state.table, connect_timeout_s=settings.vehicle_connect_timeout_s)
         app.state.fleet = fleet
         fleet.recover(skip=set(vehicles or {}))
         for vehicle_id, (connection, options) in _vehicle_specs(vehicles).items():

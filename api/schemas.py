@@ -19,8 +19,12 @@ Policy = Literal["hlf", "optimal", "given", "worst"]
 ExecutionState = Literal["running", "done", "aborted", "failed"]
 MissionFormat = Literal["qgc-plan", "qgc-wpl"]
 
-#: Most tasks one plan request may hold (the ``optimal`` policy may limit this further).
+#: Most tasks one plan request may hold.
 MAX_TASKS = 64
+#: Most tasks for the exhaustive policies (``optimal``, ``worst``) in one request: their exact
+#: search grows as 2^n (measured on the default table: 10 tasks ≈ 0.7 s, 12 ≈ 2–5 s, 14 ≈ 35 s),
+#: too long for a request. Assumption of the service, not a planner limit.
+MAX_EXACT_POLICY_TASKS = 10
 _ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}$"
 
 

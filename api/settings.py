@@ -77,6 +77,9 @@ class Settings(BaseSettings):
         default=True,
         description="Build (Algorithm 1) and cache the table when the file is missing.",
     )
+    vehicle_connect_timeout_s: float = Field(
+        default=10.0, gt=0, le=600, description="Wait for a vehicle's first heartbeat [s]."
+    )
     log_level: str = Field(default="info", description="Log level of the service loggers.")
 
     @field_validator("data_dir", "table_path", mode="after")

@@ -15,7 +15,7 @@ from fastapi import APIRouter, Query, Response
 
 from api.deps import GuardedRoute, StoreDep, TableDep
 from api.errors import FieldError, NotFoundError
-from api.schemas import PlanList, PlanOut, PlanRequest, TaskIn
+from api.schemas import MAX_EXACT_POLICY_TASKS, PlanList, PlanOut, PlanRequest, TaskIn
 from planner.mission import geodesic_distance_m
 
 router = APIRouter(tags=["plans"], route_class=GuardedRoute)
@@ -75,6 +75,13 @@ def planner_tasks(body: PlanRequest, table: Any) -> list[Any]:
     """
     from planner.schedule import Task
 
+    if body.policy in ("optimal", "worst") and len(body.tasks) > MAX_EXACT_POLICY_TASKS:
+        raise FieldError(
+            ("body", "tasks"),
+            f"policy {body.policy!r} takes at most {MAX_EXACT_POLICY_TASKS} tasks per request "
+            f"(its exact search grows as 2^n), got {len(body.tasks)}; use 'hlf' or split the set",
+            type_="too_long",
+        )
     seen: dict[str, int] = {}
     tasks = []
     for i, task in enumerate(body.tasks):

@@ -27,16 +27,9 @@ TABLE_IX_TASKS: list[dict[str, Any]] = [
 
 
 @pytest.fixture(scope="session")
-def api_table(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """The project's default table (``default_table`` of tests/conftest.py when present)."""
-    try:
-        return request.getfixturevalue("default_table")
-    except pytest.FixtureLookupError:
-        from planner.table import DroneModel, default_table_path, load_or_build
-
-        model = DroneModel.default()
-        cache = tmp_path_factory.mktemp("table")
-        return load_or_build(model, None, default_table_path(cache, model))
+def api_table(default_table: Any) -> Any:
+    """The project's default table (``default_table`` of tests/conftest.py)."""
+    return default_table
 
 
 @pytest.fixture
