@@ -1,7 +1,8 @@
 """Property-based requests generated from the OpenAPI schema: the service never answers 5xx.
 
 A bounded number of cases per operation in CI (``SOCPLAN_FUZZ_EXAMPLES``, default 15); set it
-higher for a longer run, e.g. ``SOCPLAN_FUZZ_EXAMPLES=500 pytest tests/api/test_api_schemathesis.py``.
+higher for a longer run, e.g.
+``SOCPLAN_FUZZ_EXAMPLES=500 pytest tests/api/test_api_schemathesis.py``.
 Commanding endpoints are called with the token so that their bodies are exercised too, except
 ``POST /v1/vehicles`` (it would open arbitrary connection strings: serial devices, sockets) and
 the SSE stream (it does not end by itself); both are covered by the vehicle tests.
