@@ -177,6 +177,8 @@ class SimVehicle:
         self._load_queue = list(config.load_queue_kg)
         self.custom_mode = 0 if self.ap else (4 << 16 | 3 << 24)
         self.mission: list[MissionItem] = []
+        #: every mission the vehicle has ever accepted (for tests: never a corrupt one)
+        self.accepted_missions: list[list[MissionItem]] = []
         self.mission_seq = 0
         self.mission_state = mavlink.MISSION_STATE_NO_MISSION
         self._mission_ran = False
@@ -917,6 +919,7 @@ class SimVehicle:
     def _commit_mission(self, items: list[MissionItem]) -> int:
         running = self._mission_running is not None and self._ctrl is self._mission_running
         self.mission = list(items)
+        self.accepted_missions.append(list(items))
         self._jump_counts.clear()
         n_real = len(items) - (1 if self.ap else 0)
         self._event("mission_accepted", f"{len(items)} items")

@@ -142,7 +142,10 @@ class Client:
         return self.wait("PARAM_VALUE", 3.0, cond=lambda m: m.param_id == name)
 
     def upload(
-        self, fields: list[dict[str, Any]], timeout_s: float = 10.0
+        self,
+        fields: list[dict[str, Any]],
+        timeout_s: float = 10.0,
+        tolerate: tuple[int, ...] = (),
     ) -> tuple[int, list[str]]:
         """Upload; answer MISSION_REQUEST and MISSION_REQUEST_INT with MISSION_ITEM_INT.
 
@@ -158,6 +161,8 @@ class Client:
                 deadline - time.monotonic(),
             )
             if m.get_type() == "MISSION_ACK":
+                if m.type in tolerate:  # e.g. ArduPilot NACKs a duplicate and goes on
+                    continue
                 return m.type, seen
             seen.append(m.get_type())
             f = fields[m.seq]
