@@ -192,8 +192,9 @@ class Fall(Primitive):
         # h = v0 t + ½ g t²
         t_hit = (-v0 + math.sqrt(v0 * v0 + 2.0 * G_MPS2 * max(h, 0.0))) / G_MPS2
         used = min(tau_s, t_hit)
-        b.alt_m = max(0.0, h - (v0 * used + 0.5 * G_MPS2 * used * used))
+        hit = used >= t_hit - 1e-12
+        b.alt_m = 0.0 if hit else max(0.0, h - (v0 * used + 0.5 * G_MPS2 * used * used))
         b.climb_mps = -(v0 + G_MPS2 * used)
         b.groundspeed_mps = 0.0
         ctx.account(used, 0.0, b.course_deg, b.climb_mps)
-        return used, used >= t_hit - 1e-12
+        return used, hit
