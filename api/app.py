@@ -155,6 +155,7 @@ def create_app(
     table: Any = None,
     table_path: Path | None = None,
     vehicles: Mapping[str, str | tuple[str, Mapping[str, Any]]] | None = None,
+    ground_crews: Mapping[str, Callable[[float], None]] | None = None,
     on_shutdown: Callable[[], None] | None = None,
     extra_state: Mapping[str, Any] | None = None,
 ) -> FastAPI:
@@ -170,6 +171,8 @@ def create_app(
     vehicles
         ``vehicle_id → connection`` or ``→ (connection, link options)`` to register at start
         (``socplan serve --sim`` passes ``{"sim-1": (url, {"clock_scale": speedup})}``).
+    ground_crews
+        ``vehicle_id → load(payload_kg)`` for simulated vehicles (see :class:`api.deps.Fleet`).
     on_shutdown
         Called last when the app shuts down (the CLI stops its embedded simulator there).
     extra_state
@@ -192,7 +195,12 @@ def create_app(
             app.state.table, app.state.table_path = table, table_path
         else:
             app.state.table, app.state.table_path = load_table(settings)
-        fleet = Fleet(store, app.state.table, connect_timeout_s=settings.vehicle_connect_timeout_s)
+        fleet = Fleet(
+            store,
+            app.state.table,
+            connect_timeout_s=settings.vehicle_connect_timeout_s,
+            ground_crews=ground_crews,
+        )
         app.state.fleet = fleet
         fleet.recover(skip=set(vehicles or {}))
         for vehicle_id, (connection, options) in _vehicle_specs(vehicles).items():

@@ -118,12 +118,26 @@ class Fleet:
         The ΔSOC table executions plan with.
     connect_timeout_s
         Wall seconds to wait for a vehicle's first heartbeat when it is registered.
+    ground_crews
+        ``vehicle_id → load(payload_kg)`` for simulated vehicles: before each GO task the
+        parcel is loaded, and the mission releases it with the gripper at the destination,
+        so the simulator flies out loaded and back empty as the table assumes.
     """
 
-    def __init__(self, store: Store, table: Any, *, connect_timeout_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        store: Store,
+        table: Any,
+        *,
+        connect_timeout_s: float = 10.0,
+        ground_crews: Mapping[str, Callable[[float], None]] | None = None,
+    ) -> None:
         self.store = store
         self.table = table
         self.connect_timeout_s = connect_timeout_s
+        # vehicle_id -> "load this parcel [kg]": the embedded simulator's stand-in for the
+        # people who put the parcel on the drone. Such vehicles fly with a gripper release.
+        self.ground_crews = dict(ground_crews or {})
         self._lock = threading.RLock()
         self._links: dict[str, Any] = {}
         self._running: dict[str, str] = {}  # vehicle_id -> execution_id
@@ -276,14 +290,21 @@ class Fleet:
                 },
             )
             base = request.base.as_tuple() if request.base is not None else None
+            payloads = {str(t.id): float(t.payload_kg) for t in tasks}
+            extra: dict[str, Any] = {}
+            if vehicle_id in self.ground_crews:
+                from planner.mission import DeliveryConfig
+
+                extra["mission_config"] = DeliveryConfig(release="gripper")
             executor = Executor(
                 tasks,
                 link,
                 self.table,
-                sink=lambda ev: self._record(execution_id, vehicle_id, ev),
+                sink=lambda ev: self._record(execution_id, vehicle_id, ev, payloads),
                 reserve_soc=request.reserve_soc,
                 policy=request.policy,
                 base=base,
+                **extra,
             )
             self._running[vehicle_id] = execution_id
             self._executors[execution_id] = executor
@@ -297,7 +318,9 @@ class Fleet:
         watcher.start()
         return record
 
-    def _record(self, execution_id: str, vehicle_id: str, event: Any) -> None:
+    def _record(
+        self, execution_id: str, vehicle_id: str, event: Any, payloads: Mapping[str, float]
+    ) -> None:
         doc = event.to_dict() if hasattr(event, "to_dict") else dict(event)
         doc.setdefault("time", doc.get("iso_time") or now_iso())
         data = doc.get("data") or {}
@@ -309,6 +332,25 @@ class Fleet:
                 "execution_id": execution_id,
             }
         self.store.add_event(execution_id, doc)
+        load = self.ground_crews.get(vehicle_id)
+        task_id = None if doc.get("task_id") is None else str(doc["task_id"])
+        if (
+            load is not None
+            and doc.get("kind") == "decision"
+            and doc.get("decision") in ("GO", "FORCED")
+            and task_id in payloads
+        ):
+            load(payloads[task_id])
+            self.store.add_event(
+                execution_id,
+                {
+                    "time": now_iso(),
+                    "kind": "payload_loaded",
+                    "task_id": task_id,
+                    "decision": None,
+                    "reason": f"simulator ground crew loaded {payloads[task_id]:.3f} kg",
+                },
+            )
 
     def _follow(self, execution_id: str, vehicle_id: str, executor: Any) -> None:
         while not executor.join(timeout=0.5):

@@ -135,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
             table=table,
             table_path=table_path,
             vehicles=vehicles,
+            ground_crews={k: v.set_payload for k, v in sims.items()},
             on_shutdown=None if vehicle is None else vehicle.stop,
             extra_state={"sims": sims},
         )

@@ -98,3 +98,47 @@ async def stream_vehicle(
         media_type="text/event-stream",
         headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
     )
+
+
+def truth_summary(sim: Any) -> dict[str, Any]:
+    """Ground truth of an embedded simulator, summarised (SI units, simulated time)."""
+    truth = sim.truth
+    samples = truth.samples
+    doc: dict[str, Any] = {
+        "sim_time_s": float(sim.sim_time_s),
+        "hit_cutoff": bool(truth.hit_cutoff),
+        "cutoff_time_s": truth.cutoff_time_s,
+        "energy_j": float(truth.energy_j),
+        "battery_energy_j": float(truth.battery_energy_j),
+        "samples": len(samples),
+        "events": [
+            {"time_s": e.time_s, "kind": e.kind, "detail": e.detail}
+            for e in truth.events
+            if e.kind in ("takeoff", "landed", "payload_released", "cutoff", "crash", "fault")
+        ],
+    }
+    if samples:
+        last = samples[-1]
+        doc |= {
+            "soc": last.soc,
+            "soc_eff": last.soc_eff,
+            "voltage_v": last.voltage_v,
+            "min_soc_eff": min(s.soc_eff for s in samples),
+            "min_voltage_v": min(s.voltage_v for s in samples),
+        }
+    return doc
+
+
+@router.get(
+    "/vehicles/{vehicle_id}/truth",
+    summary="Ground truth of an embedded simulator (socplan serve --sim)",
+    responses={404: {"description": "No such vehicle, or not an embedded simulator"}},
+)
+def get_truth(vehicle_id: str, request: Request) -> Any:
+    """What really happened to the simulated battery (true SOC, lowest voltage, whether it
+    reached cut-off), to compare with the estimates in the execution events. Only for the
+    simulator started by ``socplan serve --sim``."""
+    sim = (getattr(request.app.state, "sims", None) or {}).get(vehicle_id)
+    if sim is None:
+        raise NotFoundError("embedded simulator", vehicle_id)
+    return truth_summary(sim)

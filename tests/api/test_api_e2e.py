@@ -1,0 +1,161 @@
+"""End to end: ``socplan serve --sim --sim-soc 0.45`` in a subprocess, the Table IX plan flown on
+the embedded simulator, then SIGKILL and restart: nothing recorded is lost.
+
+Expected outcome, computed independently in this process: the plan of the Table IX tasks from
+SOC 0.45 on the same ΔSOC table (``planner.schedule.plan``, HLF as in the seed paper VI-D4).
+The tasks it calls GO are the ones that fit; the executor re-plans from its own SOC estimate
+before each task, so the flown set must equal that GO set (the margins of the two borderline
+tasks, +0.08 and −0.02 SOC, are far wider than the estimator's ±0.02).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from planner.schedule import Task, plan
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[2]
+START_SOC = 0.45
+TABLE_IX = [("1", 0.3, 100.0), ("2", 0.1, 200.0), ("3", 0.4, 300.0),
+            ("4", 0.3, 400.0), ("5", 0.4, 600.0), ("6", 0.2, 900.0)]  # fmt: skip
+
+
+class Server:
+    """``python -m api serve`` (the ``socplan`` entry point) as a child process."""
+
+    def __init__(self, data_dir: Path, table_file: Path) -> None:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("SOCPLAN_")}
+        env |= {"PYTHONPATH": str(ROOT), "SOCPLAN_TABLE_PATH": str(table_file)}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "api", "serve", "--port", "0", "--data-dir", str(data_dir),
+             "--sim", "--sim-soc", str(START_SOC), "--log-level", "warning"],
+            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        )  # fmt: skip
+        self.url, self.token = "", ""
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + 60
+        for line in self.proc.stdout:
+            if line.startswith("socplan: serving on "):
+                self.url = line.split()[3]
+            elif line.startswith("socplan: token "):
+                self.token = line.split()[2]
+            elif line.startswith("socplan: simulated vehicle"):
+                break
+            assert time.monotonic() < deadline, "server start-up took over 60 s"
+        assert self.url and self.token, "the server did not print its URL and token"
+        self.http = httpx.Client(base_url=self.url, timeout=10.0)
+        while True:
+            try:
+                if self.http.get("/v1/health").status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            assert self.proc.poll() is None and time.monotonic() < deadline, "not healthy"
+            time.sleep(0.05)
+
+    def kill(self) -> None:
+        self.http.close()
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait(timeout=10)
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+
+
+@pytest.fixture
+def start_server(tmp_path: Path, default_table_file: Path) -> Iterator[Callable[[], Server]]:
+    """Start a server on the same data directory; every one started is killed at the end."""
+    started: list[Server] = []
+
+    def start() -> Server:
+        started.append(Server(tmp_path / "data", default_table_file))
+        return started[-1]
+
+    yield start
+    for s in started:
+        s.kill()
+
+
+def test_table_ix_flown_on_the_simulator_survives_sigkill(
+    start_server: Callable[[], Server], default_table: Any
+) -> None:
+    server = start_server()
+    body = {
+        "tasks": [{"id": i, "payload_kg": w, "distance_m": d} for i, w, d in TABLE_IX],
+        "policy": "hlf",
+        "reserve_soc": 0.1,
+    }
+    r = server.http.post("/v1/plans", json=body)
+    assert r.status_code == 201, r.text
+    plan_doc = r.json()
+    plan_id = plan_doc["plan_id"]
+    assert server.http.get(f"/v1/plans/{plan_id}").json() == plan_doc
+
+    # Without the token nothing starts.
+    execute = f"/v1/plans/{plan_id}/execute"
+    assert server.http.post(execute, json={"vehicle_id": "sim-1"}).status_code == 401
+    auth = {"Authorization": f"Bearer {server.token}"}
+    r = server.http.post(execute, json={"vehicle_id": "sim-1"}, headers=auth)
+    assert r.status_code == 202, r.text
+    execution_id = r.json()["execution_id"]
+
+    # Follow the events to the end (new ones only, as a client would).
+    events: list[dict[str, Any]] = []
+    state = "running"
+    deadline = time.monotonic() + 90
+    while state == "running":
+        assert time.monotonic() < deadline, f"still running after 90 s: {events[-1:]}"
+        doc = server.http.get(
+            f"/v1/executions/{execution_id}", params={"after_seq": len(events) - 1}
+        ).json()
+        events += doc["events"]
+        state = doc["state"]
+        time.sleep(0.1)
+    events += server.http.get(
+        f"/v1/executions/{execution_id}", params={"after_seq": len(events) - 1}
+    ).json()["events"]
+    assert state == "done", events[-3:]
+    assert [e["seq"] for e in events] == list(range(len(events)))
+
+    # The tasks that fit are flown: those the planner calls GO from the start SOC.
+    expected = plan([Task(i, w, d) for i, w, d in TABLE_IX], default_table,
+                    policy="hlf", initial_soc=START_SOC, reserve_soc=0.1)  # fmt: skip
+    assert expected.feasible_task_ids and expected.first_no_go is not None
+    flown = [e["task_id"] for e in events if e["kind"] == "task_done"]
+    assert flown == [str(t) for t in expected.feasible_task_ids]
+    decisions = [(e["task_id"], e["decision"]) for e in events if e["kind"] == "decision"]
+    assert {t for t, d in decisions if d == "GO"} == set(flown)
+    # A NO-GO stops the rest: no take-off after the first NO-GO.
+    first_no_go = next(e["seq"] for e in events if e.get("decision") == "NO-GO")
+    assert not [e for e in events if e["kind"] == "takeoff" and e["seq"] > first_no_go]
+    assert {t for t, d in decisions if d == "NO-GO"} == {
+        str(t) for t in expected.order if t not in expected.feasible_task_ids
+    }
+    # ... before the battery is in danger, and never at cut-off (the simulator's truth).
+    truth = server.http.get("/v1/vehicles/sim-1/truth").json()
+    assert truth["hit_cutoff"] is False
+    pack = default_table.model.pack
+    assert truth["min_voltage_v"] > pack.v_cutoff_v
+    # The true SOC stays at or above the reserve minus the estimator's 3σ (3 × 0.02).
+    assert truth["min_soc_eff"] >= 0.1 - 0.06
+
+    # SIGKILL, start again: the plan, the execution and every event are still there.
+    execution = server.http.get(f"/v1/executions/{execution_id}").json()
+    server.kill()
+    again = start_server()
+    assert again.http.get(f"/v1/plans/{plan_id}").json() == plan_doc
+    after = again.http.get(f"/v1/executions/{execution_id}").json()
+    assert after == execution
+    assert after["events"] == events
