@@ -346,8 +346,10 @@ def estimate_drive(
     Examples
     --------
     >>> from planner.car.route import Route, Segment
-    >>> r = estimate_drive(Route((Segment(25.0, 0.0, 3600.0),)), 0.8)  # 90 km, flat
-    >>> r.aware.soc_end < r.classic.soc_end  # the classic model is optimistic
+    >>> r = estimate_drive(Route((Segment(25.0, 0.0, 3600.0),)), 0.3)  # 90 km, flat, from 30 %
+    >>> round(r.classic.soc_end, 4)  # 0.3 − 3600 s · 16.47 kW / (0.9 · 86.95 kWh)
+    0.0896
+    >>> r.aware.soc_end < r.classic.soc_end  # from a low SOC the classic model is optimistic
     True
     """
     return estimate_drives(

@@ -419,7 +419,13 @@ def route_from_points(
     knots = simplify_altitude(d, h, tolerance_m)
     slope_of_point = np.empty(len(d) - 1)
     for a, b in itertools.pairwise(knots):
-        slope_of_point[a:b] = math.atan((h[b] - h[a]) / (d[b] - d[a]))
+        grade = (h[b] - h[a]) / (d[b] - d[a])
+        if abs(grade) >= 1:
+            raise ParameterError(
+                f"altitude_m: the slope from point {a} to point {b} is {100 * grade:.0f} %, "
+                "steeper than 100 %"
+            )
+        slope_of_point[a:b] = math.atan(grade)
     breaks = set(knots)
     breaks.update(int(i) for i in np.flatnonzero(np.diff(v[:-1]) != 0) + 1)
     bounds = sorted(breaks)

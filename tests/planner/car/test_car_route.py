@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.car.power import MODEL_S, traction_power_w
 from planner.car.profile import route_power_profile
@@ -64,6 +66,11 @@ def test_segments_at_every_speed_change_with_durations_length_over_speed() -> No
     assert r.distance_m == pytest.approx(6000.0)
     assert r.duration_s == pytest.approx(150 + 100 + 80)
     assert all(s.slope_rad == 0 and s.accel_mps2 == 0 for s in r.segments)
+
+
+def test_impossible_slope_names_the_points() -> None:
+    with pytest.raises(ParameterError, match="point 0 to point 1 is 150 %"):
+        route_from_points([0.0, 10.0], [20.0, 20.0], [0.0, 15.0])
 
 
 def test_slope_is_atan_rise_over_run() -> None:
@@ -279,3 +286,25 @@ def test_route_from_dict_points_equals_the_csv_route() -> None:
         route_from_dict({"points": points, "segments": []})
     with pytest.raises(ParameterError, match=r"points\[1\]: altitude_m"):
         route_from_dict({"points": [points[0], {"distance_m": 5, "speed_limit_mps": 3}]})
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    steps=st.lists(st.floats(10.0, 5000.0), min_size=1, max_size=30),
+    speeds=st.lists(st.sampled_from([8.0, 13.9, 22.2, 27.8, 36.1]), min_size=31, max_size=31),
+    grades=st.lists(st.floats(-0.15, 0.15), min_size=31, max_size=31),
+    ramps=st.sampled_from([None, 1.0]),
+)
+def test_discretisation_keeps_length_and_profile_keeps_energy(
+    steps: list[float], speeds: list[float], grades: list[float], ramps: float | None
+) -> None:
+    d = np.concatenate([[0.0], np.cumsum(steps)])
+    n = d.size
+    alts = np.concatenate([[100.0], 100.0 + np.cumsum(np.asarray(grades[: n - 1]) * steps)])
+    r = route_from_points(d, speeds[:n], alts, accel_mps2=ramps)
+    assert r.distance_m == pytest.approx(float(d[-1]), rel=1e-9)
+    if ramps is None:  # constant-speed segments: time = Σ Δd / v exactly
+        assert r.duration_s == pytest.approx(float(np.sum(np.diff(d) / speeds[: n - 1])))
+    prof = route_power_profile(MODEL_S, r, dt_s=3.0)
+    assert float(np.sum(prof.power_w) * 3.0) == pytest.approx(prof.energy_j, rel=1e-9)
+    assert prof.distance_m[-1] == pytest.approx(r.distance_m, rel=1e-9)
