@@ -63,6 +63,8 @@ class SocEstimate:
         the unavailable charge has recovered) — the conservative start SOC for a re-plan [-]
     capacity_ah : the capacity the filter uses (estimated when ``estimate_capacity``) [A·h]
     voltage_residual_v : last measurement minus prediction (NaN before the first update) [V]
+    resistance_factor : factor on the pack's resistances (estimated when
+        ``estimate_resistance``, else 1) [-]
     """
 
     soc: float
@@ -70,6 +72,7 @@ class SocEstimate:
     soc_eff: float
     capacity_ah: float
     voltage_residual_v: float = math.nan
+    resistance_factor: float = 1.0
 
 
 def _finite(name: str, value: object) -> float:
@@ -120,8 +123,12 @@ class SocEstimator:
     initial_soc : starting SOC; None means unknown (0.5 with ``initial_sigma`` ≥ 0.3) [-]
     initial_sigma : standard deviation of the starting SOC [-]
     capacity_ah : capacity to use instead of ``pack.capacity_ah`` (a known fade) [A·h]
-    estimate_capacity : also estimate the capacity (a fourth state, 1/Q, random walk)
+    estimate_capacity : also estimate the capacity (a state ``1/Q``, slow random walk)
     capacity_sigma_frac : prior standard deviation of the capacity, as a fraction [-]
+    estimate_resistance : also estimate a factor on every resistance of the pack (a state
+        ``g``, prior 1 ± ``resistance_sigma_frac``): ageing raises the resistance, and an
+        unmodelled sag would otherwise read as a lower SOC
+    resistance_sigma_frac : prior standard deviation of that factor [-]
     voltage_sigma_v : measurement noise of the pack voltage [V]; default 10 mV per cell
     current_sigma_frac, current_sigma_offset_a : current-sensor noise [-], [A]
     soc_random_walk_per_sqrt_s : SOC process noise [1/√s]
@@ -148,6 +155,8 @@ class SocEstimator:
         capacity_ah: float | None = None,
         estimate_capacity: bool = False,
         capacity_sigma_frac: float = 0.2,
+        estimate_resistance: bool = False,
+        resistance_sigma_frac: float = 0.3,
         voltage_sigma_v: float | None = None,
         current_sigma_frac: float = CURRENT_SIGMA_FRAC,
         current_sigma_offset_a: float = CURRENT_SIGMA_OFFSET_A,
@@ -172,6 +181,9 @@ class SocEstimator:
         cap_sigma = _finite("capacity_sigma_frac", capacity_sigma_frac)
         if estimate_capacity and not 0.0 < cap_sigma < 1.0:
             raise ParameterError(f"capacity_sigma_frac must be in (0, 1), got {cap_sigma}")
+        res_sigma = _finite("resistance_sigma_frac", resistance_sigma_frac)
+        if estimate_resistance and not 0.0 < res_sigma < 1.0:
+            raise ParameterError(f"resistance_sigma_frac must be in (0, 1), got {res_sigma}")
         vs = (
             VOLTAGE_SIGMA_PER_CELL_V * pack.n_series
             if voltage_sigma_v is None
@@ -185,15 +197,25 @@ class SocEstimator:
         if self._cs_frac < 0.0 or self._cs_off < 0.0 or self._rw < 0.0:
             raise ParameterError("current_sigma_* and soc_random_walk_per_sqrt_s must be ≥ 0")
         self._r_meas = vs * vs
-        self._estimate_capacity = bool(estimate_capacity)
-        n = 4 if estimate_capacity else 3
+        # State layout: 0 SOC, 1 V_TS, 2 V_TL, then 1/Q and the resistance factor if estimated.
+        n = 3
+        self._ic = self._ir = -1
+        if estimate_capacity:
+            self._ic, n = n, n + 1
+        if estimate_resistance:
+            self._ir, n = n, n + 1
         self._x: FloatArray = np.zeros(n)
         self._x[0] = soc0
-        self._p: FloatArray = np.diag([sigma0**2, (0.01 * vs) ** 2 + 1e-8, 1e-8] + [0.0] * (n - 3))
+        self._p: FloatArray = np.zeros((n, n))
+        self._p[0, 0] = sigma0**2
+        self._p[1, 1] = self._p[2, 2] = 1e-8
         self._q_as_fixed = q_ah * 3600.0
-        if estimate_capacity:
-            self._x[3] = 1.0 / self._q_as_fixed
-            self._p[3, 3] = (cap_sigma * self._x[3]) ** 2
+        if self._ic >= 0:
+            self._x[self._ic] = 1.0 / self._q_as_fixed
+            self._p[self._ic, self._ic] = (cap_sigma * self._x[self._ic]) ** 2
+        if self._ir >= 0:
+            self._x[self._ir] = 1.0
+            self._p[self._ir, self._ir] = res_sigma**2
         self._cu = 0.0  # unavailable charge [A·s], propagated from the measured current
         self._rate_capacity = pack.cell.rate_capacity if rate_capacity else None
         self._residual = math.nan
@@ -206,7 +228,7 @@ class SocEstimator:
 
         The starting sigma is the voltage noise divided by dVoc/dSOC there, but at least 0.02
         (residual polarisation of a not fully rested pack; assumption), unless
-        ``initial_sigma`` is given.
+        ``initial_sigma`` is given. Other keyword arguments go to the constructor.
         """
         if "initial_soc" in kwargs:
             raise ParameterError("initial_soc: give either a rest voltage or an initial SOC")
@@ -223,7 +245,12 @@ class SocEstimator:
     @property
     def capacity_as(self) -> float:
         """Capacity in use [A·s]."""
-        return 1.0 / float(self._x[3]) if self._estimate_capacity else self._q_as_fixed
+        return 1.0 / float(self._x[self._ic]) if self._ic >= 0 else self._q_as_fixed
+
+    @property
+    def resistance_factor(self) -> float:
+        """Factor on the pack's resistances (1 unless estimated) [-]."""
+        return float(self._x[self._ir]) if self._ir >= 0 else 1.0
 
     @property
     def estimate(self) -> SocEstimate:
@@ -236,6 +263,7 @@ class SocEstimator:
             soc_eff=soc - self._cu / q_as,
             capacity_ah=q_as / 3600.0,
             voltage_residual_v=self._residual,
+            resistance_factor=self.resistance_factor,
         )
 
     def _params(self, soc_eff: float, dt: float) -> tuple[float, float, float, float, float, float]:
@@ -268,13 +296,14 @@ class SocEstimator:
         Parameters
         ----------
         voltage_v : measured pack voltage [V]
-        current_a : measured battery current, > 0 discharging [A]
+        current_a : measured battery current, > 0 discharging (its mean over ``dt_s``) [A]
         dt_s : time since the previous sample, > 0 [s]
 
         Raises
         ------
         ParameterError
-            On a non-finite or non-positive voltage, a non-finite current, or dt_s ≤ 0.
+            On a non-finite or non-positive voltage, a non-finite current, or dt_s ≤ 0 (the
+            filter is left unchanged).
         """
         v_meas = _finite("voltage_v", voltage_v)
         if v_meas <= 0.0:
@@ -285,7 +314,9 @@ class SocEstimator:
             raise ParameterError(f"dt_s must be > 0, got {dt}")
         x, p = self._x, self._p
         n = x.shape[0]
+        ic, ir = self._ic, self._ir
         q_as = self.capacity_as
+        g = self.resistance_factor
 
         # --- predict --------------------------------------------------------------------
         soc_eff = float(x[0]) - self._cu / q_as
@@ -293,20 +324,24 @@ class SocEstimator:
         f = np.eye(n)
         f[1, 1] = d_ts
         f[2, 2] = d_tl
-        inv_q = 1.0 / q_as
-        if self._estimate_capacity:
-            f[0, 3] = -i * dt  # ∂SOC'/∂(1/Q)
+        if ic >= 0:
+            f[0, ic] = -i * dt  # ∂SOC'/∂(1/Q)
+        if ir >= 0:
+            f[1, ir] = i * g_ts  # ∂V_TS'/∂g
+            f[2, ir] = i * g_tl
         x_new = x.copy()
-        x_new[0] = x[0] - i * dt * inv_q
-        x_new[1] = x[1] * d_ts + i * g_ts
-        x_new[2] = x[2] * d_tl + i * g_tl
+        x_new[0] = x[0] - i * dt / q_as
+        x_new[1] = x[1] * d_ts + i * g * g_ts
+        x_new[2] = x[2] * d_tl + i * g * g_tl
         sigma_i = self._cs_frac * abs(i) + self._cs_off
         qk = np.zeros((n, n))
-        qk[0, 0] = (sigma_i * dt * inv_q) ** 2 + self._rw**2 * dt
-        qk[1, 1] = (sigma_i * g_ts) ** 2
-        qk[2, 2] = (sigma_i * g_tl) ** 2
-        if self._estimate_capacity:
-            qk[3, 3] = (1e-6 * x[3]) ** 2 * dt  # slow random walk of 1/Q
+        qk[0, 0] = (sigma_i * dt / q_as) ** 2 + self._rw**2 * dt
+        qk[1, 1] = (sigma_i * g * g_ts) ** 2
+        qk[2, 2] = (sigma_i * g * g_tl) ** 2
+        if ic >= 0:
+            qk[ic, ic] = (1e-6 * x[ic]) ** 2 * dt  # slow random walk of 1/Q (assumption)
+        if ir >= 0:
+            qk[ir, ir] = (1e-4) ** 2 * dt  # slow random walk of the resistance factor
         p = f @ p @ f.T + qk
         # unavailable charge, deterministic from the measured current
         rc = self._rate_capacity
@@ -318,17 +353,18 @@ class SocEstimator:
         x_new[0] = min(max(x_new[0], 0.0), 1.0)
 
         # --- correct --------------------------------------------------------------------
-        q_as = self.capacity_as if not self._estimate_capacity else 1.0 / float(x_new[3])
         soc_eff = float(x_new[0]) - self._cu / q_as
         voc, r0, *_ = self._params(soc_eff, dt)
         dvoc, dr = self._slopes(min(max(soc_eff, 0.0), 1.0))
-        v_pred = voc - i * r0 - float(x_new[1]) - float(x_new[2])
+        v_pred = voc - i * g * r0 - float(x_new[1]) - float(x_new[2])
         h = np.zeros(n)
-        h[0] = dvoc - i * dr
+        h[0] = dvoc - i * g * dr
         h[1] = -1.0
         h[2] = -1.0
-        if self._estimate_capacity:
-            h[3] = -(dvoc - i * dr) * self._cu  # via SOC_eff = SOC − C_unavail·(1/Q)
+        if ic >= 0:
+            h[ic] = -h[0] * self._cu  # via SOC_eff = SOC − C_unavail·(1/Q)
+        if ir >= 0:
+            h[ir] = -i * r0
         y = v_meas - v_pred
         ph = p @ h
         s = float(h @ ph) + self._r_meas
@@ -337,9 +373,88 @@ class SocEstimator:
         ikh = np.eye(n) - np.outer(k, h)
         p = ikh @ p @ ikh.T + self._r_meas * np.outer(k, k)
         x_new[0] = min(max(x_new[0], 0.0), 1.0)
-        if self._estimate_capacity:
-            x_new[3] = max(x_new[3], 1e-12)
+        if ic >= 0:
+            x_new[ic] = max(x_new[ic], 1e-12)
+        if ir >= 0:
+            x_new[ir] = max(x_new[ir], 0.05)
         self._x = x_new
         self._p = 0.5 * (p + p.T)
         self._residual = y
         return self.estimate
+
+
+#: A first sample with |I| below this many C counts as rested for :func:`for_executor` [1/h]
+#: (assumption: 0.02 C, e.g. 0.1 A for the 5 Ah drone pack: avionics only).
+REST_C_RATE = 0.02
+
+
+def soc_from_loaded_voltage(pack: PackParams, voltage_v: float, current_a: float) -> float:
+    """SOC from one sample under load, ignoring the RC voltages: ``Voc(s) = V + I·R_series(s)``
+    solved by bisection [-] (a starting point only; the RC polarisation is unknown)."""
+    v = _finite("voltage_v", voltage_v)
+    i = _finite("current_a", current_a)
+    if v <= 0.0:
+        raise ParameterError(f"voltage_v must be > 0, got {v}")
+    lo, hi = 0.0, 1.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if float(pack.voc_v(mid)) < v + i * float(pack.r_series_ohm(mid)):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+class ExecutorSocEstimator:
+    """The estimator as the executor (``api.executor``) drives it.
+
+    ``update(dt_s, voltage_v, current_a)`` (note the order), ``soc`` and ``soc_std``. The filter
+    estimates the capacity and a resistance factor as well (a faded, aged battery that the plan
+    does not know), and ``soc`` is the *effective* SOC — the quantity the planner's ΔSOC table
+    is defined in, conservative after a load (it rises back during a rest).
+    """
+
+    name = "EKF on the ECM (SOC, RC voltages, capacity, resistance factor)"
+
+    def __init__(self, pack: PackParams, voltage_v: float, current_a: float) -> None:
+        i = _finite("current_a", current_a)
+        if abs(i) <= REST_C_RATE * pack.capacity_ah:
+            self.filter = SocEstimator.from_rest_voltage(
+                pack, voltage_v, estimate_capacity=True, estimate_resistance=True
+            )
+        else:
+            self.filter = SocEstimator(
+                pack,
+                initial_soc=soc_from_loaded_voltage(pack, voltage_v, i),
+                initial_sigma=0.05,  # assumption: the RC polarisation is unknown under load
+                estimate_capacity=True,
+                estimate_resistance=True,
+            )
+
+    def update(self, dt_s: float, voltage_v: float, current_a: float) -> SocEstimate:
+        """One sample: interval since the previous one [s], voltage [V], mean current [A]."""
+        return self.filter.update(voltage_v, current_a, dt_s)
+
+    @property
+    def estimate(self) -> SocEstimate:
+        return self.filter.estimate
+
+    @property
+    def soc(self) -> float:
+        """Effective SOC [-]."""
+        return self.filter.estimate.soc_eff
+
+    @property
+    def soc_std(self) -> float:
+        """Its standard deviation [-]."""
+        return self.filter.estimate.sigma
+
+    @property
+    def capacity_ah(self) -> float:
+        """Estimated capacity [A·h]."""
+        return self.filter.estimate.capacity_ah
+
+
+def for_executor(pack: PackParams, voltage_v: float, current_a: float) -> ExecutorSocEstimator:
+    """Factory used by ``api.executor``: an estimator started from the first sample."""
+    return ExecutorSocEstimator(pack, voltage_v, current_a)

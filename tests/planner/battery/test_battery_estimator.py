@@ -164,3 +164,60 @@ def test_bad_construction_raises() -> None:
         SocEstimator.from_rest_voltage(NOMINAL, float("nan"))
     with pytest.raises(ParameterError, match="pack"):
         SocEstimator("lipo3s5000")  # type: ignore[arg-type]
+
+
+def _aged_telemetry(fade: float, growth: float) -> dict[str, np.ndarray]:
+    truth_pack = NOMINAL.with_changes(capacity_fade_frac=fade, resistance_growth_frac=growth)
+    power = _flights() * 0.85
+    truth = simulate_power(truth_pack, power, 1.0, 1.0)
+    assert not truth.hit_cutoff[0]
+    rng = np.random.default_rng(5)
+    n = power.size
+    return {
+        "soc": truth.soc[0, 1:],
+        "soc_eff": truth.soc_eff[0, 1:],
+        "voltage_v": truth.voltage_v[0] + rng.normal(0.0, 0.02, n),
+        "current_a": truth.current_a[0] * (1.0 + rng.normal(0.0, 0.01, n)),
+        "rest_v": np.array([float(truth_pack.voc_v(1.0))]),
+    }
+
+
+def test_resistance_growth_needs_the_resistance_state() -> None:
+    # 15 % fade and 30 % resistance growth: the nominal 3-state EKF reads the extra sag as a
+    # lower SOC (measured rms 0.127); with the capacity and resistance states it finds both
+    # (measured Q 4.19 Ah against 4.25, g 1.29 against 1.30; SOC rms 0.0056, max 0.014).
+    tel = _aged_telemetry(0.15, 0.3)
+    plain = SocEstimator.from_rest_voltage(NOMINAL, float(tel["rest_v"][0]))
+    full = SocEstimator.from_rest_voltage(
+        NOMINAL, float(tel["rest_v"][0]), estimate_capacity=True, estimate_resistance=True
+    )
+    est_plain, _ = _run(plain, tel)
+    est_full, sig = _run(full, tel)
+    rms_plain = float(np.sqrt(np.mean((est_plain - tel["soc"]) ** 2)))
+    rms_full = float(np.sqrt(np.mean((est_full - tel["soc"]) ** 2)))
+    assert rms_plain > 0.05
+    assert rms_full < 0.01
+    assert full.estimate.resistance_factor == pytest.approx(1.3, abs=0.05)
+    assert full.estimate.capacity_ah == pytest.approx(4.25, rel=0.03)
+    assert np.mean(np.abs(est_full - tel["soc"]) < 2 * sig) > 0.8
+
+
+def test_executor_adapter() -> None:
+    from planner.battery.estimator import for_executor
+
+    tel = _aged_telemetry(0.15, 0.0)
+    est = for_executor(NOMINAL, float(tel["rest_v"][0]), 0.0)
+    assert est.soc == pytest.approx(1.0, abs=0.02)
+    for v, i in zip(tel["voltage_v"], tel["current_a"], strict=True):
+        est.update(1.0, float(v), float(i))  # the executor's argument order: dt first
+    # soc is the effective SOC (the table's quantity)
+    assert est.soc == pytest.approx(float(tel["soc_eff"][-1]), abs=0.01)
+    assert 0.0 < est.soc_std < 0.05
+    assert est.capacity_ah == pytest.approx(4.25, rel=0.03)
+    # a first sample under load starts from V + I·R (RC unknown) and still converges
+    k = 100
+    loaded = for_executor(NOMINAL, float(tel["voltage_v"][k]), float(tel["current_a"][k]))
+    assert abs(loaded.soc - float(tel["soc_eff"][k])) < 0.1
+    for v, i in zip(tel["voltage_v"][k + 1 :], tel["current_a"][k + 1 :], strict=True):
+        loaded.update(1.0, float(v), float(i))
+    assert loaded.soc == pytest.approx(float(tel["soc_eff"][-1]), abs=0.015)
