@@ -16,6 +16,7 @@ Times in events are link seconds (``VehicleLink.now_s``: wall seconds × the lin
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -98,23 +99,26 @@ def _expected_duration_s(task: Any, speed_mps: float, cfg: pm.DeliveryConfig) ->
 
 
 class RestVoltageEstimator:
-    """Fallback SOC estimator: open-circuit voltage at rest, coulomb counting under load.
+    """Fallback SOC estimator: RC-corrected open-circuit voltage at rest, coulomb counting
+    under load.
 
-    Used only when :mod:`planner.battery.estimator` (the EKF) is not available. At rest
-    (|I| below ``rest_current_a`` for ``rest_window_s``) the SOC is re-anchored by inverting
-    the pack's Voc(SOC) at ``V + I·R_series``; under load it integrates the current over the
-    pack's capacity. Uncertainty (assumption): 0.02 at an anchor, growing by 0.01 per 10 % of
-    capacity counted since.
+    Used only when :mod:`planner.battery.estimator` (the EKF) offers no ``for_executor``.
+    The two RC branches of the pack's ECM are propagated from the measured current (exact
+    step, zero-order hold); at rest (|I| below ``rest_current_a`` for ``rest_window_s``) the
+    SOC is re-anchored by inverting Voc(SOC) = V + I·R_s + v_TS + v_TL, so a battery that holds
+    less charge than its nominal capacity shows up after each flight. Under load it integrates
+    the current over the pack's capacity. Uncertainty (assumption): 0.02 at an anchor, growing
+    by 0.01 per 10 % of capacity counted since.
 
     Parameters
     ----------
     pack : PackParams
-        ``voc_v(soc)``, ``r_series_ohm(soc)``, ``capacity_ah``.
+        ``voc_v(soc)``, ``r_series_ohm(soc)``, ``rc(soc)``, ``capacity_ah``.
     voltage_v, current_a : float
-        First sample [V], [A] (discharge positive).
+        First sample [V], [A] (discharge positive), taken at rest.
     """
 
-    name = "rest-voltage + coulomb counting (fallback)"
+    name = "RC-corrected rest voltage + coulomb counting (fallback)"
 
     def __init__(
         self,
@@ -130,13 +134,20 @@ class RestVoltageEstimator:
         self.rest_window_s = rest_window_s
         self._rest_s = 0.0
         self._counted_frac = 0.0
+        self.v_ts_v = 0.0
+        self.v_tl_v = 0.0
         self.soc = self._from_voltage(voltage_v, current_a)
 
     def _from_voltage(self, voltage_v: float, current_a: float) -> float:
         lo, hi = 0.0, 1.0
         for _ in range(40):  # bisection: Voc rises with SOC
             mid = 0.5 * (lo + hi)
-            emf = voltage_v + current_a * float(self.pack.r_series_ohm(mid))
+            emf = (
+                voltage_v
+                + current_a * float(self.pack.r_series_ohm(mid))
+                + self.v_ts_v
+                + self.v_tl_v
+            )
             if float(self.pack.voc_v(mid)) < emf:
                 lo = mid
             else:
@@ -150,6 +161,13 @@ class RestVoltageEstimator:
 
     def update(self, dt_s: float, voltage_v: float, current_a: float) -> None:
         """Advance by one sample interval [s] with the sample's voltage [V] and current [A]."""
+        # RC values near empty come from fits that degrade there: look up no lower than 5 %.
+        r_ts, c_ts, r_tl, c_tl = (float(x) for x in self.pack.rc(max(self.soc, 0.05)))
+        for attr, r, c in (("v_ts_v", r_ts, c_ts), ("v_tl_v", r_tl, c_tl)):
+            v = getattr(self, attr)
+            decay = math.exp(-dt_s / (r * c)) if r > 0 and c > 0 else 0.0
+            r = max(r, 0.0)
+            setattr(self, attr, current_a * r + (v - current_a * r) * decay)
         dq = current_a * dt_s / (float(self.pack.capacity_ah) * 3600.0)
         self.soc = min(max(self.soc - dq, 0.0), 1.0)
         self._counted_frac += abs(dq)

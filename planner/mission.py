@@ -226,10 +226,14 @@ DELIVERY_PARAMS: dict[str, dict[str, tuple[float, str, str]]] = {
         ),
         "WPNAV_SPEED_UP": (300.0, "cm/s", "ArduCopter AC_WPNav; 3 m/s climb of the paper"),
         "WPNAV_SPEED_DN": (300.0, "cm/s", "ArduCopter AC_WPNav; 3 m/s descent (assumption)"),
+        "LAND_SPEED_HIGH": (300.0, "cm/s", "ArduCopter land above LAND_ALT_LOW; 3 m/s"),
+        "LAND_SPEED": (200.0, "cm/s", "ArduCopter final land stage; 200 is its maximum"),
     },
     "px4": {
         "MPC_TKO_SPEED": (3.0, "m/s", "PX4 mc_pos_control; 3 m/s climb of the paper"),
-        "MPC_LAND_SPEED": (3.0, "m/s", "PX4 mc_pos_control; 3 m/s descent (assumption)"),
+        "MPC_Z_V_AUTO_UP": (3.0, "m/s", "PX4 mission climb speed; 3 m/s"),
+        "MPC_Z_V_AUTO_DN": (3.0, "m/s", "PX4 mission descent speed; 3 m/s (assumption)"),
+        "MPC_LAND_SPEED": (3.0, "m/s", "PX4 final landing descent; 3 m/s (assumption)"),
     },
 }
 

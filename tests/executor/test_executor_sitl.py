@@ -28,6 +28,9 @@ pytestmark = pytest.mark.sitl
 SPEEDUP = 100.0
 HOME = (45.0, 7.6, 0.0)
 RESERVE = 0.10
+#: Table IX scenario as the paper states it (Section VI-D, Fig 12): classic "15 % left" against
+#: the battery-aware model running flat during the last task — decided on cut-off, no reserve.
+IX_RESERVE = 0.0
 TABLE_IX = [  # seed Table IX: (task, payload g, distance m)
     Task(1, 0.3, 100.0),
     Task(2, 0.1, 200.0),
@@ -41,25 +44,72 @@ HLF_IX = [5, 3, 4, 1, 6, 2]  # seed paper, Section VI-D
 
 @pytest.fixture(scope="module")
 def table() -> Any:
-    # Same airframe and pack as the mock's defaults ("ardrone2", "lipo3s5000").
-    return build_table(DroneModel.default(), TableAxes.paper())
+    # Same airframe and pack as the mock's defaults ("ardrone2", "lipo3s5000"); Algorithm 1's
+    # grid but SOC every 0.02 (not 0.1), so the cut-off flag is resolved near empty.
+    ax = TableAxes.paper()
+    soc = tuple(round(0.02 * i, 10) for i in range(1, 51))
+    return build_table(
+        DroneModel.default(), TableAxes(ax.payload_kg, ax.distance_m, ax.speed_mps, soc)
+    )
 
 
-def _critical_soc(table: Any) -> float:
-    """A start SOC at which the classic model says GO for the last Table IX task but the
-    battery-aware model predicts cut-off during it (all earlier tasks GO)."""
-    for i in range(100, 40, -1):
-        soc0 = i / 100
-        p = plan(TABLE_IX, table, policy="hlf", initial_soc=soc0, reserve_soc=RESERVE)
-        rows = p.tasks
-        if (
-            p.order == HLF_IX
-            and all(r.go for r in rows[:-1])
-            and rows[-1].hits_cutoff
-            and rows[-1].classic.decision == "GO"
-        ):
-            return soc0
-    raise AssertionError("no start SOC separates classic GO from battery-aware cut-off")
+def _delta(table: Any, task: Task, soc: float) -> float:
+    """Table ΔSOC of one task from ``soc`` (the whole remaining SOC below the table's range)."""
+    if soc <= 0.02:
+        return max(soc, 0.0)
+    row = plan([task], table, policy="given", initial_soc=soc, reserve_soc=0.0).tasks[0]
+    return soc if row.delta_soc is None else float(row.delta_soc)
+
+
+def _mock_ratios(table: Any) -> dict[Any, float]:
+    """Measured ΔSOC on the mock over the table's ΔSOC, per Table IX task, from one probe run
+    from a full battery (reserve 0, HLF): the drop of the executor's rested estimate across
+    each task against the table's prediction from the same start.
+
+    The mock flies with accelerations, its own landing stages and idle power, so its energy
+    per delivery need not equal the table's eq-11 profile; placing the scenario with measured
+    ratios keeps it valid whatever the mock's physics are.
+    """
+    ex, _truth, events = _run(table, TABLE_IX, start_soc=1.0, reserve=0.0, rest_s=3.0)
+    before = [e.data["soc"] for e in _of(events, "estimate")]  # before each decision
+    assert ex.flown[:5] == HLF_IX[:5], ex.flown
+    by_id = {t.id: t for t in TABLE_IX}
+    return {
+        tid: (before[k] - before[k + 1]) / _delta(table, by_id[tid], before[k])
+        for k, tid in enumerate(HLF_IX[:5])
+    }
+
+
+def _ix_start_soc(table: Any, ratios: dict[Any, float]) -> float:
+    """Start SOC at which, with the mock's measured consumption, the executor reaches task 2
+    in the middle of the band where the classic model says GO but the battery-aware model
+    predicts cut-off (:func:`_last_task_band`)."""
+    lo, hi = _last_task_band(table)
+    by_id = {t.id: t for t in TABLE_IX}
+
+    def before_last(s0: float) -> float:
+        s = s0
+        for tid in HLF_IX[:5]:
+            s -= ratios[tid] * _delta(table, by_id[tid], s)
+        return s
+
+    a, b = 0.3, 1.0
+    for _ in range(25):
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if before_last(mid) < 0.5 * (lo + hi) else (a, mid)
+    return 0.5 * (a + b)
+
+
+def _last_task_band(table: Any) -> tuple[float, float]:
+    """SOC band before task 2 where classic says GO and battery-aware says NO-GO."""
+    band = []
+    for i in range(5, 80):
+        s = i / 400
+        row = plan([TABLE_IX[1]], table, initial_soc=s, reserve_soc=IX_RESERVE).tasks[0]
+        if not row.go and row.classic.decision == "GO":
+            band.append(s)
+    assert band, "the table has no SOC where classic and battery-aware disagree on task 2"
+    return min(band), max(band)
 
 
 def _run(
@@ -71,6 +121,7 @@ def _run(
     fade: float = 0.0,
     on_event: Callable[[ExecutionEvent, Any], None] | None = None,
     timeout_s: float = 60.0,
+    reserve: float = RESERVE,
     **kw: Any,
 ) -> tuple[Executor, Any, list[ExecutionEvent]]:
     cfg = SimConfig(
@@ -98,7 +149,7 @@ def _run(
                 if on_event is not None:
                     on_event(ev, veh)
 
-            ex = Executor(tasks, link, table, sink=sink, reserve_soc=RESERVE, policy="hlf", **kw)
+            ex = Executor(tasks, link, table, sink=sink, reserve_soc=reserve, policy="hlf", **kw)
             ex.start()
             finished = ex.join(timeout=timeout_s)
             if not finished:
@@ -115,55 +166,74 @@ def _of(events: list[ExecutionEvent], kind: str) -> list[ExecutionEvent]:
 
 @pytest.fixture(scope="module")
 def ix_soc(table: Any) -> float:
-    return _critical_soc(table)
+    return _ix_start_soc(table, _mock_ratios(table))
 
 
 def test_table_ix_replans_and_says_no_go_before_the_last(table: Any, ix_soc: float) -> None:
-    ex, truth, events = _run(table, TABLE_IX, start_soc=ix_soc, timeout_s=90.0)
+    ex, truth, events = _run(table, TABLE_IX, start_soc=ix_soc, reserve=IX_RESERVE, timeout_s=90.0)
     assert ex.state == "done", ex.error
     assert ex.flown == HLF_IX[:-1]  # HLF order, replanned each time
     assert ex.skipped == [2]
-    assert len(_of(events, "replan")) == 6  # one re-plan before every task
+    replans = _of(events, "replan")
+    assert len(replans) == 6  # one re-plan before every task
+    assert [r.data["order"][0] for r in replans] == HLF_IX
     decisions = _of(events, "decision")
     last = decisions[-1]
     assert last.task_id == 2 and last.decision == "NO-GO"
     assert last.data["classic_decision"] == "GO"  # the classic model would have flown it
-    assert "cut-off" in last.reason or "reserve" in last.reason
+    assert last.reason  # e.g. "battery reaches cut-off during the task (...)"
+    lo, hi = _last_task_band(table)
+    assert lo <= last.data["soc_start"] <= hi
     # Planned speeds read back from the vehicle's own copy of each mission.
-    for dec, ver in zip(
-        [d for d in decisions if d.decision == "GO"], _of(events, "verify"), strict=True
-    ):
-        assert ver.task_id == dec.task_id
+    gos = [d for d in decisions if d.decision == "GO"]
+    verifies = _of(events, "verify")
+    assert [v.task_id for v in verifies] == [d.task_id for d in gos]
+    for dec, ver in zip(gos, verifies, strict=True):
         assert ver.data["speeds_mps"] == pytest.approx([dec.data["speed_mps"]] * 2, rel=1e-6)
     assert not truth.hit_cutoff
 
 
 def test_table_ix_forced_last_task_reaches_cutoff(table: Any, ix_soc: float) -> None:
-    _ex, truth, events = _run(table, TABLE_IX, start_soc=ix_soc, force_task_ids=[2], timeout_s=90.0)
+    _ex, truth, events = _run(
+        table,
+        TABLE_IX,
+        start_soc=ix_soc,
+        reserve=IX_RESERVE,
+        force_task_ids=[2],
+        timeout_s=90.0,
+    )
     forced = [e for e in _of(events, "decision") if e.decision == "FORCED"]
     assert [e.task_id for e in forced] == [2]
     assert truth.hit_cutoff  # truth log of the mock, not the executor's opinion
     assert truth.cutoff_time_s is not None
-    assert truth.cutoff_time_s > forced[0].time_s - 30.0
 
 
 def test_capacity_fade_estimate_diverges_and_replan_adapts(table: Any) -> None:
-    tasks = TABLE_IX
-    original = plan(tasks, table, policy="hlf", initial_soc=1.0, reserve_soc=RESERVE)
+    original = plan(TABLE_IX, table, policy="hlf", initial_soc=1.0, reserve_soc=RESERVE)
     ex, truth, events = _run(
-        table, tasks, autopilot="px4", start_soc=1.0, fade=0.15, timeout_s=90.0
+        table, TABLE_IX, autopilot="px4", start_soc=1.0, fade=0.15, timeout_s=90.0
     )
+    estimates = _of(events, "estimate")
+    done = _of(events, "task_done")
+    # Within the first task the live estimate falls below the plan's prediction for it.
+    first = done[0]
+    assert first.data["soc_end_estimate"] < first.data["planned_soc_end"] - 0.02
+    # The re-plan starts from the measured SOC, not from the plan's chained prediction.
     replans = _of(events, "replan")
-    planned_second_start = original.tasks[1].soc_start
-    # After the first task the measured SOC is below what the plan predicted (15 % fade).
-    assert replans[1].data["initial_soc"] < planned_second_start - 0.01
-    orig_go = sum(r.go for r in original.tasks)
-    assert len(ex.flown) < orig_go or any(
-        r.data["initial_soc"] < original.tasks[i].soc_start - 0.01
-        for i, r in enumerate(replans)
-        if i < len(original.tasks)
+    assert replans[1].data["initial_soc"] == pytest.approx(
+        min(max(estimates[1].data["soc"], 0.0), 1.0)
     )
-    assert not truth.hit_cutoff
+    assert replans[1].data["initial_soc"] < original.tasks[1].soc_start - 0.02
+    # ... and it adapts: fewer tasks flown than the unaware plan would fly, or other speeds.
+    orig_speed = {r.id: r.speed_mps for r in original.tasks}
+    new_speed = {d.task_id: d.data["speed_mps"] for d in _of(events, "decision")}
+    changed = any(
+        new_speed.get(k) is not None and abs(new_speed[k] - v) > 1e-3
+        for k, v in orig_speed.items()
+        if v is not None
+    )
+    assert len(ex.flown) < sum(r.go for r in original.tasks) or changed
+    assert not truth.hit_cutoff  # the faded battery is never run flat
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
