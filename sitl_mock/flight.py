@@ -53,6 +53,45 @@ class _Piece:
     v1: float
 
 
+def _profile(v: float, d: float, vmax: float, a: float) -> list[_Piece]:
+    """Rest-at-target speed profile from speed ``v`` over distance ``d`` (constant-accel pieces).
+
+    Accelerate (or slow down) at ``a`` toward ``vmax``, cruise, brake at ``a`` to stop exactly
+    at the target; a triangle profile when the distance is too short to reach ``vmax``; a
+    harder stop (2·d/v) when already inside the braking distance.
+    """
+    pieces: list[_Piece] = []
+    if v > vmax:  # slow down to the new limit first
+        t = (v - vmax) / a
+        s = 0.5 * (v + vmax) * t
+        if s + vmax * vmax / (2 * a) <= d:
+            pieces.append(_Piece(t, v, vmax))
+            d -= s
+            v = vmax
+    if d <= v * v / (2 * a):  # inside the braking distance: stop at the target
+        pieces.append(_Piece(2 * d / v if v > 0 else 0.0, v, 0.0))
+        return pieces
+    if v < vmax:
+        t_acc = (vmax - v) / a
+        s_acc = 0.5 * (v + vmax) * t_acc
+        if s_acc + vmax * vmax / (2 * a) <= d:
+            pieces.append(_Piece(t_acc, v, vmax))
+            d -= s_acc
+            v = vmax
+        else:  # triangle: accelerate until the braking curve, then brake
+            t_p = (-v + math.sqrt(0.5 * v * v + a * d)) / a
+            vp = v + a * t_p
+            pieces.append(_Piece(t_p, v, vp))
+            d -= 0.5 * (v + vp) * t_p
+            pieces.append(_Piece(2 * d / vp if vp > 0 else 0.0, vp, 0.0))
+            return pieces
+    cruise = d - v * v / (2 * a)
+    if cruise > 0:
+        pieces.append(_Piece(cruise / v, v, v))
+    pieces.append(_Piece(v / a, v, 0.0))
+    return pieces
+
+
 def _axis(
     v: float, d: float, vmax: float, a: float, tau: float
 ) -> tuple[list[_Piece], float, float | None, float]:
@@ -64,31 +103,22 @@ def _axis(
         return [], d, 0.0, 0.0
     vmax = max(vmax, 1e-3)
     a = max(a, 1e-3)
-    v_target = min(vmax, math.sqrt(2.0 * a * d))
-    dv = v_target - v
-    t1 = min(tau, abs(dv) / a)
-    acc = math.copysign(a, dv) if dv != 0 else 0.0
-    v1 = v + acc * t1
-    s1 = 0.5 * (v + v1) * t1
-    if s1 >= d:  # arrive while accelerating / braking: d = v t + ½ acc t²
-        if acc == 0.0:
-            t_arr = d / max(v, 1e-9)
-        else:
-            disc = max(v * v + 2.0 * acc * d, 0.0)
-            t_arr = (-v + math.sqrt(disc)) / acc
-            t_arr = min(max(t_arr, 0.0), t1)
-        v_arr = v + acc * t_arr
-        return [_Piece(t_arr, v, v_arr)], d, t_arr, 0.0
-    pieces = [_Piece(t1, v, v1)] if t1 > 0 else []
-    rem = tau - t1
-    if rem > 0:
-        if v1 > 0 and s1 + v1 * rem >= d:
-            t2 = (d - s1) / v1
-            pieces.append(_Piece(t2, v1, v1))
-            return pieces, d, t1 + t2, 0.0
-        pieces.append(_Piece(rem, v1, v1))
-        return pieces, s1 + v1 * rem, None, v1
-    return pieces, s1, None, v1
+    out: list[_Piece] = []
+    t = 0.0
+    dist = 0.0
+    for p in _profile(max(v, 0.0), d, vmax, a):
+        if t + p.duration_s <= tau:
+            out.append(p)
+            t += p.duration_s
+            dist += 0.5 * (p.v0 + p.v1) * p.duration_s
+            continue
+        rem = tau - t
+        frac = rem / p.duration_s if p.duration_s > 0 else 0.0
+        v_cut = p.v0 + (p.v1 - p.v0) * frac
+        out.append(_Piece(rem, p.v0, v_cut))
+        dist += 0.5 * (p.v0 + v_cut) * rem
+        return out, min(dist, d), None, v_cut
+    return out, d, t, 0.0
 
 
 def _speed_at(pieces: list[_Piece], t: float) -> float:
