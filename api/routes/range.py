@@ -27,8 +27,8 @@ router = APIRouter(tags=["car"])
 
 #: Most segments or points one request may carry.
 MAX_ITEMS = 100_000
-#: Most simulation steps (route duration / dt_s) one request may ask for (≈ 10 s of CPU).
-MAX_STEPS = 200_000
+#: Most simulation steps (route duration / dt_s) one request may ask for (a few s of CPU).
+MAX_STEPS = 100_000
 #: Most consumed-SOC budgets per request.
 MAX_BUDGETS = 50
 
@@ -41,7 +41,7 @@ class SegmentIn(_In):
     """A constant segment (seed section V-B): speed, slope and driving time or length."""
 
     speed_mps: float = Field(ge=0, le=100, description="Speed at the segment's start [m/s].")
-    duration_s: float | None = Field(default=None, gt=0, le=1e6, description="Driving time [s].")
+    duration_s: float | None = Field(default=None, gt=0, le=1e5, description="Driving time [s].")
     distance_m: float | None = Field(default=None, gt=0, le=1e7, description="Length [m].")
     slope_rad: float | None = Field(
         default=None, gt=-math.pi / 4, lt=math.pi / 4, description="Road slope, + uphill [rad]."

@@ -74,7 +74,7 @@ def test_battery_running_out_gives_null_soc_end(client: TestClient) -> None:
         ({"route": {"segments": [{"speed_mps": 20}]}}, "route.segments[0]"),
         ({"route": {"segments": [{"speed_mps": 20, "duration_s": 9}]}, "budgets": [2]}, ""),
         ({"route": {"points": [POINTS[1], POINTS[0]]}}, "route.points[1]"),
-        ({"route": {"segments": [{"speed_mps": 1, "duration_s": 9e5}]}, "dt_s": 1}, "dt_s"),
+        ({"route": {"segments": [{"speed_mps": 1, "duration_s": 9e4}] * 2}, "dt_s": 1}, "dt_s"),
         ({"route": {"segments": [{"speed_mps": 36, "duration_s": 9, "slope_frac": 0.5}]}}, "route"),
         ({"route": {}}, "route"),
     ],
