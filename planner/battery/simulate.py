@@ -413,19 +413,43 @@ def _run(
         if ftable is not None:
             floss_end[gone] = floss[mask]
 
+    # Profiles that stop are first kept in the working set as frozen "zombies" (current forced
+    # to 0, their final state already saved, their trace columns held); the set is compacted
+    # only when zombies are a sizeable part of it, which keeps the number of compactions small.
+    zmask: BoolArray | None = None
+    zidx = np.zeros(0, dtype=np.intp)  # full indices of the zombies
+    z_v = np.zeros(0)  # their frozen voltage and SOC_eff (trace values)
+    z_se = np.zeros(0)
+    compact_at = max(32, n // 16)
+
+    def retire(mask: BoolArray) -> None:
+        """Freeze the profiles in ``mask`` (working-set positions): save them, mark zombies."""
+        nonlocal zmask, zidx, z_v, z_se
+        leave(mask)
+        gone = idx[mask]
+        zmask = mask.copy() if zmask is None else zmask | mask
+        zidx = np.concatenate([zidx, gone])
+        z_v = np.concatenate([z_v, v_end[gone]])
+        z_se = np.concatenate([z_se, se_end[gone]])
+
     k_done = t
     for k in range(t):
         if k >= next_end:
             # Profiles whose own length ends here: their state is final.
             ended = lens <= k
-            leave(ended)
-            keep = ~ended
+            if zmask is not None:
+                ended &= ~zmask
+            retire(ended)
+            live_lens = lens if zmask is None else lens[~zmask]
+            next_end = int(live_lens.min()) if live_lens.size else t
+        if zmask is not None and zidx.size >= min(compact_at, idx.size):
+            keep = ~zmask
             idx, lens = idx[keep], lens[keep]
             soc, cu, vts, vtl, floss = soc[keep], cu[keep], vts[keep], vtl[keep], floss[keep]
             v_w, i_w = v_w[keep], i_w[keep]
             if ftable is not None:
                 cum, prev_i = cum[keep], prev_i[keep]
-            next_end = int(lens.min()) if idx.size else t
+            zmask, zidx, z_v, z_se = None, zidx[:0], z_v[:0], z_se[:0]
         if idx.size == 0:
             k_done = k
             break
@@ -438,6 +462,8 @@ def _run(
                 drive_k = np.where(drive_k > 0.0, drive_k * inv_eta, drive_k * eta)
             else:
                 drive_k = drive_k * inv_eta
+            if zmask is not None:
+                drive_k[zmask] = 0.0
 
         se = soc - cu * inv_q
         if ftable is not None:
@@ -464,6 +490,8 @@ def _run(
                 i, ok = current_from_power(drive_k, e, r0)
         else:
             i = drive_k
+            if zmask is not None:
+                i = np.where(zmask, 0.0, i)
         v = e - i * r0
         # Stop: below cut-off or empty while discharging, or undeliverable power.
         stop = v < v_cut
@@ -473,6 +501,8 @@ def _run(
             stop &= i >= 0.0
         if ok is not None:
             stop |= ~ok
+        if zmask is not None:
+            stop &= ~zmask
         any_stop = bool(stop.any())
         if any_stop:
             i = np.where(stop, 0.0, i)
@@ -484,6 +514,8 @@ def _run(
                 v_tr[k] = v_tr[k - 1] if k > 0 else v_end
                 v_tr[k, idx] = v
                 i_tr[k, idx] = i
+            if zmask is not None:
+                v_tr[k, zidx] = z_v
         if any_stop:
             gone = idx[stop]
             hit[gone] = True
@@ -491,17 +523,10 @@ def _run(
             if ok is not None:
                 undeliv[gone] = ~ok[stop]
             v_w, i_w = v, i  # the stopping voltage, zero current
-            leave(stop)
-            keep = ~stop
-            idx, lens = idx[keep], lens[keep]
-            soc, cu, vts, vtl, floss = soc[keep], cu[keep], vts[keep], vtl[keep], floss[keep]
-            i, v = i[keep], v[keep]
-            d_ts, g_ts, d_tl, g_tl = d_ts[keep], g_ts[keep], d_tl[keep], g_tl[keep]
-            if ftable is not None:
-                cum, prev_i = cum[keep], prev_i[keep]
+            retire(stop)
             full = False
         v_w, i_w = v, i
-        # State update of the working set.
+        # State update of the working set (zombies draw no current; their values are unused).
         vts = vts * d_ts
         vts += i * g_ts
         vtl = vtl * d_tl
@@ -520,15 +545,18 @@ def _run(
             hist[k + 1] = hist[k]
             hist[k + 1, idx] = cum
         if traces:
-            if full:
+            if full and zmask is None:
                 soc_tr[k + 1] = soc
                 se_tr[k + 1] = soc - cu * inv_q - floss
             else:
-                soc_tr[k + 1] = soc_tr[k]
-                se_tr[k + 1] = se_tr[k]
+                if not full:
+                    soc_tr[k + 1] = soc_tr[k]
+                    se_tr[k + 1] = se_tr[k]
                 soc_tr[k + 1, idx] = soc
                 se_tr[k + 1, idx] = soc - cu * inv_q - floss
-    leave(np.ones(idx.size, dtype=bool))
+                if zmask is not None:
+                    se_tr[k + 1, zidx] = z_se
+    leave(np.ones(idx.size, dtype=bool) if zmask is None else ~zmask)
     if traces and k_done < t:
         # Nothing left to simulate: the rest of the traces is frozen.
         soc_tr[k_done + 1 :] = soc_tr[k_done]
