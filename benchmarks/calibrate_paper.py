@@ -59,6 +59,7 @@ def evaluate(cd_af_m2: float, dwell_s: float, rate_c: float) -> dict[str, float 
         "mirror_final": -1.0 if mirror.final_soc is None else mirror.final_soc,
         "ix_classic": ix.classic_final_soc,
         "ix_flat_last": ix.depleted_during == ix_rows[-1].id,
+        "ix_flat_task": -1 if ix.depleted_during is None else int(ix.depleted_during),
         "ix_before_last": -1.0 if ix_rows[-2].soc_end is None else float(ix_rows[-2].soc_end),
         "ix_final": -1.0 if ix.final_soc is None else ix.final_soc,
     }
@@ -90,9 +91,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.fine:
         grid = itertools.product(
-            [0.10 + 0.02 * i for i in range(11)],
-            [0, 10, 20, 30, 40, 50, 60],
-            [0.9248, 0.90, 0.875, 0.85, 0.825, 0.80],
+            [0.04, 0.06, 0.08],
+            [70, 80, 90, 100, 110],
+            [0.78, 0.80, 0.82, 0.84, 0.86],
         )
     else:
         grid = itertools.product(
@@ -110,7 +111,7 @@ def main() -> None:
         print(
             f"cd_af={cd:.2f} dwell={dwell:>3} c={c:.4f}  A={float(m['a_final']):+.3f} "
             f"mirror_fails={m['mirror_fails']!s:5} IX classic={float(m['ix_classic']):.3f} "
-            f"IX flat in last={m['ix_flat_last']!s:5} loss={rows[-1][0]:.2f}",
+            f"IX flat in task {int(m['ix_flat_task']):>2} loss={rows[-1][0]:.2f}",
             flush=True,
         )
     rows.sort(key=lambda r: r[0])

@@ -162,6 +162,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_length(current_a: Any) -> int:
+    """Steps until the simulation stopped (the engine freezes a run at cut-off: 0 A after)."""
+    import numpy as np
+
+    nonzero = np.flatnonzero(np.asarray(current_a) != 0.0)
+    return int(nonzero[-1]) + 1 if nonzero.size else 0
+
+
 def _plots(result: dict[str, Any], table: Any, out_dir: Path) -> list[Path]:
     try:
         import matplotlib
@@ -181,11 +189,20 @@ def _plots(result: dict[str, Any], table: Any, out_dir: Path) -> list[Path]:
         (axes[1], "A mirrored", "mirrored (worst) order"),
     ):
         c = exps[key].continuous
-        t_min = c.time_s / 60.0
-        ax.plot(t_min, 100 * c.soc_eff, color="tab:blue", label="SOC (effective)")
+        n = _run_length(c.current_a)
+        t_min = c.time_s[: n + 1] / 60.0
+        ax.plot(t_min, 100 * c.soc_eff[: n + 1], color="tab:blue", label="SOC (effective)")
         ax.set_ylabel("SOC [%]")
         ax2 = ax.twinx()
-        ax2.plot(t_min[1:], c.current_a, color="tab:red", lw=0.8, label="current")
+        ax2.plot(t_min[1:], c.current_a[:n], color="tab:red", lw=0.8, label="current")
+        if c.continuous_cutoff_task is not None:
+            ax.annotate(
+                f"cut-off during task {c.continuous_cutoff_task}",
+                (t_min[-1], 100 * c.soc_eff[n]),
+                xytext=(-150, 30),
+                textcoords="offset points",
+                arrowprops={"arrowstyle": "->"},
+            )
         ax2.set_ylabel("current [A]")
         ax.set_title(f"Set A, {title}: " + " → ".join(str(i) for i in exps[key].plan.order))
         ax.set_ylim(0, 100)
@@ -199,7 +216,12 @@ def _plots(result: dict[str, Any], table: Any, out_dir: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(8, 4))
     exp = exps["IX hlf"]
     c = exp.continuous
-    ax.plot(c.time_s / 60.0, 100 * c.soc_eff, label="battery-aware (continuous simulation)")
+    n = _run_length(c.current_a)
+    ax.plot(
+        c.time_s[: n + 1] / 60.0,
+        100 * c.soc_eff[: n + 1],
+        label="battery-aware (continuous simulation)",
+    )
     tc, sc = classic_soc_trace(table, exp.plan)
     ax.plot(tc / 60.0, 100 * sc, "--", label="classic (linear energy)")
     ax.axhline(0, color="k", lw=0.5)
@@ -256,8 +278,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 if s["continuous_cutoff_task"] is not None
                 else _pct(cont)
             )
+            aware = "flat" if s["depleted_during"] is not None else _pct(s["final_soc"])
             print(
-                f"{key:12} {order:18} {_pct(s['final_soc']):>9} "
+                f"{key:12} {order:18} {aware:>9} "
                 f"{_pct(s['classic_final_soc']):>8} {flat:>12} {cont_txt:>10}  {notes[key]}"
             )
         print("\nbest order by brute force over all 720 orders:")

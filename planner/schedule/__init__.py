@@ -80,7 +80,7 @@ __all__ = [
 ]
 
 _ADAPTERS: OrderedDict[int, tuple[Any, CostModel]] = OrderedDict()
-_ADAPTER_CACHE_SIZE = 8
+_ADAPTER_CACHE_SIZE = 4
 
 
 def as_cost_model(table: Any) -> CostModel:

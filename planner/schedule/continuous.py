@@ -80,15 +80,21 @@ class ContinuousComparison:
         return max(both) if both else None
 
 
-def _speed(row: PlannedTask) -> float:
-    # Tasks without a battery-aware prediction (after a cut-off) fly the classic speed.
-    return float(row.speed_mps) if row.speed_mps is not None else float(row.classic.speed_mps)
+def _speed(row: PlannedTask, classic: bool = False) -> float:
+    # Tasks without a usable battery-aware speed fly the classic one: after a cut-off there is
+    # no prediction, and for a task that reaches cut-off at every speed the table's "best"
+    # speed is merely the one that fails soonest.
+    if classic or row.speed_mps is None or row.hits_cutoff:
+        return float(row.classic.speed_mps)
+    return float(row.speed_mps)
 
 
 def sequence_profile(
-    model: DroneModel, rows: Sequence[PlannedTask]
+    model: DroneModel, rows: Sequence[PlannedTask], *, classic: bool = False
 ) -> tuple[FloatArray, tuple[int, ...]]:
     """Concatenated motor power of ``rows`` at their speeds, and the end step of each task.
+
+    ``classic=True`` flies every task at the classic model's speed.
 
     Returns ``(power_w (T,), ends)`` with ``ends[i]`` the number of steps through task i. [W]
     """
@@ -100,7 +106,7 @@ def sequence_profile(
             model.airframe,
             row.payload_kg,
             row.distance_m,
-            _speed(row),
+            _speed(row, classic),
             model.mission,
             dt_s=model.dt_s,
         )

@@ -723,11 +723,13 @@ def _first_fit(
     rank = range(len(tasks)) if policy == "given" else hlf_order(tasks)
     groups: list[list[Task]] = [[]]
     ends: list[float] = [initial]
+    bound = getattr(cost, "delta_lower_bound", None)  # optional: cheap rejects
     for i in rank:
         task = tasks[i]
+        floor = bound(task.payload_kg, task.distance_m) if bound is not None else 0.0
         placed = False
         for g, group in enumerate(groups):
-            if ends[g] < reserve:
+            if ends[g] - floor < reserve:
                 continue
             if policy in ("hlf", "given"):  # the task goes last in the sortie's order
                 soc = ends[g]

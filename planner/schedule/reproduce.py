@@ -112,12 +112,12 @@ def reproduce(table: SocTable, reserve_soc: float = 0.0) -> dict[str, Any]:
 
 
 def classic_soc_trace(table: SocTable, p: Plan) -> tuple[FloatArray, FloatArray]:
-    """(time_s, soc) of the classic model along ``p``'s tasks at their speeds (Fig. 12). [s], [1]
+    """(time_s, soc) of the classic model along ``p``'s tasks at its own speeds (Fig. 12). [s], [1]
 
     The classic SOC falls linearly with the motor energy: ``SOC(t) = SOC₀ − ∫P dt/(η·E_nom)``.
     """
     model = table.model
-    power, _ = sequence_profile(model, p.tasks)
+    power, _ = sequence_profile(model, p.tasks, classic=True)
     total = float(np.asarray(classic_delta_soc(model.pack, power, model.dt_s)).ravel()[0])
     energy = np.concatenate([[0.0], np.cumsum(power)])
     soc = p.initial_soc - total * energy / energy[-1]

@@ -35,7 +35,7 @@ __all__ = ["TableCostModel"]
 
 _SCAN_POINTS = 801  # the table's dense speed scan
 _REFINE_POINTS = 201  # and its refinement around the minimum
-_CACHE_SIZE = 256
+_CACHE_SIZE = 128  # prepared tasks per table (≈ 80–150 kB each)
 
 
 def _table_nodes(table: SocTable) -> tuple[FloatArray, FloatArray]:
@@ -64,6 +64,47 @@ class _Curves:
     v_max: float
     classic_speed_mps: float
     classic_delta_soc: float
+    node_best: IntArray  # (K,) scan argmin at each SOC node alone (a query exactly at a node)
+    env_t: tuple[FloatArray, ...]  # per SOC interval: breakpoints in t of the lower envelope
+    env_j: tuple[IntArray, ...]  # per SOC interval: the scan index winning from each breakpoint
+    delta_floor: float  # a lower bound of the best ΔSOC over the SOC axis (quick rejects)
+
+
+def _allowed(bad: BoolArray) -> BoolArray:
+    """Scan speeds in competition: those not hitting cut-off, or all if every one does."""
+    return ~bad if not bad.all() else np.ones_like(bad)
+
+
+def _lower_envelope(a: FloatArray, b: FloatArray, ok: BoolArray) -> tuple[FloatArray, IntArray]:
+    """Lower envelope over t ∈ [0, 1] of the lines a_j + b_j·t (j with ``ok``).
+
+    Returns breakpoints ``t0 = 0 < t1 < …`` and the index of the line that is lowest just after
+    each breakpoint (a query exactly at t = 0 is answered from the node itself).
+    """
+    idx = np.flatnonzero(ok)
+    a, b = a[idx], b[idx]
+    ts: list[float] = [0.0]
+    js: list[int] = []
+    first = np.flatnonzero(a == a.min())  # lowest at t = 0; of equals, the one falling fastest
+    cur = int(first[np.argmin(b[first])])
+    t_cur = 0.0
+    while True:
+        js.append(int(idx[cur]))
+        steeper = b < b[cur]  # only lines falling faster can overtake
+        if not steeper.any():
+            break
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross = (a - a[cur]) / (b[cur] - b)
+        cross = np.where(steeper & (cross > t_cur), cross, np.inf)
+        t_next = float(cross.min())
+        if not t_next < 1.0:
+            break
+        # among lines crossing there, the one that stays lowest afterwards: smallest slope
+        cands = np.flatnonzero(cross == t_next)
+        cur = int(cands[np.argmin(b[cands])])
+        ts.append(t_next)
+        t_cur = t_next
+    return np.asarray(ts, dtype=np.float64), np.asarray(js, dtype=np.int64)
 
 
 class TableCostModel:
@@ -139,6 +180,10 @@ class TableCostModel:
         speed, delta, hits = self._best_one(curves, float(soc))
         return TaskCost(speed, delta, soc - delta, hits)
 
+    def delta_lower_bound(self, payload_kg: float, distance_m: float) -> float:
+        """A lower bound of the task's best battery-aware ΔSOC from any SOC (quick rejects). [1]"""
+        return self._curves(payload_kg, distance_m).delta_floor
+
     def best_end_soc(
         self, payload_kg: float, distance_m: float, soc: FloatArray
     ) -> tuple[FloatArray, BoolArray]:
@@ -199,6 +244,21 @@ class TableCostModel:
         scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
         scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
         classic = table.best_speed(w, d, float(self._gs[-1]), classic=True)
+        n_nodes = scan_f.shape[0]
+        node_best = np.array(
+            [
+                int(np.argmin(np.where(_allowed(scan_bad[k]), scan_f[k], np.inf)))
+                for k in range(n_nodes)
+            ],
+            dtype=np.int64,
+        )
+        env_t, env_j = [], []
+        for k in range(n_nodes - 1):
+            ok = _allowed(scan_bad[k] | scan_bad[k + 1])
+            t_k, j_k = _lower_envelope(scan_f[k], scan_f[k + 1] - scan_f[k], ok)
+            env_t.append(t_k)
+            env_j.append(j_k)
+        floor = float(np.min(scan_f)) - 1e-6  # the refinement gains far less than 1e-6
         return _Curves(
             u,
             m,
@@ -211,6 +271,10 @@ class TableCostModel:
             v_max,
             float(classic.speed_mps),
             float(classic.delta_soc),
+            node_best,
+            tuple(env_t),
+            tuple(env_j),
+            floor,
         )
 
     def _hermite(self, u: FloatArray, m: FloatArray, v: FloatArray, i: IntArray) -> FloatArray:
@@ -290,12 +354,18 @@ class TableCostModel:
         u = lo_w * c.u[k] + hi_w * c.u[k + 1]
         m = lo_w * c.m[k] + hi_w * c.m[k + 1]
         cut = (lo_used & c.cut[k]) | (hi_used & c.cut[k + 1])
-        f = lo_w * c.scan_f[k] + hi_w * c.scan_f[k + 1]  # (M, S)
-        bad = (lo_used & c.scan_bad[k]) | (hi_used & c.scan_bad[k + 1])
-        f = np.where(bad & ~bad.all(axis=1, keepdims=True), np.inf, f)
-        j = np.argmin(f, axis=1)
+        # the scan's argmin, from each SOC interval's lower envelope (no (M, 801) arrays)
+        j = np.empty(s.shape[0], dtype=np.int64)
+        at_lo, at_hi = fs <= 0.0, fs >= 1.0
+        j[at_lo] = c.node_best[k[at_lo]]
+        j[at_hi] = c.node_best[k[at_hi] + 1]
+        inner = np.flatnonzero(~at_lo & ~at_hi)
+        for kk in np.unique(k[inner]):
+            sel = inner[k[inner] == kk]
+            pos = np.searchsorted(c.env_t[kk], fs[sel], side="right") - 1
+            j[sel] = c.env_j[kk][pos]
         rows = np.arange(s.shape[0])
-        f_best = f[rows, j]
+        f_best = (1.0 - fs) * c.scan_f[k, j] + fs * c.scan_f[k + 1, j]
         v_best = c.scan_v[j]
         step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
         lo = np.maximum(c.v_min, v_best - step)

@@ -1,0 +1,90 @@
+"""``socplan plan`` and ``socplan reproduce`` (api/cli/plan.py)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from api.cli import main
+from planner.schedule.paper import SET_A, TABLE_IX
+
+
+def _write(tmp_path: Path, obj: object, name: str = "tasks.json") -> Path:
+    path = tmp_path / name
+    path.write_text(json.dumps(obj), encoding="utf-8")
+    return path
+
+
+def test_plan_json_is_the_plan_document(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _write(tmp_path, {"tasks": [t.to_dict() for t in TABLE_IX]})
+    assert main(["plan", str(path), "--json", "--soc", "0.9", "--reserve", "0.2"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["order"] == [5, 3, 4, 1, 6, 2]
+    assert doc["initial_soc"] == 0.9 and doc["reserve_soc"] == 0.2
+    assert set(doc["tasks"][0]["classic"]) == {
+        "speed_mps",
+        "soc_start",
+        "delta_soc",
+        "soc_end",
+        "decision",
+    }
+    assert doc["tasks"][0]["soc_start"] == 0.9
+    for key in ("final_soc", "classic_final_soc", "sorties", "first_no_go", "table_hash"):
+        assert key in doc
+
+
+def test_plan_table_output_and_policies(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _write(tmp_path, [t.to_dict() for t in SET_A])
+    assert main(["plan", str(path), "--policy", "optimal", "--preset", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert "policy optimal (exact-dp)" in out and "classic" in out
+    assert "first NO-GO" in out and "sorties" in out  # the paper preset needs two batteries
+
+
+@pytest.mark.parametrize(
+    ("content", "args", "message"),
+    [
+        ("[]", [], "empty"),
+        (
+            '[{"id": 1, "payload_kg": 0.1, "distance_m": 100}, {"id": 1, "payload_kg": 0.2, '
+            '"distance_m": 100}]',
+            [],
+            "task 1: id is duplicated",
+        ),
+        ('[{"id": "x", "payload_kg": 0.9, "distance_m": 100}]', [], "task 'x': payload_kg"),
+        ('[{"id": "x", "payload_kg": 0.1, "distance_m": 5000}]', [], "task 'x': distance_m"),
+        ('[{"id": "x", "payload_kg": 0.1, "distance_m": 100}]', ["--soc", "1.5"], "initial_soc"),
+        (
+            '[{"id": "x", "payload_kg": 0.1, "distance_m": 100}]',
+            ["--preset", "nope"],
+            "unknown preset",
+        ),
+        ("{not json", [], "not valid JSON"),
+    ],
+)
+def test_plan_bad_input_is_one_line_exit_2(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    content: str,
+    args: list[str],
+    message: str,
+) -> None:
+    path = tmp_path / "t.json"
+    path.write_text(content, encoding="utf-8")
+    assert main(["plan", str(path), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("socplan: error:") and message in err and err.count("\n") == 1
+
+
+def test_reproduce_prints_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("matplotlib")
+    assert main(["reproduce", "--out-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "A hlf" in out and "6→5→2→4→3→1" in out and "IX hlf" in out
+    for name in ("fig11_set_a.png", "fig12_table_ix.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert main(["reproduce", "--json", "--no-plots"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["experiments"]["A hlf"]["order"] == [6, 5, 2, 4, 3, 1]
