@@ -370,3 +370,36 @@ def test_custom_rate_capacity_parameters_change_the_result() -> None:
     a = simulate_current(pack, np.full(600, 1.7), 1.0, 1.0).delta_soc[0]
     b = simulate_current(CELL, np.full(600, 1.7), 1.0, 1.0).delta_soc[0]
     assert a > b
+
+
+@pytest.mark.parametrize("with_lengths", [False, True])
+def test_batch_equals_one_profile_at_a_time(with_lengths: bool) -> None:
+    # Many profiles stopping (cut-off, own length) at different steps exercise the freezing and
+    # the working-set compaction; each must equal its own single-profile run, trace by trace.
+    pack = get_pack("lipo3s5000")
+    rng = np.random.default_rng(7)
+    n, t = 40, 200
+    power = rng.uniform(60.0, 200.0, (n, 1)) * (1.0 + 0.3 * np.sin(np.arange(t) / 17.0))
+    power[::9] *= -0.3  # some regenerate
+    soc0 = rng.uniform(0.01, 0.2, n)
+    lengths = rng.integers(0, t + 1, n) if with_lengths else None
+    batch = simulate_power(pack, power, 1.0, soc0, lengths=lengths)
+    assert 5 < int(batch.hit_cutoff.sum()) < n - 5
+    assert len(set(batch.cutoff_time_s[batch.hit_cutoff])) > 5  # at many different steps
+    for k in range(n):
+        own = power[k] if lengths is None else power[k, : lengths[k]]
+        if own.size == 0:
+            assert batch.delta_soc[k] == 0.0 and not batch.hit_cutoff[k]
+            continue
+        one = simulate_power(pack, own, 1.0, soc0[k])
+        m = own.size
+        np.testing.assert_allclose(batch.soc_eff[k, : m + 1], one.soc_eff[0], atol=1e-15)
+        np.testing.assert_allclose(batch.voltage_v[k, :m], one.voltage_v[0], atol=1e-12)
+        np.testing.assert_allclose(batch.current_a[k, :m], one.current_a[0], atol=1e-12)
+        assert batch.delta_soc[k] == pytest.approx(one.delta_soc[0], abs=1e-15)
+        assert batch.hit_cutoff[k] == one.hit_cutoff[0]
+        np.testing.assert_array_equal(batch.cutoff_time_s[k], one.cutoff_time_s[0])
+        assert batch.final_state.v_tl_v[k] == pytest.approx(one.final_state.v_tl_v[0], abs=1e-15)
+        # after its own end the trace is frozen
+        assert np.all(batch.soc_eff[k, m:] == batch.soc_eff[k, m])
+        assert np.all(batch.current_a[k, m:] == 0.0)
