@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import select
 import time
 from collections import deque
 from typing import Any, NamedTuple
@@ -95,17 +96,30 @@ class Client:
     def close(self) -> None:
         self.conn.close()
 
-    def pump(self, timeout_s: float = 0.0) -> None:
+    def pump(self, timeout_s: float = 0.0, until_any: bool = False) -> None:
+        """Read messages for ``timeout_s`` (or until one arrives, with ``until_any``)."""
         deadline = time.monotonic() + timeout_s
+        got = False
         while True:
             msg = self.conn.recv_msg()
             if msg is not None:
                 if msg.get_type() != "BAD_DATA":
                     self.queues.setdefault(msg.get_type(), deque()).append(msg)
+                got = True
                 continue
-            if time.monotonic() >= deadline:
+            if time.monotonic() >= deadline or (until_any and got):
                 return
-            time.sleep(0.002)
+            self._select(deadline - time.monotonic())
+
+    def _select(self, timeout_s: float) -> None:
+        fd = getattr(self.conn, "fd", None)
+        if fd is None:
+            time.sleep(min(max(timeout_s, 0.0), 0.002))
+            return
+        try:
+            select.select([fd], [], [], min(max(timeout_s, 0.0), 0.05))
+        except (OSError, ValueError):
+            time.sleep(0.001)
 
     def wait(self, mtype: str | tuple[str, ...], timeout_s: float = 5.0, cond: Any = None) -> Any:
         types = (mtype,) if isinstance(mtype, str) else mtype
@@ -119,7 +133,7 @@ class Client:
                         return m
             if time.monotonic() > deadline:
                 raise TimeoutError(f"no {types} within {timeout_s} s")
-            self.pump(0.01)
+            self.pump(min(0.05, max(deadline - time.monotonic(), 0.0)), until_any=True)
 
     def drain(self, mtype: str) -> list[Any]:
         self.pump(0.0)
