@@ -376,11 +376,15 @@ def _run(
     cu = cu_end[idx]
     vts = vts_end[idx]
     vtl = vtl_end[idx]
-    lens = lengths[idx]
     v_w = v_end[idx]  # voltage and current of the last step of the working set
     i_w = i_end[idx]
-    next_end = int(lens.min()) if idx.size else t
     floss = np.zeros(idx.size)
+    # Where each profile sits in the working set (−1: not there), and the profiles whose own
+    # length ends before step k: order[ends[k]:ends[k + 1]] end at step k.
+    pos_of = np.full(n, -1, dtype=np.intp)
+    pos_of[idx] = np.arange(idx.size)
+    order = np.argsort(lengths, kind="stable")
+    ends = np.searchsorted(lengths[order], np.arange(t + 2), side="left")
 
     if ftable is not None:
         w_steps = max(1, round(ftable.window_s / dt))
@@ -400,56 +404,61 @@ def _run(
         soc_tr[0] = state0.soc
         se_tr[0] = se0
 
-    def leave(mask: BoolArray) -> None:
-        """Move the profiles in ``mask`` (working-set positions) to the full-size results."""
-        gone = idx[mask]
-        soc_end[gone] = soc[mask]
-        cu_end[gone] = cu[mask]
-        vts_end[gone] = vts[mask]
-        vtl_end[gone] = vtl[mask]
-        se_end[gone] = soc[mask] - cu[mask] * inv_q - floss[mask]
-        v_end[gone] = v_w[mask]
-        i_end[gone] = i_w[mask]
+    def leave(pos: IntArray | BoolArray) -> None:
+        """Move the profiles at working-set positions ``pos`` to the full-size results."""
+        gone = idx[pos]
+        soc_end[gone] = soc[pos]
+        cu_end[gone] = cu[pos]
+        vts_end[gone] = vts[pos]
+        vtl_end[gone] = vtl[pos]
+        se_end[gone] = soc[pos] - cu[pos] * inv_q - floss[pos]
+        v_end[gone] = v_w[pos]
+        i_end[gone] = i_w[pos]
         if ftable is not None:
-            floss_end[gone] = floss[mask]
+            floss_end[gone] = floss[pos]
 
-    # Profiles that stop are first kept in the working set as frozen "zombies" (current forced
-    # to 0, their final state already saved, their trace columns held); the set is compacted
-    # only when zombies are a sizeable part of it, which keeps the number of compactions small.
-    zmask: BoolArray | None = None
-    zidx = np.zeros(0, dtype=np.intp)  # full indices of the zombies
+    # Profiles that stop are first kept in the working set as frozen "zombies" (no current,
+    # final state already saved, trace columns held); the set is compacted only when zombies
+    # are a sizeable part of it, which keeps the number of compactions small.
+    zmask = np.zeros(idx.size, dtype=bool)
+    n_z = 0
+    zidx = np.zeros(0, dtype=np.intp)  # full indices of the zombies (for the traces)
     z_v = np.zeros(0)  # their frozen voltage and SOC_eff (trace values)
     z_se = np.zeros(0)
     compact_at = max(32, n // 16)
 
-    def retire(mask: BoolArray) -> None:
-        """Freeze the profiles in ``mask`` (working-set positions): save them, mark zombies."""
-        nonlocal zmask, zidx, z_v, z_se
-        leave(mask)
-        gone = idx[mask]
-        zmask = mask.copy() if zmask is None else zmask | mask
-        zidx = np.concatenate([zidx, gone])
-        z_v = np.concatenate([z_v, v_end[gone]])
-        z_se = np.concatenate([z_se, se_end[gone]])
+    def retire(pos: IntArray) -> None:
+        """Freeze the profiles at working-set positions ``pos``: save them, mark zombies."""
+        nonlocal n_z, zidx, z_v, z_se
+        leave(pos)
+        zmask[pos] = True
+        n_z += pos.size
+        if traces:
+            gone = idx[pos]
+            zidx = np.concatenate([zidx, gone])
+            z_v = np.concatenate([z_v, v_end[gone]])
+            z_se = np.concatenate([z_se, se_end[gone]])
 
     k_done = t
     for k in range(t):
-        if k >= next_end:
+        if k > 0 and ends[k + 1] > ends[k]:
             # Profiles whose own length ends here: their state is final.
-            ended = lens <= k
-            if zmask is not None:
-                ended &= ~zmask
-            retire(ended)
-            live_lens = lens if zmask is None else lens[~zmask]
-            next_end = int(live_lens.min()) if live_lens.size else t
-        if zmask is not None and zidx.size >= min(compact_at, idx.size):
+            p_end = pos_of[order[ends[k] : ends[k + 1]]]
+            p_end = p_end[p_end >= 0]
+            p_end = p_end[~zmask[p_end]]
+            if p_end.size:
+                retire(p_end)
+        if n_z and n_z >= min(compact_at, idx.size):
             keep = ~zmask
-            idx, lens = idx[keep], lens[keep]
+            pos_of[idx] = -1
+            idx = idx[keep]
+            pos_of[idx] = np.arange(idx.size)
             soc, cu, vts, vtl, floss = soc[keep], cu[keep], vts[keep], vtl[keep], floss[keep]
             v_w, i_w = v_w[keep], i_w[keep]
             if ftable is not None:
                 cum, prev_i = cum[keep], prev_i[keep]
-            zmask, zidx, z_v, z_se = None, zidx[:0], z_v[:0], z_se[:0]
+            zmask = np.zeros(idx.size, dtype=bool)
+            n_z, zidx, z_v, z_se = 0, zidx[:0], z_v[:0], z_se[:0]
         if idx.size == 0:
             k_done = k
             break
@@ -462,8 +471,10 @@ def _run(
                 drive_k = np.where(drive_k > 0.0, drive_k * inv_eta, drive_k * eta)
             else:
                 drive_k = drive_k * inv_eta
-            if zmask is not None:
+            if n_z:
                 drive_k[zmask] = 0.0
+        elif n_z:
+            drive_k = np.where(zmask, 0.0, drive_k)
 
         se = soc - cu * inv_q
         if ftable is not None:
@@ -490,8 +501,6 @@ def _run(
                 i, ok = current_from_power(drive_k, e, r0)
         else:
             i = drive_k
-            if zmask is not None:
-                i = np.where(zmask, 0.0, i)
         v = e - i * r0
         # Stop: below cut-off or empty while discharging, or undeliverable power.
         stop = v < v_cut
@@ -501,7 +510,7 @@ def _run(
             stop &= i >= 0.0
         if ok is not None:
             stop |= ~ok
-        if zmask is not None:
+        if n_z:
             stop &= ~zmask
         any_stop = bool(stop.any())
         if any_stop:
@@ -514,17 +523,17 @@ def _run(
                 v_tr[k] = v_tr[k - 1] if k > 0 else v_end
                 v_tr[k, idx] = v
                 i_tr[k, idx] = i
-            if zmask is not None:
+            if n_z:
                 v_tr[k, zidx] = z_v
         if any_stop:
-            gone = idx[stop]
+            p_stop = np.flatnonzero(stop)
+            gone = idx[p_stop]
             hit[gone] = True
             cutoff_t[gone] = k * dt
             if ok is not None:
-                undeliv[gone] = ~ok[stop]
+                undeliv[gone] = ~ok[p_stop]
             v_w, i_w = v, i  # the stopping voltage, zero current
-            retire(stop)
-            full = False
+            retire(p_stop)
         v_w, i_w = v, i
         # State update of the working set (zombies draw no current; their values are unused).
         vts = vts * d_ts
@@ -545,18 +554,17 @@ def _run(
             hist[k + 1] = hist[k]
             hist[k + 1, idx] = cum
         if traces:
-            if full and zmask is None:
+            if full:
                 soc_tr[k + 1] = soc
                 se_tr[k + 1] = soc - cu * inv_q - floss
             else:
-                if not full:
-                    soc_tr[k + 1] = soc_tr[k]
-                    se_tr[k + 1] = se_tr[k]
+                soc_tr[k + 1] = soc_tr[k]
+                se_tr[k + 1] = se_tr[k]
                 soc_tr[k + 1, idx] = soc
                 se_tr[k + 1, idx] = soc - cu * inv_q - floss
-                if zmask is not None:
-                    se_tr[k + 1, zidx] = z_se
-    leave(np.ones(idx.size, dtype=bool) if zmask is None else ~zmask)
+            if n_z:
+                se_tr[k + 1, zidx] = z_se
+    leave(~zmask)
     if traces and k_done < t:
         # Nothing left to simulate: the rest of the traces is frozen.
         soc_tr[k_done + 1 :] = soc_tr[k_done]
