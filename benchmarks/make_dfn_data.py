@@ -146,10 +146,13 @@ def sampled_profile(
 
 
 def run_length(power_w: np.ndarray, dt_s: float) -> list[list[float]]:
-    """Compress a sampled piecewise-constant profile into [duration_s, power_w] steps."""
+    """Compress a sampled piecewise-constant profile into [duration_s, power_w] steps.
+
+    Samples within 1 µW of the current step's power join it (the sampled profile carries
+    rounding noise from its energy-preserving cell averages)."""
     steps: list[list[float]] = []
     for p in power_w:
-        if steps and steps[-1][1] == float(p):
+        if steps and abs(steps[-1][1] - float(p)) <= 1e-6:
             steps[-1][0] += dt_s
         else:
             steps.append([dt_s, float(p)])
@@ -296,57 +299,78 @@ def pulse_test(cfg: CellConfig) -> list[tuple[float, float, float]]:
     ]
 
 
+class PowerRunner:
+    """DFN in power mode with the power as an input: one built model per start SOC, then each
+    piecewise-constant step is one ``Simulation.step`` (no model rebuild per power level)."""
+
+    def __init__(self, pv: Any) -> None:
+        import pybamm
+
+        self._pv = pv.copy()
+        self._pv["Lower voltage cut-off [V]"] = DRONE_CUTOFF_V
+        self._pv["Power function [W]"] = pybamm.InputParameter("Power [W]")
+        self._sims: dict[float, Any] = {}
+
+    def simulation(self, soc0: float) -> Any:
+        import pybamm
+
+        sim = self._sims.get(soc0)
+        if sim is None:
+            pv = self._pv.copy()
+            pv.set_initial_state(soc0)
+            model = pybamm.lithium_ion.DFN(options={"operating mode": "power"})
+            sim = pybamm.Simulation(model, parameter_values=pv)
+            sim.build()
+            self._sims[soc0] = sim
+        return sim
+
+
 def run_profile(
-    cfg: CellConfig, pv: Any, q_window_ah: float, spec: dict[str, Any]
+    cfg: CellConfig, runner: PowerRunner, q_window_ah: float, spec: dict[str, Any]
 ) -> dict[str, Any]:
     """DFN answer for one motor-power profile on one cell of the pack."""
     import pybamm
 
     share = 1.0 / (EFFICIENCY * cfg.n_series * cfg.n_parallel)
-    steps = []
+    sim = runner.simulation(float(spec["soc0"]))
+    sim._solution = None  # start from the rested initial state
+    t_end = 0.0
+    ends = iter(spec["task_end_s"])
+    next_end = next(ends)
+    task_q: list[float] = []
+    v_min = math.inf
+    hit = False
+    sol = None
     for duration, power in spec["steps"]:
-        period = 1 if duration <= 60 else 5
-        if power == 0.0:
-            steps.append(pybamm.step.rest(duration=duration, period=period))
-        else:
-            steps.append(
-                pybamm.step.power(
-                    power * share,
-                    duration=duration,
-                    period=period,
-                    termination=f"{DRONE_CUTOFF_V} V",
-                )
+        try:
+            sol = sim.step(
+                duration, inputs={"Power [W]": power * share}, t_eval=np.array([0.0, duration])
             )
-    pv = pv.copy()
-    pv["Lower voltage cut-off [V]"] = 2.0  # let the per-step 3.0 V termination act first
-    sim = pybamm.Simulation(
-        pybamm.lithium_ion.DFN(), parameter_values=pv, experiment=pybamm.Experiment(steps)
-    )
-    sol = sim.solve(initial_soc=spec["soc0"])
-    t = np.asarray(sol["Time [s]"].entries)
-    q = np.asarray(sol["Discharge capacity [A.h]"].entries)
-    v = np.asarray(sol["Voltage [V]"].entries)
-    total = float(sum(d for d, _ in spec["steps"]))
-    below = np.nonzero(v <= DRONE_CUTOFF_V + 1e-6)[0]
-    hit = below.size > 0
-    if hit:  # first crossing, interpolated between output points
-        k = int(below[0])
-        if k > 0 and v[k - 1] > v[k]:
-            f = (v[k - 1] - DRONE_CUTOFF_V) / (v[k - 1] - v[k])
-        else:
-            f = 1.0
-        f = min(max(f, 0.0), 1.0)
-        k0 = max(k - 1, 0)
-        t_cut = float(t[k0] + f * (t[k] - t[k0]))
-        q_end = float(q[k0] + f * (q[k] - q[k0]))
-        v_end = DRONE_CUTOFF_V
-        v_min = DRONE_CUTOFF_V
+        except pybamm.SolverError as exc:
+            # The step's higher power pulls the voltage below cut-off at once: cut-off at the
+            # start of the step (the previous solution holds the state there).
+            if "non-positive at initial conditions" not in str(exc):
+                raise
+            hit = True
+            v_min = DRONE_CUTOFF_V
+            break
+        v = np.asarray(sol["Voltage [V]"].entries)
+        v_min = min(v_min, float(v.min()))
+        if sol.termination != "final time":
+            hit = True
+            break
+        t_end += duration
+        if abs(t_end - next_end) < 1e-6:
+            task_q.append(float(sol["Discharge capacity [A.h]"].entries[-1]))
+            next_end = next(ends, math.inf)
+    if sol is None:  # below cut-off at the very start
+        t, q_end = 0.0, 0.0
     else:
-        if abs(t[-1] - total) > 1e-3:
-            raise RuntimeError(f"{spec['name']}: DFN stopped at {t[-1]} s of {total} s")
-        t_cut = math.nan
-        q_end, v_end, v_min = float(q[-1]), float(v[-1]), float(v.min())
-    task_q = [float(np.interp(min(te, t_cut) if hit else te, t, q)) for te in spec["task_end_s"]]
+        t = float(sol["Time [s]"].entries[-1])
+        q_end = float(sol["Discharge capacity [A.h]"].entries[-1])
+    v_end = DRONE_CUTOFF_V if hit or sol is None else float(sol["Voltage [V]"].entries[-1])
+    if hit:
+        task_q += [q_end] * (len(spec["task_end_s"]) - len(task_q))
     return {
         "charge_ah": q_end,
         "delta_soc": q_end / q_window_ah,
@@ -354,7 +378,7 @@ def run_profile(
         "v_end_cell_v": v_end,
         "v_min_cell_v": v_min,
         "hit_cutoff": bool(hit),
-        "cutoff_time_s": None if not hit else t_cut,
+        "cutoff_time_s": t if hit else None,
     }
 
 
@@ -380,11 +404,12 @@ def generate(cfg: CellConfig) -> None:
     print(f"{cfg.name}: pulse test done ({time.perf_counter() - t0:.1f} s)")
     pv = parameter_values(cfg)
     q_window = window_capacity_ah(pv)
+    runner = PowerRunner(pv)
     af = get_airframe("ardrone2")
     specs = profile_specs(af)
     for n, spec in enumerate(specs):
         t1 = time.perf_counter()
-        spec["dfn"] = run_profile(cfg, pv, q_window, spec)
+        spec["dfn"] = run_profile(cfg, runner, q_window, spec)
         spec["dfn"]["wall_s"] = round(time.perf_counter() - t1, 3)
         if n % 20 == 0:
             print(f"  {n + 1}/{len(specs)} {spec['name']}: {spec['dfn']}")

@@ -55,9 +55,11 @@ from planner.battery.fit import (  # noqa: E402
     fit_cell,
     load_discharge_curves,
     load_pulse_test,
+    save_fitted_cell,
 )
 
 DATA_DIR = REPO / "tests" / "data" / "dfn"
+PRESET_DIR = REPO / "planner" / "battery" / "data"
 CELLS = ("ecker2015_5ah", "chen2020_lgm50")
 
 
@@ -162,6 +164,11 @@ class Comparison:
             e = self.errors(which, mask=m)
             out[f"{which}_max_abs_dsoc"] = float(np.max(np.abs(e)))
             out[f"{which}_mean_abs_dsoc"] = float(np.mean(np.abs(e)))
+        for which in ("aware", "aware_eff", "classic"):
+            out[f"{which}_max_abs_dsoc_all"] = float(np.max(np.abs(self.errors(which))))
+        worst = int(np.argmax(np.abs(self.errors("aware"))))
+        out["aware_worst_profile_all"] = self.names[worst]
+        out["completed_by_both"] = int(m.sum())
         dv = (self.aware_v_end - self.dfn_v_end)[m]
         out["aware_max_abs_v_end"] = float(np.max(np.abs(dv)))
         out["aware_rms_v_end"] = float(np.sqrt(np.mean(dv**2)))
@@ -282,11 +289,16 @@ def print_cell(result: dict[str, Any], *, per_profile: bool) -> None:
                 f"{base.aware_v_end[i]:7.3f} {cut:>18s}"
             )
     print(
-        f"\n{'model (profiles completed by both)':44s} {'max|ΔSOC err|%':>14s} {'mean%':>6s} "
+        f"\n{'model (profiles neither cuts off)':44s} {'max|ΔSOC err|%':>14s} {'mean%':>6s} "
         f"{'max|V_end err|':>14s} {'cut-off agree':>13s} {'max cut-time err':>16s}"
     )
     for key, comp in comps.items():
         s = comp.summary()
+        s_all = (
+            f"    all {s['profiles']} profiles (incl. cut-off ones): max|ΔSOC err| aware "
+            f"{_pct(s['aware_max_abs_dsoc_all'])} % ({s['aware_worst_profile_all']}), "
+            f"classic {_pct(s['classic_max_abs_dsoc_all'])} %"
+        )
         cut_t = "—" if s["cutoff_time_max_abs_s"] is None else f"{s['cutoff_time_max_abs_s']:.0f} s"
         print(
             f"{'aware, ' + comp.label:44s} {_pct(s['aware_max_abs_dsoc']):>14s} "
@@ -304,6 +316,7 @@ def print_cell(result: dict[str, Any], *, per_profile: bool) -> None:
                 f"{_pct(s['classic_mean_abs_dsoc']):>6s} {'—':>14s} "
                 f"{s['cutoff_agree_classic']:>5d}/{s['profiles']:<7d}"
             )
+        print(s_all)
     base = comps["curves+pulse"]
     seq = [i for i, k in enumerate(base.kinds) if k == "sequence"]
     print("\n6-task sets (seed Tables VIII–IX), fitted (curves+pulse): SOC at the end")
@@ -330,6 +343,11 @@ def main() -> int:
     parser.add_argument("--regenerate", action="store_true", help="re-run make_dfn_data.py")
     parser.add_argument("--per-profile", action="store_true")
     parser.add_argument("--json", type=Path, help="write the summary figures here")
+    parser.add_argument(
+        "--write-presets",
+        action="store_true",
+        help="save the curves+pulse fits as presets under planner/battery/data/",
+    )
     args = parser.parse_args()
     cells = args.cell or list(CELLS)
     if args.regenerate:
@@ -345,6 +363,20 @@ def main() -> int:
             "fits": {k: v["fit"].report.to_dict() for k, v in result["fits"].items()},
             "comparisons": {k: c.summary() for k, c in result["comparisons"].items()},
         }
+        if args.write_presets:
+            fit = result["fits"]["curves+pulse"]["fit"]
+            validation = {
+                k: {key: val for key, val in summ.items() if key not in ("sim_wall_s", "label")}
+                for k, summ in figures[cell]["comparisons"].items()
+            }
+            extra = {
+                "reference": f"tests/data/dfn/{cell}_*",
+                "pybamm_version": result["ref"]["pybamm_version"],
+                "validation_vs_dfn": validation,
+            }
+            path = PRESET_DIR / f"{cell}.json"
+            save_fitted_cell(CellFit(fit.cell, fit.report, extra), path)
+            print(f"wrote preset {fit.cell.name!r} -> {path.relative_to(REPO)}")
     if args.json:
         args.json.write_text(json.dumps(figures, indent=2) + "\n")
     return 0
