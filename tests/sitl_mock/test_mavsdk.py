@@ -160,3 +160,26 @@ def test_mavsdk_delivery_flight(autopilot: str) -> None:
     assert total == out["n_up"]
     currents = [c for c, _ in progress]
     assert currents == sorted(currents) and currents[-1] >= total - 1
+
+
+def test_mavsdk_discovers_a_px4_style_udp_vehicle() -> None:
+    # PX4 SITL style: the vehicle sends to the client's UDP port (MAVSDK udpin://).
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+
+    async def discover(url: str) -> object:
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(config) as mavsdk:
+            await mavsdk.add_any_connection(url)
+            system = await mavsdk.first_autopilot(timeout_s=10.0)
+            assert system is not None
+            return Autopilot(await system.autopilot_type())
+
+    cfg = SimConfig(autopilot="px4", connect=f"udpout:127.0.0.1:{port}", speedup=5.0)
+    with SimVehicle(cfg) as veh:
+        assert veh.mavsdk_url == f"udpin://127.0.0.1:{port}"
+        assert asyncio.run(asyncio.wait_for(discover(veh.mavsdk_url), 20.0)) == Autopilot.PX4

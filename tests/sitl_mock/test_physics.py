@@ -190,3 +190,61 @@ def test_cutoff_fails_visibly_in_telemetry_and_truth() -> None:
     assert before[-1].voltage_v <= 9.0 + 0.3
     assert truth.samples[-1].alt_m == 0.0 and not truth.samples[-1].armed
     assert truth.cutoff_time_s == cut.time_s
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_autopilot_battery_failsafe_takes_over(autopilot: str) -> None:
+    # ArduPilot: remaining capacity below BATT_LOW_MAH with BATT_FS_LOW_ACT = 2 -> RTL
+    # (failsafe-battery wiki). PX4: counted remaining below BAT_CRIT_THR (0.07) with
+    # COM_LOW_BAT_ACT = 2 -> AUTO.LAND (PX4 safety docs). Both land and disarm.
+    if autopilot == "ardupilot":
+        cfg = SimConfig(
+            autopilot="ardupilot",
+            connect="tcpin:127.0.0.1:0",
+            home_deg=HOME,
+            speedup=50.0,
+            params={"BATT_LOW_MAH": 4980, "BATT_FS_LOW_ACT": 2},
+        )
+        expected_mode, text = "RTL", "Battery 1 is low"
+    else:
+        cfg = SimConfig(
+            autopilot="px4",
+            connect="tcpin:127.0.0.1:0",
+            home_deg=HOME,
+            speedup=50.0,
+            counter_start_frac=0.075,
+            params={"COM_LOW_BAT_ACT": 2},
+        )
+        expected_mode, text = "AUTO.LAND", "Critical battery level!"
+    with SimVehicle(cfg) as veh:
+        cli = Client(veh.client_url)
+        try:
+            cli.heartbeat()
+            if autopilot == "ardupilot":
+                assert cli.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4).result == 0
+            assert cli.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+            assert (
+                cli.command(
+                    mavlink.MAV_CMD_NAV_TAKEOFF,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    10.0 if autopilot == "ardupilot" else HOME[2] + 10.0,
+                ).result
+                == 0
+            )
+            assert veh.wait_until(lambda v: v.mode_name == expected_mode, 20.0)
+            assert veh.wait_until(lambda v: not v.armed, 20.0)
+            cli.pump(0.1)
+            texts = [m.text for m in cli.drain("STATUSTEXT")]
+            batt = cli.drain("BATTERY_STATUS")[-1]
+        finally:
+            cli.close()
+        truth = veh.truth
+    assert any(text in t for t in texts)
+    assert batt.charge_state >= mavlink.MAV_BATTERY_CHARGE_STATE_LOW
+    assert truth.events_of("battery_failsafe") and truth.events_of("landed")
+    assert not truth.hit_cutoff

@@ -365,3 +365,15 @@ def test_px4_continues_after_land_and_disarms_at_the_end(px4: tuple[SimVehicle, 
         "MISSION_CURRENT", cond=lambda m: m.mission_state == mavlink.MISSION_STATE_COMPLETE
     )
     assert cur.total == len(items)
+
+
+def test_udpin_vehicle_answers_a_udpout_client() -> None:
+    cfg = SimConfig(autopilot="ardupilot", connect="udpin:127.0.0.1:0", speedup=10.0)
+    with SimVehicle(cfg) as veh:
+        cli = Client(veh.client_url)  # udpout: the client speaks first
+        try:
+            hb = cli.heartbeat()
+            assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+            assert cli.command(mavlink.MAV_CMD_REQUEST_MESSAGE, 242).result == 0
+        finally:
+            cli.close()
