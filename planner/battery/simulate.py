@@ -130,7 +130,6 @@ class SimResult:
     delta_soc : (N,) ``soc_eff[:, 0] − soc_eff[:, end]`` (``end`` = each profile's length) [-]
     end_index : (N,) the column of ``soc``/``soc_eff`` holding each profile's end state
     load_frequency_hz : (N, T) load frequency used at each step, or None if not computed [Hz]
-    classic... : none here; see :mod:`planner.battery.classic`
 
     With ``traces=False`` the trace arrays hold only the initial and final columns
     (``soc``, ``soc_eff``: (N, 2); ``voltage_v``, ``current_a``: (N, 1), the last step) and
