@@ -78,12 +78,12 @@ def main() -> None:
             f"HLF of the same {t_h * 1e3:.2f} ms, ratio {t_opt / t_h:.0f}×"
         )
     cost = as_cost_model(table)
-    eight = tasks(8, 8)
+    eight = tasks(7, 8)
     t_dp8 = timed(lambda: optimal_order(cost, eight, 1.0), 5)
     t_bf8 = timed(lambda: brute_force_order(cost, eight, 1.0), 1)
     print(
-        f"exact DP, 8 tasks:                {t_dp8 * 1e3:8.1f} ms  "
-        f"brute force over 40320 orders {t_bf8 * 1e3:.0f} ms, ratio {t_bf8 / t_dp8:.0f}×"
+        f"exact DP, 7 tasks:                {t_dp8 * 1e3:8.1f} ms  "
+        f"brute force over 5040 orders {t_bf8 * 1e3:.0f} ms, ratio {t_bf8 / t_dp8:.0f}×"
     )
 
     many = tasks(1000, 1000)

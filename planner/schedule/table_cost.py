@@ -65,8 +65,9 @@ class _Curves:
     classic_speed_mps: float
     classic_delta_soc: float
     node_best: IntArray  # (K,) scan argmin at each SOC node alone (a query exactly at a node)
-    env_t: tuple[FloatArray, ...]  # per SOC interval: breakpoints in t of the lower envelope
-    env_j: tuple[IntArray, ...]  # per SOC interval: the scan index winning from each breakpoint
+    # per SOC interval k, built on first use: (breakpoints in t of the scan's lower envelope,
+    # the scan index winning from each breakpoint)
+    envelopes: dict[int, tuple[FloatArray, IntArray]]
     delta_floor: float  # a lower bound of the best ΔSOC over the SOC axis (quick rejects)
 
 
@@ -252,12 +253,6 @@ class TableCostModel:
             ],
             dtype=np.int64,
         )
-        env_t, env_j = [], []
-        for k in range(n_nodes - 1):
-            ok = _allowed(scan_bad[k] | scan_bad[k + 1])
-            t_k, j_k = _lower_envelope(scan_f[k], scan_f[k + 1] - scan_f[k], ok)
-            env_t.append(t_k)
-            env_j.append(j_k)
         floor = float(np.min(scan_f)) - 1e-6  # the refinement gains far less than 1e-6
         return _Curves(
             u,
@@ -272,8 +267,7 @@ class TableCostModel:
             float(classic.speed_mps),
             float(classic.delta_soc),
             node_best,
-            tuple(env_t),
-            tuple(env_j),
+            {},
             floor,
         )
 
@@ -362,8 +356,13 @@ class TableCostModel:
         inner = np.flatnonzero(~at_lo & ~at_hi)
         for kk in np.unique(k[inner]):
             sel = inner[k[inner] == kk]
-            pos = np.searchsorted(c.env_t[kk], fs[sel], side="right") - 1
-            j[sel] = c.env_j[kk][pos]
+            env = c.envelopes.get(int(kk))
+            if env is None:
+                ok = _allowed(c.scan_bad[kk] | c.scan_bad[kk + 1])
+                env = _lower_envelope(c.scan_f[kk], c.scan_f[kk + 1] - c.scan_f[kk], ok)
+                c.envelopes[int(kk)] = env
+            pos = np.searchsorted(env[0], fs[sel], side="right") - 1
+            j[sel] = env[1][pos]
         rows = np.arange(s.shape[0])
         f_best = (1.0 - fs) * c.scan_f[k, j] + fs * c.scan_f[k + 1, j]
         v_best = c.scan_v[j]
