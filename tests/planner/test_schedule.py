@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from planner.errors import InfeasibleScheduleError, OutOfTableError, ParameterError
 from planner.schedule import (
@@ -424,3 +426,43 @@ def test_plan_document_keys_and_json() -> None:
     assert set(row["classic"]) == {"speed_mps", "soc_start", "delta_soc", "soc_end", "decision"}
     assert doc["order"] == [5, 3, 4, 1, 6, 2]
     json.dumps(doc, allow_nan=False)
+
+
+# --- invariants (Hypothesis) -------------------------------------------------------------------
+
+_task_lists = st.lists(
+    st.tuples(st.floats(0.0, 0.5), st.floats(50.0, 2000.0)), min_size=1, max_size=7
+).map(lambda rows: [Task(i, w, d) for i, (w, d) in enumerate(rows)])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    tasks=_task_lists,
+    soc0=st.floats(0.0, 1.0),
+    reserve=st.floats(0.0, 0.5),
+    policy=st.sampled_from(["hlf", "optimal", "given", "worst"]),
+)
+def test_plan_invariants(tasks: list[Task], soc0: float, reserve: float, policy: str) -> None:
+    p = plan(tasks, MODEL, policy=policy, initial_soc=soc0, reserve_soc=reserve)
+    assert sorted(p.order) == sorted(t.id for t in tasks)  # every task once
+    soc: float | None = soc0
+    c_soc = soc0
+    seen_no_go = False
+    for row in p.tasks:
+        if soc is not None and row.soc_start is not None:
+            assert row.soc_start == pytest.approx(soc, abs=1e-12)
+        if row.soc_end is not None:
+            assert row.delta_soc is not None and row.delta_soc >= 0.0
+            assert row.soc_end <= row.soc_start + 1e-12  # type: ignore[operator]
+        soc = None if row.hits_cutoff else row.soc_end
+        assert row.classic.soc_start == pytest.approx(c_soc, abs=1e-12)
+        c_soc = row.classic.soc_end
+        seen_no_go |= not row.go
+        assert not (seen_no_go and row.go)  # GO…GO NO-GO…NO-GO
+        if row.go:
+            assert row.soc_end is not None and row.soc_end >= reserve
+    assert p.feasible_task_ids == [r.id for r in p.tasks if r.go]
+    delivered = [t for s in p.sorties for t in s.order]
+    assert sorted(delivered + list(p.unservable)) == sorted(t.id for t in tasks)
+    assert all(s.all_go for s in p.sorties)
+    json.dumps(p.to_dict(), allow_nan=False)

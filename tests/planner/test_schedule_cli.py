@@ -88,3 +88,12 @@ def test_reproduce_prints_and_plots(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert main(["reproduce", "--json", "--no-plots"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["experiments"]["A hlf"]["order"] == [6, 5, 2, 4, 3, 1]
+
+
+def test_plan_reads_a_saved_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], default_table_file: Path
+) -> None:
+    path = _write(tmp_path, [t.to_dict() for t in SET_A])
+    assert main(["plan", str(path), "--table", str(default_table_file), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["order"] == [6, 5, 2, 4, 3, 1] and doc["all_go"]
