@@ -6,6 +6,8 @@ that socplan did not write. From it this script makes, per cell:
 * ``<cell>_curves.csv`` — "datasheet" constant-current discharge curves at several C-rates
   (columns ``c_rate, capacity_ah, voltage_v``), from full and rested down to the set's lower
   voltage limit;
+* ``<cell>_curves_holdout.csv`` — the same at 3C and 4C, never used for fitting: how the fit
+  extrapolates to drone currents;
 * ``<cell>_pulse.csv`` — a pulse test (current steps with rests: ``time_s, current_a,
   voltage_v``), discharge pulses at each tenth of SOC;
 * ``<cell>_profiles.json`` — held-out drone delivery power profiles (seed eq 11 segments:
@@ -64,6 +66,8 @@ CRUISE_HEIGHT_M = 40.0
 VERTICAL_SPEED_MPS = 3.0
 #: "Datasheet" C-rates: what a cell datasheet typically plots (drone flights reach 2–4C).
 DATASHEET_C_RATES = (0.2, 0.5, 1.0, 2.0)
+#: Held-out constant-current rates, beyond the datasheet's: how the fit extrapolates.
+HOLDOUT_C_RATES = (3.0, 4.0)
 #: Points kept per datasheet curve (uniform in delivered capacity).
 CURVE_POINTS = 60
 
@@ -245,14 +249,16 @@ def window_capacity_ah(pv: Any) -> float:
     return (x100 - x0) * q_n
 
 
-def datasheet_curves(cfg: CellConfig) -> tuple[list[tuple[float, float, float]], dict[str, Any]]:
+def datasheet_curves(
+    cfg: CellConfig, rates: tuple[float, ...] = DATASHEET_C_RATES
+) -> tuple[list[tuple[float, float, float]], dict[str, Any]]:
     import pybamm
 
     pv = parameter_values(cfg)
     v_min = float(pv["Lower voltage cut-off [V]"])
     rows: list[tuple[float, float, float]] = []
     summary = {}
-    for rate in DATASHEET_C_RATES:
+    for rate in rates:
         exp = pybamm.Experiment(
             [f"Discharge at {rate}C until {v_min} V"], period=f"{max(1, int(20 / rate))} seconds"
         )
@@ -390,14 +396,20 @@ def write_csv(path: Path, header: tuple[str, ...], rows: list[tuple[float, ...]]
             w.writerow([f"{x:.6g}" if isinstance(x, float) else x for x in r])
 
 
-def generate(cfg: CellConfig) -> None:
+def generate(cfg: CellConfig, *, only_curves: bool = False) -> None:
     import pybamm
 
     t0 = time.perf_counter()
     OUT_DIR.mkdir(parents=True, exist_ok=True)
+    header = ("c_rate", "capacity_ah", "voltage_v")
     rows, summary = datasheet_curves(cfg)
-    write_csv(OUT_DIR / f"{cfg.name}_curves.csv", ("c_rate", "capacity_ah", "voltage_v"), rows)
+    write_csv(OUT_DIR / f"{cfg.name}_curves.csv", header, rows)
     print(f"{cfg.name}: curves {summary}  ({time.perf_counter() - t0:.1f} s)")
+    rows, holdout = datasheet_curves(cfg, HOLDOUT_C_RATES)
+    write_csv(OUT_DIR / f"{cfg.name}_curves_holdout.csv", header, rows)
+    print(f"{cfg.name}: held-out curves {holdout}")
+    if only_curves:
+        return
     write_csv(
         OUT_DIR / f"{cfg.name}_pulse.csv", ("time_s", "current_a", "voltage_v"), pulse_test(cfg)
     )
@@ -449,9 +461,12 @@ def generate(cfg: CellConfig) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cell", choices=sorted(CELLS), action="append")
+    parser.add_argument(
+        "--only-curves", action="store_true", help="constant-current curves only (no profiles)"
+    )
     args = parser.parse_args()
     for name in args.cell or sorted(CELLS):
-        generate(CELLS[name])
+        generate(CELLS[name], only_curves=args.only_curves)
     return 0
 
 

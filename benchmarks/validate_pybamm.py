@@ -48,6 +48,8 @@ from planner.battery import (  # noqa: E402
     PackParams,
     classic_delta_soc,
     get_cell,
+    get_pack,
+    simulate_current,
     simulate_power,
 )
 from planner.battery.fit import (  # noqa: E402
@@ -226,6 +228,43 @@ def compare(pack: PackParams, ref: dict[str, Any], label: str) -> Comparison:
     )
 
 
+def holdout_curves(
+    fit: CellFit, cell: str, data_dir: Path = DATA_DIR
+) -> dict[str, dict[str, float]]:
+    """The fitted cell on the DFN's held-out 3C and 4C constant-current curves (never fitted):
+    RMS voltage error down to the cell's cut-off, and the charge delivered to it [V, A·h]."""
+    ref = load_reference(cell, data_dir)
+    nominal = float(ref["cell"]["nominal_capacity_ah"])
+    v_cut = fit.cell.v_cutoff_v
+    out: dict[str, dict[str, float]] = {}
+    pack = PackParams(cell=fit.cell, n_series=1, n_parallel=1.0, converter_efficiency=1.0)
+    for curve in load_discharge_curves(data_dir / f"{cell}_curves_holdout.csv"):
+        current = curve.c_rate * nominal
+        n = int(curve.capacity_ah[-1] * 3600.0 / current * 1.5) + 2
+        res = simulate_current(pack, np.full(n, current), 1.0, 1.0)
+        steps = int(res.cutoff_time_s[0]) if res.hit_cutoff[0] else n
+        q_model = current * steps / 3600.0
+        v = curve.voltage_v
+        below = np.nonzero(v <= v_cut)[0]
+        if below.size:
+            k = int(below[0])
+            f = (v[k - 1] - v_cut) / (v[k - 1] - v[k])
+            q_dfn = float(
+                curve.capacity_ah[k - 1] + f * (curve.capacity_ah[k] - curve.capacity_ah[k - 1])
+            )
+        else:
+            q_dfn = float(curve.capacity_ah[-1])
+        k_idx = np.round(curve.capacity_ah * 3600.0 / current).astype(int)
+        ok = (k_idx < steps) & (v > v_cut)
+        err = res.voltage_v[0, k_idx[ok]] - v[ok]
+        out[f"{curve.c_rate:g}C"] = {
+            "rms_v": float(np.sqrt(np.mean(err**2))) if ok.any() else math.nan,
+            "capacity_dfn_ah": q_dfn,
+            "capacity_model_ah": q_model,
+        }
+    return out
+
+
 def run_cell(cell: str, data_dir: Path = DATA_DIR) -> dict[str, Any]:
     """All comparisons for one reference cell: fitted (curves; curves + pulse), scaled Chen."""
     ref = load_reference(cell, data_dir)
@@ -234,7 +273,11 @@ def run_cell(cell: str, data_dir: Path = DATA_DIR) -> dict[str, Any]:
         key = "curves+pulse" if use_pulse else "curves"
         t0 = time.perf_counter()
         fit = fit_reference_cell(cell, use_pulse=use_pulse, data_dir=data_dir)
-        out["fits"][key] = {"fit": fit, "wall_s": time.perf_counter() - t0}
+        out["fits"][key] = {
+            "fit": fit,
+            "wall_s": time.perf_counter() - t0,
+            "holdout": holdout_curves(fit, cell, data_dir),
+        }
         out["comparisons"][key] = compare(reference_pack(fit.cell, ref), ref, f"fitted ({key})")
     chen = get_cell("chen2006")
     pack_q = float(ref["cell"]["window_capacity_ah"]) * float(ref["pack"]["n_parallel"])
@@ -243,6 +286,9 @@ def run_cell(cell: str, data_dir: Path = DATA_DIR) -> dict[str, Any]:
         ref,
         f"chen2006 ×{pack_q / chen.capacity_ah:.2f}p (same capacity)",
     )
+    if int(ref["pack"]["n_parallel"]) == 1 and int(ref["pack"]["n_series"]) == 3:
+        # The current drone default, as shipped (5.0 A·h): the operator's alternative.
+        out["comparisons"]["lipo3s5000"] = compare(get_pack("lipo3s5000"), ref, "lipo3s5000")
     return out
 
 
@@ -271,6 +317,12 @@ def print_cell(result: dict[str, Any], *, per_profile: bool) -> None:
             f"c = {c.rate_capacity.c:.3f}, k' = {c.rate_capacity.k_per_s:.2e}/s, "
             f"τ = {tau[0]:.0f} s / {tau[1]:.0f} s"
         )
+        for rate, h in f["holdout"].items():
+            print(
+                f"    held-out {rate} curve: {1e3 * h['rms_v']:.1f} mV RMS to "
+                f"{c.v_cutoff_v:g} V; capacity to {c.v_cutoff_v:g} V: DFN "
+                f"{h['capacity_dfn_ah']:.3f} A·h, fitted model {h['capacity_model_ah']:.3f} A·h"
+            )
     comps: dict[str, Comparison] = result["comparisons"]
     if per_profile:
         base = comps["curves+pulse"]
@@ -310,7 +362,7 @@ def print_cell(result: dict[str, Any], *, per_profile: bool) -> None:
             f"{_pct(s['aware_eff_max_abs_dsoc']):>14s} "
             f"{_pct(s['aware_eff_mean_abs_dsoc']):>6s}"
         )
-        if key != "chen2006 scaled":
+        if key not in ("chen2006 scaled", "lipo3s5000"):
             print(
                 f"{'classic, ' + comp.label:44s} {_pct(s['classic_max_abs_dsoc']):>14s} "
                 f"{_pct(s['classic_mean_abs_dsoc']):>6s} {'—':>14s} "
@@ -360,7 +412,10 @@ def main() -> int:
         result = run_cell(cell)
         print_cell(result, per_profile=args.per_profile)
         figures[cell] = {
-            "fits": {k: v["fit"].report.to_dict() for k, v in result["fits"].items()},
+            "fits": {
+                k: {**v["fit"].report.to_dict(), "holdout": v["holdout"]}
+                for k, v in result["fits"].items()
+            },
             "comparisons": {k: c.summary() for k, c in result["comparisons"].items()},
         }
         if args.write_presets:

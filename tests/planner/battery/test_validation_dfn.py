@@ -69,6 +69,20 @@ def test_fit_reproduces_its_datasheet_curves(result: dict[str, Any]) -> None:
             assert rep.pulse_rms_v < 0.015
 
 
+def test_extrapolation_to_drone_currents_on_the_high_power_cell() -> None:
+    # Datasheet curves stop at 2C; drone flights draw 2–4C per cell on the 3S1P Ecker pack. On
+    # the held-out 3C and 4C DFN curves the fitted cell delivers the DFN's capacity to 3.0 V
+    # within 2 % (3C) and 5 % (4C) (measured 1.0 % and 3.2 %). The energy cell (Chen2020) is
+    # not extrapolated: its DFN collapses above 2C (electrolyte-limited), see docs/validation.md.
+    v = _validator()
+    fit = v.fit_reference_cell("ecker2015_5ah", use_pulse=True)
+    hold = v.holdout_curves(fit, "ecker2015_5ah")
+    for rate, tol in (("3C", 0.02), ("4C", 0.05)):
+        h = hold[rate]
+        assert h["capacity_model_ah"] == pytest.approx(h["capacity_dfn_ah"], rel=tol), rate
+        assert h["rms_v"] < 0.040
+
+
 #: Effective ΔSOC (SimResult.delta_soc, what the table stores) adds the Kim & Qiao unavailable
 #: charge left at the end of a flight, which the DFN's charge count has no counterpart for.
 #: Chen2020's strong rate effect fits c ≈ 0.30, k' ≈ 0.03/s: up to ≈ 2.4 % SOC that recovers
