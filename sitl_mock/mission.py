@@ -69,7 +69,7 @@ MAX_ITEMS = 700  # ArduCopter on a typical board stores several hundred; assumpt
 
 def is_nav(command: int) -> bool:
     """MAV_CMD_NAV_* (ids below 100, as in ArduPilot's AP_Mission::is_nav_cmd)."""
-    return command < mavlink.MAV_CMD_NAV_LAST
+    return command < int(mavlink.MAV_CMD_NAV_LAST)
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,21 +129,21 @@ def validate_item(item: MissionItem, autopilot: str) -> int:
     """MAV_MISSION_RESULT for one received item (ACCEPTED if it may be stored)."""
     if item.frame in GLOBAL_FRAMES:
         if not -900_000_000 <= item.x <= 900_000_000:
-            return mavlink.MAV_MISSION_INVALID_PARAM5_X
+            return int(mavlink.MAV_MISSION_INVALID_PARAM5_X)
         if not -1_800_000_000 <= item.y <= 1_800_000_000:
-            return mavlink.MAV_MISSION_INVALID_PARAM6_Y
+            return int(mavlink.MAV_MISSION_INVALID_PARAM6_Y)
     elif (
         item.frame != MISSION_FRAME
         and is_nav(item.command)
         and item.command != NAV_DELAY
         and item.command != NAV_RETURN_TO_LAUNCH
     ):
-        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+        return int(mavlink.MAV_MISSION_UNSUPPORTED_FRAME)
     if not math.isfinite(item.z) and item.frame in GLOBAL_FRAMES:
-        return mavlink.MAV_MISSION_INVALID_PARAM7
+        return int(mavlink.MAV_MISSION_INVALID_PARAM7)
     if autopilot == "px4" and item.command not in PX4_SUPPORTED:
-        return mavlink.MAV_MISSION_UNSUPPORTED
-    return mavlink.MAV_MISSION_ACCEPTED
+        return int(mavlink.MAV_MISSION_UNSUPPORTED)
+    return int(mavlink.MAV_MISSION_ACCEPTED)
 
 
 class MissionProtocol:
@@ -226,10 +226,11 @@ class MissionProtocol:
             if src != self.partner:
                 # ArduPilot: "reject another upload until" done; PX4: "Request from another
                 # partner while receiving" -> MAV_MISSION_ERROR.
-                self._ack(src, mavlink.MAV_MISSION_DENIED if self.ap else mavlink.MAV_MISSION_ERROR)
                 self._event(
-                    "mission_denied", f"second uploader {src} while receiving from {self.partner}"
+                    "mission_denied",
+                    f"second uploader {src} while receiving from {self.partner}",
                 )
+                self._ack(src, mavlink.MAV_MISSION_DENIED if self.ap else mavlink.MAV_MISSION_ERROR)
                 return
             if not self.ap and self._next > 0:
                 self._statustext(mavlink.MAV_SEVERITY_CRITICAL, "WPM: REJ. CMD: Busy")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from planner.battery import BatteryState, PackParams, get_pack, step_power
 from planner.drone import Airframe, get_airframe, horizontal_power_w, rotor_power_w
@@ -115,7 +116,7 @@ class Physics:
         self, capacity_fade_frac: float | None = None, resistance_growth_frac: float | None = None
     ) -> None:
         """A sudden battery fault: the truth pack's ageing changes now (SOC fraction kept)."""
-        changes: dict[str, float] = {}
+        changes: dict[str, Any] = {}
         if capacity_fade_frac is not None:
             changes["capacity_fade_frac"] = capacity_fade_frac
         if resistance_growth_frac is not None:

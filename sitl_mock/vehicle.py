@@ -11,7 +11,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -211,6 +211,7 @@ class SimVehicle:
         self._param_stream: list[str] = []
         self._statustexts: list[tuple[int, str]] = []
         self.gcs_seen: set[tuple[int, int]] = set()
+        self._cmd_frame = 0
 
     # ================================================================== public API
     def start(self) -> SimVehicle:
@@ -690,7 +691,7 @@ class SimVehicle:
             return self.body.lat_deg, self.body.lon_deg
         return item.lat_deg, item.lon_deg
 
-    def _exec_item(self, item: MissionItem) -> Iterator[Primitive]:
+    def _exec_item(self, item: MissionItem) -> Generator[Primitive, None, str]:
         cmd = item.command
         if cmd == mis.NAV_TAKEOFF:
             alt = self._item_alt(item)
@@ -756,7 +757,7 @@ class SimVehicle:
             self._event("item_skipped", f"seq {item.seq} command {cmd} not simulated")
         return "next"
 
-    def _after_land(self, item: MissionItem) -> Iterator[Primitive]:
+    def _after_land(self, item: MissionItem) -> Generator[Primitive, None, str]:
         """What each stack does once a mission LAND/RTL item has touched down."""
         if False:  # pragma: no cover - makes this a generator
             yield Wait(0.0)
@@ -849,8 +850,8 @@ class SimVehicle:
 
     def _item_reached(self, idx: int) -> None:
         assert self.endpoint is not None
+        self._event("item_reached", str(idx))  # logged before the message goes out
         self.endpoint.codec.mission_item_reached_send(idx)
-        self._event("item_reached", str(idx))
 
     def _set_current(self, seq: int) -> None:
         changed = seq != self.mission_seq
@@ -946,7 +947,7 @@ class SimVehicle:
                 self.mission_state = mavlink.MISSION_STATE_NOT_STARTED
                 self._mission_ran = False
         self._send_mission_current()
-        return mavlink.MAV_MISSION_ACCEPTED
+        return int(mavlink.MAV_MISSION_ACCEPTED)
 
     def _can_clear(self) -> bool:
         if self.ap:  # AP_Mission::clear() fails while the mission is running
@@ -1239,9 +1240,10 @@ class SimVehicle:
             self._handle_param_set(msg)
         elif mtype == "SET_POSITION_TARGET_GLOBAL_INT":
             if self._mode_info()[1] == "guided" and self.armed and self.landed_state != ON_GROUND:
-                self._set_ctrl(
-                    self._guided_goto_gen(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt))
-                )
+                alt = float(msg.alt)
+                if int(msg.coordinate_frame) in (0, 5):  # AMSL frames
+                    alt -= self.home[2]
+                self._set_ctrl(self._guided_goto_gen(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt))
 
     def _handle_param_set(self, msg: Any) -> None:
         name = msg.param_id
@@ -1293,13 +1295,15 @@ class SimVehicle:
             p += [msg.x, msg.y, msg.z]
         else:
             p += [msg.param5, msg.param6, msg.param7]
-        result, text = self._command(cmd, p, src, is_int=msg.get_type() == "COMMAND_INT")
+        is_int = msg.get_type() == "COMMAND_INT"
+        self._cmd_frame = int(msg.frame) if is_int else 0
+        result, text = self._command(cmd, p, src, is_int=is_int)
+        self._event("command", f"{cmd} -> {result}{' ' + text if text else ''}")
         self.endpoint.codec.command_ack_send(cmd, result, 0, 0, src[0], src[1])
         if text:
             self._send_statustext(
                 mavlink.MAV_SEVERITY_WARNING if result else mavlink.MAV_SEVERITY_INFO, text
             )
-        self._event("command", f"{cmd} -> {result}{' ' + text if text else ''}")
 
     def _command(
         self, cmd: int, p: list[float], src: tuple[int, int], is_int: bool
@@ -1386,7 +1390,10 @@ class SimVehicle:
             if not (math.isfinite(lat) and math.isfinite(lon)):
                 lat, lon = self.body.lat_deg, self.body.lon_deg
             alt = _nan_to(p[6], math.nan)
-            alt = self.body.alt_m if not math.isfinite(alt) else alt - self.home[2]
+            if not math.isfinite(alt):
+                alt = self.body.alt_m
+            elif self._cmd_frame in (0, 5):  # COMMAND_LONG and GLOBAL(_INT): AMSL
+                alt -= self.home[2]
             speed = _nan_to(p[0], -1.0)
             if speed > 0:
                 self._speed_override_h = speed
@@ -1469,24 +1476,25 @@ class SimVehicle:
                 base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if self.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        return base
+        return int(base)
 
     def _system_status(self) -> int:
         if self.dead or self.crashed:
-            return mavlink.MAV_STATE_EMERGENCY
+            return int(mavlink.MAV_STATE_EMERGENCY)
         if self._fs_level >= 2:
-            return mavlink.MAV_STATE_CRITICAL
-        return mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+            return int(mavlink.MAV_STATE_CRITICAL)
+        return int(mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY)
 
     def _charge_state(self) -> int:
         if self.dead:
-            return mavlink.MAV_BATTERY_CHARGE_STATE_FAILED
-        return {
+            return int(mavlink.MAV_BATTERY_CHARGE_STATE_FAILED)
+        levels: dict[int, int] = {
             0: mavlink.MAV_BATTERY_CHARGE_STATE_OK,
             1: mavlink.MAV_BATTERY_CHARGE_STATE_LOW,
             2: mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL,
             3: mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY,
-        }[self._fs_level]
+        }
+        return int(levels[self._fs_level])
 
     def _send_message(self, mid: int) -> bool:
         assert self.endpoint is not None
@@ -1663,4 +1671,4 @@ class SimVehicle:
 
 
 def _asdict(item: MissionItem) -> dict[str, Any]:
-    return {f: getattr(item, f) for f in item.__slots__}  # type: ignore[attr-defined]
+    return {f: getattr(item, f) for f in item.__slots__}

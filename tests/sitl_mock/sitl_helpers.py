@@ -178,6 +178,8 @@ class Client:
                 if m.type in tolerate:  # e.g. ArduPilot NACKs a duplicate and goes on
                     continue
                 return m.type, seen
+            if m.target_system != self.conn.mav.srcSystem:
+                continue  # a request for another GCS (e.g. a second uploader)
             seen.append(m.get_type())
             f = fields[m.seq]
             self.conn.mav.mission_item_int_send(
