@@ -13,6 +13,7 @@ themselves reach ≈ 5 mV RMS on their own curves).
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import json
 import sys
@@ -41,10 +42,15 @@ def _validator() -> ModuleType:
     return module
 
 
+@functools.cache
+def _run(cell: str) -> dict[str, Any]:
+    out: dict[str, Any] = _validator().run_cell(cell)
+    return out
+
+
 @pytest.fixture(scope="module", params=CELLS)
 def result(request: pytest.FixtureRequest) -> dict[str, Any]:
-    out: dict[str, Any] = _validator().run_cell(request.param)
-    return out
+    return _run(request.param)
 
 
 def test_reference_data_is_small_and_complete() -> None:
@@ -74,9 +80,7 @@ def test_extrapolation_to_drone_currents_on_the_high_power_cell() -> None:
     # the held-out 3C and 4C DFN curves the fitted cell delivers the DFN's capacity to 3.0 V
     # within 2 % (3C) and 5 % (4C) (measured 1.0 % and 3.2 %). The energy cell (Chen2020) is
     # not extrapolated: its DFN collapses above 2C (electrolyte-limited), see docs/validation.md.
-    v = _validator()
-    fit = v.fit_reference_cell("ecker2015_5ah", use_pulse=True)
-    hold = v.holdout_curves(fit, "ecker2015_5ah")
+    hold = _run("ecker2015_5ah")["fits"]["curves+pulse"]["holdout"]
     for rate, tol in (("3C", 0.02), ("4C", 0.05)):
         h = hold[rate]
         assert h["capacity_model_ah"] == pytest.approx(h["capacity_dfn_ah"], rel=tol), rate
