@@ -248,3 +248,31 @@ def test_autopilot_battery_failsafe_takes_over(autopilot: str) -> None:
     assert batt.charge_state >= mavlink.MAV_BATTERY_CHARGE_STATE_LOW
     assert truth.events_of("battery_failsafe") and truth.events_of("landed")
     assert not truth.hit_cutoff
+
+
+def test_hover_in_steady_wind_costs_the_eq7_power_at_the_wind_speed() -> None:
+    # Hovering in a 5 m/s wind is level flight at 5 m/s airspeed: eq (10) with ω_h of eq (7).
+    af = get_airframe("ardrone2")
+    cfg = SimConfig(
+        autopilot="ardupilot",
+        connect="tcpin:127.0.0.1:0",
+        home_deg=HOME,
+        speedup=50.0,
+        payload_kg=0.2,
+        wind_mps=(3.0, 4.0),
+    )
+    with SimVehicle(cfg) as veh:
+        cli = Client(veh.client_url)
+        try:
+            cli.heartbeat()
+            assert cli.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4).result == 0
+            assert cli.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+            assert cli.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0).result == 0
+            assert veh.wait_until(lambda v: v.body.alt_m >= 5.0 - 1e-9 and v.sim_time_s > 30, 5.0)
+        finally:
+            cli.close()
+        hover = [s for s in veh.truth.samples if s.alt_m >= 5.0 - 1e-9 and s.climb_mps == 0.0]
+    assert len(hover) > 20
+    expected = float(horizontal_power_w(af, 0.2, 5.0))
+    assert all(s.airspeed_mps == pytest.approx(5.0) for s in hover[2:])
+    assert np.median([s.power_w for s in hover[2:]]) == pytest.approx(expected, rel=1e-9)

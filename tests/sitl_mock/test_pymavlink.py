@@ -377,3 +377,35 @@ def test_udpin_vehicle_answers_a_udpout_client() -> None:
             assert cli.command(mavlink.MAV_CMD_REQUEST_MESSAGE, 242).result == 0
         finally:
             cli.close()
+
+
+def test_set_current_and_its_range(ap: tuple[SimVehicle, Client]) -> None:
+    veh, cli = ap
+    fields = encode(_two_stop("ardupilot"))
+    assert cli.upload(fields)[0] == 0
+    ack = cli.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 3)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert cli.wait("MISSION_CURRENT", cond=lambda m: m.seq == 3).total == len(fields) - 1
+    ack = cli.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, len(fields) + 5)
+    assert ack.result == mavlink.MAV_RESULT_FAILED  # out of range (mission protocol §1.7)
+    assert veh.mission_seq == 3
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "expected"),
+    [
+        ("ardupilot", mavlink.MAV_MISSION_ACCEPTED),  # accepted, skipped when flown
+        ("px4", mavlink.MAV_MISSION_UNSUPPORTED),  # rejected at upload
+    ],
+)
+def test_unknown_mission_command(autopilot: str, expected: int) -> None:
+    veh = _vehicle(autopilot)
+    cli = Client(veh.client_url)
+    try:
+        cli.heartbeat()
+        items = _two_stop(autopilot)
+        items.insert(2, Item(2, mavlink.MAV_CMD_DO_SET_CAM_TRIGG_DIST, 10.0))
+        assert cli.upload(encode(items))[0] == expected
+    finally:
+        cli.close()
+        veh.stop()
