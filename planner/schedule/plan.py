@@ -24,6 +24,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from planner.errors import InfeasibleScheduleError, ParameterError
 from planner.schedule.cost import CostModel
 from planner.schedule.order import (
@@ -728,29 +730,34 @@ def _first_fit(
         task = tasks[i]
         floor = bound(task.payload_kg, task.distance_m) if bound is not None else 0.0
         placed = False
-        for g, group in enumerate(groups):
-            if ends[g] - floor < reserve:
-                continue
-            if policy in ("hlf", "given"):  # the task goes last in the sortie's order
-                soc = ends[g]
-                if soc < cost.soc_range[0]:
-                    continue
-                choice = cost.best_speed(
-                    task.payload_kg, task.distance_m, min(soc, cost.soc_range[1])
+        if policy in ("hlf", "given"):
+            # The task goes last in the sortie's order: one vectorised query over every open
+            # sortie's end SOC, then the first that stays GO.
+            start = np.asarray(ends, dtype=np.float64)
+            low, high = cost.soc_range
+            cand = np.flatnonzero((start - floor >= reserve) & (start >= low - 1e-12))
+            if cand.size:
+                end, hits = cost.best_end_soc(
+                    task.payload_kg, task.distance_m, np.minimum(start[cand], high)
                 )
-                if choice.hits_cutoff or choice.soc_end < reserve:
+                fits = np.flatnonzero(~hits & (end >= reserve))
+                if fits.size:
+                    g = int(cand[fits[0]])
+                    groups[g].append(task)
+                    ends[g] = float(end[fits[0]])
+                    placed = True
+        else:  # optimal / worst: re-plan the sortie with the task added
+            for g, group in enumerate(groups):
+                if ends[g] - floor < reserve:
                     continue
-                group.append(task)
-                ends[g] = float(choice.soc_end)
-            else:
                 soc0 = initial if g == 0 else 1.0
                 rows, _ = _sequence(cost, [*group, task], policy, soc0, reserve)
                 if not all(row.go for row in rows):
                     continue
                 group.append(task)
                 ends[g] = rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf
-            placed = True
-            break
+                placed = True
+                break
         if not placed:
             groups.append([task])
             rows, _ = _sequence(cost, [task], policy, 1.0, reserve)
