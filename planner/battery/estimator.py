@@ -100,9 +100,10 @@ def soc_from_rest_voltage(pack: PackParams, voltage_v: float) -> float:
         raise ParameterError(f"voltage_v must be > 0, got {v}")
     s = np.linspace(0.0, 1.0, 10001)
     voc = np.asarray(pack.voc_v(s))
-    if np.any(np.diff(voc) <= 0.0):
+    if np.any(np.diff(voc) < 0.0) or voc[-1] <= voc[0]:
         raise ParameterError(f"pack {pack.name!r}: Voc is not increasing in SOC; cannot invert")
-    x = float(np.interp(v, voc, s))
+    voc_u, first = np.unique(voc, return_index=True)  # a flat stretch maps to its low end
+    x = float(np.interp(v, voc_u, s[first]))
     # one Newton polish on the exact curve
     for _ in range(2):
         f = float(pack.voc_v(x)) - v
