@@ -103,9 +103,16 @@ def ecm_pulse(cell: CellParams) -> PulseTest:
 
 
 @pytest.fixture(scope="module")
-def round_trip() -> tuple[CellParams, tuple[DischargeCurve, ...], CellFit]:
+def truth_curves() -> tuple[DischargeCurve, ...]:
+    return ecm_curves(known_cell())
+
+
+@pytest.fixture(scope="module")
+def round_trip(
+    truth_curves: tuple[DischargeCurve, ...],
+) -> tuple[CellParams, tuple[DischargeCurve, ...], CellFit]:
     truth = known_cell()
-    curves = ecm_curves(truth)
+    curves = truth_curves
     fit = fit_cell(
         curves,
         name="refit",
@@ -168,10 +175,10 @@ def test_round_trip_recovers_capacity_resistance_and_time_constants(
     assert fit.report.pulse_rms_v is not None and fit.report.pulse_rms_v < 5e-3
 
 
-def test_fit_without_pulse_still_reproduces_the_curves() -> None:
-    truth = known_cell()
-    curves = ecm_curves(truth)
-    fit = fit_cell(curves, name="curves_only", nominal_capacity_ah=truth.capacity_ah)
+def test_fit_without_pulse_still_reproduces_the_curves(
+    truth_curves: tuple[DischargeCurve, ...],
+) -> None:
+    fit = fit_cell(truth_curves, name="curves_only", nominal_capacity_ah=2.0)
     assert not fit.report.rc_fitted
     assert fit.report.worst_rms_v < 5e-3
     # Capacity delivered at each rate, data against the fitted model, within 1 %.
@@ -208,8 +215,8 @@ def rows_of(curves: tuple[DischargeCurve, ...]) -> list[dict[str, object]]:
 
 
 @pytest.fixture(scope="module")
-def good_rows() -> list[dict[str, object]]:
-    return rows_of(ecm_curves(known_cell(), (0.5, 1.0)))
+def good_rows(truth_curves: tuple[DischargeCurve, ...]) -> list[dict[str, object]]:
+    return rows_of(tuple(c for c in truth_curves if c.c_rate in (0.5, 1.0)))
 
 
 def test_good_rows_are_accepted(good_rows: list[dict[str, object]]) -> None:
