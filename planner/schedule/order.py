@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 #: Largest task count for which ``optimal`` and ``worst`` are exact (2ⁿ DP states).
-EXACT_LIMIT = 16
+EXACT_LIMIT = 14
 #: Largest task count for the adjacent-swap improvement of the fallback.
 LOCAL_SEARCH_LIMIT = 64
 
