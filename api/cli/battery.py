@@ -143,6 +143,12 @@ def run_fit(args: argparse.Namespace) -> int:
         )
         return 0
     print(f"fitted cell {fit.cell.name!r} -> {out}")
+    if args.nominal_ah is None:
+        print(
+            f"  note: C-rates taken relative to {fit.report.nominal_capacity_ah:.4g} A·h (what "
+            f"the {curves[0].c_rate:g}C curve delivers); give --nominal-ah if the datasheet's "
+            "nominal capacity differs"
+        )
     _print_cell_summary(fit.cell)
     _print_report(fit.report.to_dict())
     return 0

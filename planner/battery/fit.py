@@ -827,7 +827,8 @@ def _make_cell(
     rc_fitted: bool,
 ) -> CellParams:
     low = curves[0]
-    energy_wh = float(np.trapezoid(low.voltage_v, low.capacity_ah))
+    v_mid = 0.5 * (low.voltage_v[1:] + low.voltage_v[:-1])
+    energy_wh = float(np.sum(v_mid * np.diff(low.capacity_ah)))  # trapezoid rule
     v_nominal = energy_wh / float(low.capacity_ah[-1] - low.capacity_ah[0])
     cutoff = (
         max(float(c.voltage_v[-1]) for c in curves) if v_cutoff_v is None else float(v_cutoff_v)
