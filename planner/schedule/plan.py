@@ -514,6 +514,13 @@ def chain(
             soc = None
         else:
             choice = cost.best_speed(task.payload_kg, task.distance_m, min(soc, high))
+            at_speed = getattr(cost, "at_speed", None)
+            if choice.hits_cutoff and at_speed is not None:
+                # Every speed reaches cut-off: the "best" one is merely the one that fails
+                # soonest. Report the task at the classic (minimum-energy) speed instead, the
+                # sensible speed should it be flown anyway (a forced task).
+                speed_c, _ = _classic(cost, task, classic_cache)
+                choice = at_speed(task.payload_kg, task.distance_m, speed_c, min(soc, high))
             detail = decide(
                 soc,
                 float(choice.soc_end),

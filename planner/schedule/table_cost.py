@@ -181,6 +181,15 @@ class TableCostModel:
         speed, delta, hits = self._best_one(curves, float(soc))
         return TaskCost(speed, delta, soc - delta, hits)
 
+    def at_speed(
+        self, payload_kg: float, distance_m: float, speed_mps: float, soc: float
+    ) -> TaskCost:
+        """Battery-aware ΔSOC of a task flown at ``speed_mps`` (the table's ``at_speed``)."""
+        c = self.table.at_speed(payload_kg, distance_m, speed_mps, soc)
+        return TaskCost(
+            float(c.speed_mps), float(c.delta_soc), float(c.soc_end), bool(c.hits_cutoff)
+        )
+
     def delta_lower_bound(self, payload_kg: float, distance_m: float) -> float:
         """A lower bound of the task's best battery-aware ΔSOC from any SOC (quick rejects). [1]"""
         return self._curves(payload_kg, distance_m).delta_floor

@@ -48,6 +48,9 @@ def test_set_a_mirrored_order_fails(paper_table: DeltaSocTable) -> None:
     mirrored = [by_id[i] for i in reversed(SET_A_BEST_ORDER)]
     p = plan(mirrored, paper_table, policy="given", reserve_soc=0.0, sorties=False)
     assert p.depleted_during == 6 and p.tasks[-1].decision == "NO-GO"
+    # every speed reaches cut-off: the row carries the classic (minimum-energy) speed, not the
+    # speed that merely fails soonest
+    assert p.tasks[-1].speed_mps == pytest.approx(p.tasks[-1].classic.speed_mps)
     # The continuous simulation (RC and unavailable charge carried over, task 6 at the classic
     # speed) is marginal instead: it ends a little lower than the best order's, not flat
     # (docs/reproduction.md reports both).
