@@ -95,6 +95,6 @@ def test_square_wave_agrees_with_pybamm(pybamm: Any) -> None:
     r = simulate_power(
         get_pack("chen2006_cell"), wave, 1.0, 0.99, rate_capacity=False, frequency_loss=False
     )
-    # measured: |ΔSOC| 4e-5 (PyBaMM interpolates the drive cycle linearly between samples, so
-    # its edges are 1 s ramps; half a step of 1 W at each of 40 edges ≈ 7e-5 in SOC)
+    # measured: |ΔSOC| 4e-5. The tolerance allows for PyBaMM interpolating the drive cycle
+    # linearly between samples (its edges are 1 s ramps) and for the DAE solver's tolerance.
     assert r.soc[0, -1] == pytest.approx(soc_ref, abs=2e-4)
