@@ -2,7 +2,8 @@
 
 Everything the lifespan puts on ``app.state`` is reached through an ``Annotated`` alias here
 (``SettingsDep``, ``StoreDep``, ``TableDep``, ``FleetDep``), so tests can swap any of them with
-``app.dependency_overrides``.
+``app.dependency_overrides``. They are ``async`` because they only read ``app.state``: a plain
+``def`` dependency would cost a thread-pool round trip per request each.
 
 The token guard runs **before** the request body is read: a commanding request without the
 right token is answered 401 whatever its body holds, and nothing else happens.
@@ -32,24 +33,24 @@ logger.addHandler(logging.NullHandler())
 _bearer = HTTPBearer(auto_error=False, description="The service token (SOCPLAN_TOKEN).")
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
     """The settings the app was created with."""
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_store(request: Request) -> Store:
+async def get_store(request: Request) -> Store:
     """The app's store."""
     store: Store = request.app.state.store
     return store
 
 
-def get_table(request: Request) -> Any:
+async def get_table(request: Request) -> Any:
     """The ΔSOC table (a ``planner.table.SocTable``) loaded by the lifespan."""
     return request.app.state.table
 
 
-def get_fleet(request: Request) -> Fleet:
+async def get_fleet(request: Request) -> Fleet:
     """The registry of vehicle links and running executions."""
     fleet: Fleet = request.app.state.fleet
     return fleet
@@ -66,7 +67,7 @@ def check_token(request: Request) -> None:
         raise Unauthorized("wrong bearer token")
 
 
-def require_token(
+async def require_token(
     request: Request,
     _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:

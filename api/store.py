@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -31,11 +32,12 @@ from sqlalchemy import (
     create_engine,
     event,
     func,
+    insert,
     select,
     update,
 )
 from sqlalchemy.engine import make_url
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
 logger = logging.getLogger(__name__)
 logger.addHandler(logging.NullHandler())
@@ -221,8 +223,15 @@ class Store:
             event.listen(self.engine, "connect", _sqlite_pragmas(sqlite_synchronous))
         _Base.metadata.create_all(self.engine)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
-        # One lock per execution's event sequence keeps seq dense under concurrent sinks.
-        self._event_lock = threading.Lock()
+        # One writer at a time in this process. SQLite allows one writer anyway; waiting here
+        # is a queue, where waiting in SQLite's busy handler is a sleep of up to 100 ms per
+        # retry. It also keeps each execution's event seq dense.
+        self._write_lock = threading.Lock()
+
+    @contextmanager
+    def _write(self) -> Iterator[Session]:
+        with self._write_lock, self._sessions.begin() as session:
+            yield session
 
     def close(self) -> None:
         """Release the engine's connections."""
@@ -238,13 +247,17 @@ class Store:
     def add_plan(
         self, plan_id: str, request: Mapping[str, Any], document: Mapping[str, Any]
     ) -> PlanRecord:
-        """Store a new plan; returns after the commit."""
-        row = _PlanRow(
-            plan_id=plan_id, created_at=utc_now(), request=dict(request), document=dict(document)
-        )
-        with self._sessions.begin() as session:
-            session.add(row)
-        return _plan(row)
+        """Store a new plan; returns after the commit (a Core insert: the hot path)."""
+        record = PlanRecord(plan_id, utc_now(), dict(request), dict(document))
+        values = {
+            "plan_id": record.plan_id,
+            "created_at": record.created_at,
+            "request": record.request,
+            "document": record.document,
+        }
+        with self._write_lock, self.engine.begin() as conn:
+            conn.execute(insert(_PlanRow), values)
+        return record
 
     def get_plan(self, plan_id: str) -> PlanRecord | None:
         """The plan with this id, or None."""
@@ -275,7 +288,7 @@ class Store:
         """
         now = utc_now()
         opts = dict(options or {})
-        with self._sessions.begin() as session:
+        with self._write() as session:
             row = session.get(_VehicleRow, vehicle_id)
             if row is None:
                 row = _VehicleRow(
@@ -320,14 +333,14 @@ class Store:
             created_at=now,
             updated_at=now,
         )
-        with self._sessions.begin() as session:
+        with self._write() as session:
             session.add(row)
         return _execution(row)
 
     def set_execution_state(self, execution_id: str, state: str) -> None:
         """Change an execution's state; returns after the commit."""
         _check_state(state)
-        with self._sessions.begin() as session:
+        with self._write() as session:
             session.execute(
                 update(_ExecutionRow)
                 .where(_ExecutionRow.execution_id == execution_id)
@@ -363,7 +376,7 @@ class Store:
         doc = dict(data)
         kind = str(doc.get("kind", "event"))
         task_id = doc.get("task_id")
-        with self._event_lock, self._sessions.begin() as session:
+        with self._write() as session:
             last = session.execute(
                 select(func.max(_EventRow.seq)).where(_EventRow.execution_id == execution_id)
             ).scalar_one()

@@ -18,7 +18,7 @@ Run::
 from __future__ import annotations
 
 import argparse
-import asyncio
+import http.client
 import json
 import os
 import socket
@@ -26,6 +26,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -93,6 +94,15 @@ def wait_healthy(base: str, proc: subprocess.Popen[str], timeout_s: float) -> fl
     raise RuntimeError(f"server not healthy within {timeout_s} s")
 
 
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc; NaN elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def stop(proc: subprocess.Popen[str]) -> None:
     proc.terminate()
     try:
@@ -102,33 +112,62 @@ def stop(proc: subprocess.Popen[str]) -> None:
         proc.wait()
 
 
-async def open_loop(
-    base: str, method: str, path: str, body: Any, rate_hz: float, duration_s: float
+def open_loop(
+    port: int,
+    method: str,
+    path: str,
+    body: Any,
+    rate_hz: float,
+    duration_s: float,
+    workers: int = 32,
 ) -> dict[str, Any]:
-    """Send ``rate_hz × duration_s`` requests on a fixed schedule; latencies in ms."""
+    """Send ``rate_hz × duration_s`` requests on a fixed schedule; latencies in ms.
+
+    Request ``i`` is due at ``start + i / rate_hz`` and goes to worker ``i % workers`` (one
+    keep-alive ``http.client`` connection each, so the client's own cost stays small); a late
+    worker sends at once and the lateness counts in the latency.
+    """
     n = int(rate_hz * duration_s)
+    payload = None if body is None else json.dumps(body).encode()
+    headers = {"Content-Type": "application/json"} if payload is not None else {}
     latencies: list[float] = []
     errors: dict[str, int] = {}
-    limits = httpx.Limits(max_connections=256, max_keepalive_connections=256)
-    async with httpx.AsyncClient(base_url=base, limits=limits, timeout=10.0) as client:
-        start = time.perf_counter() + 0.05
+    lock = threading.Lock()
+    start = time.perf_counter() + 0.2
 
-        async def one(i: int) -> None:
-            scheduled = start + i / rate_hz
-            delay = scheduled - time.perf_counter()
+    def worker(k: int) -> None:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        mine: list[float] = []
+        for i in range(k, n, workers):
+            due = start + i / rate_hz
+            delay = due - time.perf_counter()
             if delay > 0:
-                await asyncio.sleep(delay)
+                time.sleep(delay)
+            key = None
             try:
-                r = await client.request(method, path, json=body)
-                key = None if r.status_code < 300 else str(r.status_code)
-            except httpx.HTTPError as exc:
+                conn.request(method, path, body=payload, headers=headers)
+                resp = conn.getresponse()
+                resp.read()
+                if resp.status >= 300:
+                    key = str(resp.status)
+            except (OSError, http.client.HTTPException) as exc:
                 key = type(exc).__name__
-            latencies.append((time.perf_counter() - scheduled) * 1e3)
+                conn.close()
+                conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            mine.append((time.perf_counter() - due) * 1e3)
             if key is not None:
-                errors[key] = errors.get(key, 0) + 1
+                with lock:
+                    errors[key] = errors.get(key, 0) + 1
+        conn.close()
+        with lock:
+            latencies.extend(mine)
 
-        await asyncio.gather(*(one(i) for i in range(n)))
-        elapsed = time.perf_counter() - start
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(workers)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    elapsed = time.perf_counter() - start
     latencies.sort()
     return {
         "requests": n,
@@ -168,12 +207,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"start-up with cached table (median of 3):  {statistics.median(startups):8.2f} s")
         try:
             httpx.post(f"{base}/v1/plans", json=TABLE_IX, timeout=10).raise_for_status()  # warm
-            health = asyncio.run(
-                open_loop(base, "GET", "/v1/health", None, args.rate, args.duration)
-            )
-            plans = asyncio.run(
-                open_loop(base, "POST", "/v1/plans", TABLE_IX, args.rate, args.duration)
-            )
+            load_before = os.getloadavg()[0]
+            c0 = cpu_s(proc.pid)
+            health = open_loop(port, "GET", "/v1/health", None, args.rate, args.duration)
+            c1 = cpu_s(proc.pid)
+            plans = open_loop(port, "POST", "/v1/plans", TABLE_IX, args.rate, args.duration)
+            c2 = cpu_s(proc.pid)
+            health["server_cpu_ms"] = (c1 - c0) * 1e3 / health["requests"]
+            plans["server_cpu_ms"] = (c2 - c1) * 1e3 / plans["requests"]
+            load_after = os.getloadavg()[0]
         finally:
             stop(proc)
 
@@ -181,8 +223,12 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{name:28s} {r['requests']:6d} req  {r['throughput_rps']:7.1f} req/s  "
             f"p50 {r['p50_ms']:6.2f} ms  p99 {r['p99_ms']:6.2f} ms  max {r['max_ms']:7.2f} ms  "
-            f"errors {json.dumps(r['errors'])}"
+            f"server CPU {r['server_cpu_ms']:.2f} ms/req  errors {json.dumps(r['errors'])}"
         )
+    print(
+        f"machine: {os.cpu_count()} CPUs, 1-min load average {load_before:.2f} before, "
+        f"{load_after:.2f} after (other processes inflate the tail latencies)"
+    )
     ratio = plans["p99_ms"] / health["p99_ms"]
     print(f"p99 ratio POST /v1/plans / GET /v1/health: {ratio:.2f}")
     verdict = "meets" if plans["p99_ms"] <= 20.0 else "misses"

@@ -11,7 +11,8 @@ from __future__ import annotations
 import uuid
 from typing import Any
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query
+from fastapi.responses import JSONResponse
 
 from api.deps import GuardedRoute, StoreDep, TableDep
 from api.errors import FieldError, NotFoundError
@@ -142,7 +143,7 @@ def new_id() -> str:
     summary="Plan deliveries: order, speeds, SOC per task, go/no-go",
     openapi_extra={"requestBody": {"content": {"application/json": {"example": TABLE_IX_REQUEST}}}},
 )
-def create_plan(body: PlanRequest, table: TableDep, store: StoreDep, response: Response) -> Any:
+def create_plan(body: PlanRequest, table: TableDep, store: StoreDep) -> Any:
     """Order the tasks by ``policy``, pick each task's energy-best speed from the table, chain
     the SOC from ``initial_soc``, and decide GO/NO-GO per task against ``reserve_soc``. The
     classic (linear, ideal-battery) model's figures are given beside the battery-aware ones."""
@@ -159,8 +160,8 @@ def create_plan(body: PlanRequest, table: TableDep, store: StoreDep, response: R
     plan_id = new_id()
     document = {"plan_id": plan_id, **result.to_dict()}
     store.add_plan(plan_id, body.model_dump(mode="json"), document)
-    response.headers["Location"] = f"/v1/plans/{plan_id}"
-    return document
+    # The planner's document is JSON-safe already: answer it as is (no second validation).
+    return JSONResponse(document, status_code=201, headers={"Location": f"/v1/plans/{plan_id}"})
 
 
 @router.get("/plans", response_model=PlanList, summary="Stored plans, newest first")
