@@ -220,6 +220,9 @@ class SocEstimator:
         self._cu = 0.0  # unavailable charge [A·s], propagated from the measured current
         self._rate_capacity = pack.cell.rate_capacity if rate_capacity else None
         self._residual = math.nan
+        self._voc = self._r0 = self._dvoc = self._dr = 0.0
+        self._rc: tuple[float, ...] = ()
+        self._evaluate(soc0)
 
     @classmethod
     def from_rest_voltage(
@@ -267,29 +270,19 @@ class SocEstimator:
             resistance_factor=self.resistance_factor,
         )
 
-    def _params(self, soc_eff: float, dt: float) -> tuple[float, float, float, float, float, float]:
+    def _evaluate(self, soc_eff: float) -> None:
+        """Evaluate the pack at SOC_eff once: Voc, R and their slopes (central differences),
+        and the RC elements (kept for the next predict step, i.e. at the interval's start)."""
         pack = self.pack
         s = min(max(soc_eff, 0.0), 1.0)
-        r_ts, c_ts, r_tl, c_tl = (float(a) for a in pack.rc(s))
-        d_ts = math.exp(-dt / (r_ts * c_ts))
-        d_tl = math.exp(-dt / (r_tl * c_tl))
-        return (
-            float(pack.voc_v(s)),
-            float(pack.r_series_ohm(s)),
-            d_ts,
-            r_ts * (1.0 - d_ts),
-            d_tl,
-            r_tl * (1.0 - d_tl),
-        )
-
-    def _slopes(self, soc_eff: float) -> tuple[float, float]:
-        pack = self.pack
-        lo, hi = max(soc_eff - _DSOC, 0.0), min(soc_eff + _DSOC, 1.0)
-        if hi <= lo:
-            return 0.0, 0.0
-        dvoc = (float(pack.voc_v(hi)) - float(pack.voc_v(lo))) / (hi - lo)
-        dr = (float(pack.r_series_ohm(hi)) - float(pack.r_series_ohm(lo))) / (hi - lo)
-        return dvoc, dr
+        lo, hi = max(s - _DSOC, 0.0), min(s + _DSOC, 1.0)
+        pts = np.array([lo, s, hi])
+        voc = np.asarray(pack.voc_v(pts))
+        r0 = np.asarray(pack.r_series_ohm(pts))
+        self._voc, self._r0 = float(voc[1]), float(r0[1])
+        self._dvoc = float(voc[2] - voc[0]) / (hi - lo)
+        self._dr = float(r0[2] - r0[0]) / (hi - lo)
+        self._rc = tuple(float(a) for a in pack.rc(s))
 
     def update(self, voltage_v: float, current_a: float, dt_s: float) -> SocEstimate:
         """Take one telemetry sample and return the new estimate.
@@ -320,8 +313,11 @@ class SocEstimator:
         g = self.resistance_factor
 
         # --- predict --------------------------------------------------------------------
-        soc_eff = float(x[0]) - self._cu / q_as
-        _, _, d_ts, g_ts, d_tl, g_tl = self._params(soc_eff, dt)
+        r_ts, c_ts, r_tl, c_tl = self._rc  # at the start of the interval
+        d_ts = math.exp(-dt / (r_ts * c_ts))
+        d_tl = math.exp(-dt / (r_tl * c_tl))
+        g_ts = r_ts * (1.0 - d_ts)
+        g_tl = r_tl * (1.0 - d_tl)
         f = np.eye(n)
         f[1, 1] = d_ts
         f[2, 2] = d_tl
@@ -355,8 +351,8 @@ class SocEstimator:
 
         # --- correct --------------------------------------------------------------------
         soc_eff = float(x_new[0]) - self._cu / q_as
-        voc, r0, *_ = self._params(soc_eff, dt)
-        dvoc, dr = self._slopes(min(max(soc_eff, 0.0), 1.0))
+        self._evaluate(soc_eff)
+        voc, r0, dvoc, dr = self._voc, self._r0, self._dvoc, self._dr
         v_pred = voc - i * g * r0 - float(x_new[1]) - float(x_new[2])
         h = np.zeros(n)
         h[0] = dvoc - i * g * dr
