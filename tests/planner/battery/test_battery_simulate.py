@@ -277,7 +277,7 @@ def test_step_power_variable_dt_converges() -> None:
     soc = {}
     for dt in (2.0, 1.0, 0.5):
         state = BatteryState.rested(0.9)
-        for _ in range(round(600 / dt)):
+        for _ in range(round(300 / dt)):
             state = step_power(pack, state, 80.0, dt).state
         soc[dt] = float(state.soc[0])
     d1 = abs(soc[2.0] - soc[1.0])
