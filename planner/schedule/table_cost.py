@@ -348,6 +348,41 @@ class TableCostModel:
         hits = bool((cut[i] and t1 < 1) or (cut[i + 1] and t1 > 0))
         return v_star, value, hits
 
+    def _hermite_window(
+        self,
+        u: FloatArray,
+        m: FloatArray,
+        cut: BoolArray,
+        v: FloatArray,
+        i: IntArray,
+        ia: IntArray,
+    ) -> tuple[FloatArray, BoolArray, BoolArray]:
+        """:meth:`_hermite` (and the cut flags at both interval ends) when every row's speeds
+        lie in interval ``ia`` or ``ia + 1``."""
+        gv = self._gv
+        rows = np.arange(u.shape[0])
+        last = u.shape[1] - 1
+        a0, a1, a2 = ia, ia + 1, np.minimum(ia + 2, last)
+        nxt = i != ia[:, None]
+
+        def pick(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            x0, x1, x2 = x[rows, a0][:, None], x[rows, a1][:, None], x[rows, a2][:, None]
+            return np.where(nxt, x1, x0), np.where(nxt, x2, x1)
+
+        ui, ui1 = pick(u)
+        mi, mi1 = pick(m)
+        ci, ci1 = pick(cut)
+        h = gv[i + 1] - gv[i]
+        t = (v - gv[i]) / h
+        t2, t3 = t * t, t * t * t
+        out = (
+            (2 * t3 - 3 * t2 + 1) * ui
+            + (t3 - 2 * t2 + t) * h * mi
+            + (-2 * t3 + 3 * t2) * ui1
+            + (t3 - t2) * h * mi1
+        )
+        return np.asarray(out / v, dtype=np.float64), ci, ci1
+
     def _best(self, c: _Curves, s: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:
         """Best speed, ΔSOC and cut-off flag for start SOCs ``s`` (all inside the SOC axis)."""
         k, fs = _bracket(self._gs, s)
@@ -385,10 +420,16 @@ class TableCostModel:
         )
         v2[:, -1] = hi
         i2, t2 = _bracket(self._gv, v2)
-        f2 = self._hermite(u, m, v2, i2)
-        bad2 = (np.take_along_axis(cut, i2, axis=1) & (t2 < 1)) | (
-            np.take_along_axis(cut, i2 + 1, axis=1) & (t2 > 0)
-        )
+        ia = i2[:, 0]
+        if int((i2 - ia[:, None]).max()) <= 1:
+            # The window spans at most two speed intervals (it is 2 scan steps wide): pick each
+            # point's Hermite coefficients from the two candidates instead of gathering.
+            f2, cut_i, cut_i1 = self._hermite_window(u, m, cut, v2, i2, ia)
+        else:
+            f2 = self._hermite(u, m, v2, i2)
+            cut_i = np.take_along_axis(cut, i2, axis=1)
+            cut_i1 = np.take_along_axis(cut, i2 + 1, axis=1)
+        bad2 = (cut_i & (t2 < 1)) | (cut_i1 & (t2 > 0))
         f2 = np.where(bad2 & ~bad2.all(axis=1, keepdims=True), np.inf, f2)
         j2 = np.argmin(f2, axis=1)
         take = (hi > lo) & (f2[rows, j2] <= f_best)
