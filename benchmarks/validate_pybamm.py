@@ -265,6 +265,45 @@ def holdout_curves(
     return out
 
 
+def chained_sequences(pack: PackParams, ref: dict[str, Any]) -> list[dict[str, Any]]:
+    """The 6-task sets planned the way the table is used: each task simulated from a rested
+    battery at the SOC the previous task left (effective ΔSOC, ``SimResult.delta_soc``), against
+    the DFN's continuous flight of the whole set."""
+    dt = float(ref["dt_s"])
+    ground = float(ref["ground_time_s"])
+    out = []
+    for spec in ref["profiles"]:
+        if spec["kind"] != "sequence":
+            continue
+        power = np.concatenate([np.full(round(d / dt), p) for d, p in spec["steps"]])
+        soc = float(spec["soc0"])
+        soc_cc = soc
+        start = 0.0
+        planned, planned_cc = [], []
+        for end in spec["task_end_s"]:
+            seg = power[round(start / dt) : round(end / dt)]
+            res = simulate_power(pack, seg, dt, soc)
+            soc -= float(res.delta_soc[0])
+            res_cc = simulate_power(pack, seg, dt, soc_cc)
+            soc_cc -= float(res_cc.soc[0, 0] - res_cc.soc[0, int(res_cc.end_index[0])])
+            planned.append(soc)
+            planned_cc.append(soc_cc)
+            start = end + ground
+        dfn = [float(spec["soc0"]) - x for x in spec["dfn"]["task_delta_soc"]]
+        out.append(
+            {
+                "name": spec["name"],
+                "dfn_soc_end": dfn[-1],
+                "dfn_hit": spec["dfn"]["hit_cutoff"],
+                "chained_eff_soc_end": planned[-1],
+                "chained_charge_soc_end": planned_cc[-1],
+                "max_abs_err_eff": float(np.max(np.abs(np.array(planned) - dfn))),
+                "max_abs_err_charge": float(np.max(np.abs(np.array(planned_cc) - dfn))),
+            }
+        )
+    return out
+
+
 def run_cell(cell: str, data_dir: Path = DATA_DIR) -> dict[str, Any]:
     """All comparisons for one reference cell: fitted (curves; curves + pulse), scaled Chen."""
     ref = load_reference(cell, data_dir)
@@ -279,6 +318,9 @@ def run_cell(cell: str, data_dir: Path = DATA_DIR) -> dict[str, Any]:
             "holdout": holdout_curves(fit, cell, data_dir),
         }
         out["comparisons"][key] = compare(reference_pack(fit.cell, ref), ref, f"fitted ({key})")
+    out["chained"] = chained_sequences(
+        reference_pack(out["fits"]["curves+pulse"]["fit"].cell, ref), ref
+    )
     chen = get_cell("chen2006")
     pack_q = float(ref["cell"]["window_capacity_ah"]) * float(ref["pack"]["n_parallel"])
     out["comparisons"]["chen2006 scaled"] = compare(
@@ -380,6 +422,18 @@ def print_cell(result: dict[str, Any], *, per_profile: bool) -> None:
             f"  {base.names[i]:20s} DFN {_pct(dfn_end)}%{tag(base.dfn_hit[i]):10s} "
             f"aware {_pct(soc0 - base.aware_delta_soc[i])}%{tag(base.aware_hit[i]):10s} "
             f"classic {_pct(soc0 - base.classic_delta_soc[i])}%"
+        )
+    print(
+        "\n6-task sets planned task by task as the table does (each task from a rested battery "
+        "at the SOC the previous one left), fitted (curves+pulse): SOC after the last task"
+    )
+    for row in result["chained"]:
+        print(
+            f"  {row['name']:20s} DFN {_pct(row['dfn_soc_end'])}%"
+            f"{' (cut-off)' if row['dfn_hit'] else '':10s} chained effective ΔSOC "
+            f"{_pct(row['chained_eff_soc_end'])}% (worst task {_pct(row['max_abs_err_eff'])}), "
+            f"chained charge ΔSOC {_pct(row['chained_charge_soc_end'])}% "
+            f"(worst task {_pct(row['max_abs_err_charge'])})"
         )
     dfn_wall = sum(p["dfn"].get("wall_s", math.nan) for p in ref["profiles"])
     print(

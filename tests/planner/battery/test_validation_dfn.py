@@ -128,6 +128,17 @@ def test_end_voltage_and_cutoff(result: dict[str, Any]) -> None:
         assert agree_aware >= 0.98 * len(comp.names)
 
 
+def test_six_task_sets_chained_task_by_task(result: dict[str, Any]) -> None:
+    # Tables VIII–IX sets planned task by task from a rested battery (how the ΔSOC table is
+    # used): chaining the charge-based ΔSOC stays within 1 % SOC of the DFN's continuous flight
+    # after every task (measured ≤ 0.5 %). Chaining the effective ΔSOC ends lower than the DFN
+    # (the Kim & Qiao unavailable charge recovers on the ground; docs/validation.md) — on the
+    # safe side, never above the DFN by more than the charge-based error.
+    for row in result["chained"]:
+        assert row["max_abs_err_charge"] < 0.01, row["name"]
+        assert row["chained_eff_soc_end"] < row["dfn_soc_end"] + 0.01, row["name"]
+
+
 def test_fitted_cell_predicts_the_reference_better_than_the_scaled_chen_cell(
     result: dict[str, Any],
 ) -> None:
