@@ -19,6 +19,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -51,11 +52,11 @@ class ExecutionEvent:
     kind : str
         ``start``, ``hold``, ``estimate``, ``replan``, ``decision``, ``mission``, ``upload``,
         ``verify``, ``takeoff``, ``progress``, ``prediction``, ``rtl``, ``link_lost``,
-        ``link_restored``, ``task_done``, ``skipped``, ``abort``, ``done``, ``failed``.
+        ``link_restored``, ``stay``, ``task_done``, ``params``, ``abort``, ``done``, ``failed``.
     task_id : str, int or None
         The task concerned.
     decision : str or None
-        ``GO``, ``NO-GO``, ``HOLD``, ``RTL``, ``FORCED`` where a decision was made.
+        ``GO``, ``NO-GO``, ``HOLD``, ``RTL``, ``LAND``, ``FORCED`` where a decision was made.
     reason : str
         Human-readable, with the numbers.
     data : dict
@@ -282,6 +283,7 @@ class Executor:
         self.events: list[ExecutionEvent] = []
         self.flown: list[Any] = []
         self.skipped: list[Any] = []
+        self.returned: list[Any] = []  # started, then sent home by the in-flight check
         self.state = "idle"
         self.error: BaseException | None = None
         self._abort = threading.Event()
@@ -290,6 +292,7 @@ class Executor:
         self._estimator: Any = None
         self._est_t: float | None = None
         self._land_seq = 0
+        self._takeoff2_seq: int | None = None
         self._abort_reason = "abort"
 
     # ------------------------------------------------------------------ public
@@ -502,9 +505,10 @@ class Executor:
             remaining = self._one_task(remaining, base)
         self._emit(
             "done",
-            f"flown {self.flown}, not flown {self.skipped}",
+            f"delivered {self.flown}, NO-GO {self.skipped}, returned early {self.returned}",
             flown=self.flown,
             skipped=self.skipped,
+            returned=self.returned,
         )
 
     def _one_task(self, remaining: list[Any], base: tuple[float, float]) -> list[Any]:
@@ -595,6 +599,14 @@ class Executor:
         self._land_seq = next(
             i.seq for i in items if i.command in (pm.MAV_CMD_NAV_LAND, pm.MAV_CMD_NAV_PAYLOAD_PLACE)
         )
+        self._takeoff2_seq = next(
+            (
+                i.seq
+                for i in items
+                if i.command == pm.MAV_CMD_NAV_TAKEOFF and i.seq > self._land_seq
+            ),
+            None,
+        )
         # 6. upload and verify.
         try:
             got = link.upload_mission(items, timeout_s=self.upload_timeout_s)
@@ -617,11 +629,27 @@ class Executor:
             planned_speed_mps=speed,
         )
         # 7-8. fly and follow.
-        self._fly(row, speed)
-        self.flown.append(row.id)
+        outcome = self._fly(row, speed)
+        if outcome == "done":
+            self.flown.append(row.id)
+            return rest
+        self.returned.append(row.id)
+        if outcome == "stayed":
+            self.skipped.extend(r.id for r in rest)
+            self._emit(
+                "hold",
+                f"vehicle stays at the destination of task {row.id!r}; "
+                f"tasks {[r.id for r in rest]} not flown (recover the vehicle)",
+                task_id=row.id,
+                decision="HOLD",
+            )
+            return []
         return rest
 
-    def _fly(self, row: Any, speed_mps: float) -> None:
+    def _fly(self, row: Any, speed_mps: float) -> str:
+        """Start the mission and follow it until the vehicle is down.
+
+        Returns "done", "rtl" (sent home early) or "stayed" (kept at the destination)."""
         link = self.link
         link.start_mission()
         t0 = link.now_s()
@@ -638,6 +666,9 @@ class Executor:
             expected_duration_s=duration,
         )
         rtl_sent = False
+        stayed = False
+        history: deque[tuple[float, float]] = deque()
+        window_s = max(30.0, duration / 8.0)
         lost_since: float | None = None
         next_report = t0
         armed_seen = False
@@ -676,11 +707,21 @@ class Executor:
             self._feed_estimator()
             soc_now, soc_std = self._soc()
             frac = min(max((now - t0) / duration, 0.0), 1.0)
-            planned_so_far = planned_delta * frac
-            used = soc0 - soc_now
+            # Projection: the plan's remaining drop, scaled by how much faster than planned the
+            # SOC is falling, over the whole flight so far and over a recent window (a sudden
+            # fault shows in the latter first); the larger of the two.
+            history.append((now, soc_now))
+            while len(history) > 2 and history[0][0] < now - window_s:
+                history.popleft()
             scale = 1.0
+            planned_so_far = planned_delta * frac
             if planned_so_far > 0.02:
-                scale = min(max(used / planned_so_far, 0.5), 3.0)
+                scale = (soc0 - soc_now) / planned_so_far
+            t_old, soc_old = history[0]
+            planned_recent = planned_delta * (now - t_old) / duration
+            if planned_recent > 0.005 and frac > 0.1:
+                scale = max(scale, (soc_old - soc_now) / planned_recent)
+            scale = min(max(scale, 0.5), 3.0)
             predicted_end = soc_now - planned_delta * (1.0 - frac) * scale
             if now >= next_report:
                 next_report = now + max(duration / 20.0, 1.0)
@@ -697,14 +738,33 @@ class Executor:
                     voltage_v=snap.battery_voltage_v,
                     current_a=snap.battery_current_a,
                 )
-            outbound = self._outbound(snap)
+            phase = self._phase(snap)
+            short = predicted_end < self.reserve_soc and row.id not in self.force_task_ids
             if (
-                not rtl_sent
-                and outbound
-                and frac > 0.05
-                and predicted_end < self.reserve_soc
-                and row.id not in self.force_task_ids
+                short
+                and not stayed
+                and not rtl_sent
+                and phase == "destination"
+                and snap.landed_state == LANDED_ON_GROUND
             ):
+                # Landed at the destination: taking off again (or RTL, which PX4 refuses on
+                # the ground) would not reach home above the reserve. Stay here.
+                reason = (
+                    f"on the ground at the destination; live estimate SOC {soc_now:.3f} "
+                    f"projects end SOC {predicted_end:.3f} < reserve {self.reserve_soc:.2f}: "
+                    "staying (LAND) instead of flying back"
+                )
+                self._emit(
+                    "stay",
+                    reason,
+                    task_id=row.id,
+                    decision="LAND",
+                    soc=soc_now,
+                    predicted_end_soc=predicted_end,
+                )
+                link.land()
+                stayed = True
+            if short and not rtl_sent and not stayed and phase == "outbound" and frac > 0.05:
                 reason = (
                     f"live estimate SOC {soc_now:.3f} projects end SOC {predicted_end:.3f} "
                     f"< reserve {self.reserve_soc:.2f} (plan said {row.soc_end})"
@@ -735,17 +795,21 @@ class Executor:
                     soc_end_estimate=soc_end,
                     planned_soc_end=row.soc_end,
                     rtl=rtl_sent,
+                    stayed=stayed,
                 )
-                return
+                return "stayed" if stayed else ("rtl" if rtl_sent else "done")
             if now - t0 > limit:
                 raise LinkTimeout(f"task {row.id!r} not finished within {limit:.0f} s")
 
-    def _outbound(self, snap: Any) -> bool:
-        """True while the vehicle has not yet landed at the destination (RTL still helps)."""
+    def _phase(self, snap: Any) -> str:
+        """ "outbound" (before the destination landing), "destination" (landing there up to
+        the second take-off) or "return"."""
         seq = snap.mission_seq
-        if seq is None:
-            return True
-        return int(seq) <= self._land_seq
+        if seq is None or int(seq) < self._land_seq:
+            return "outbound"
+        if self._takeoff2_seq is not None and int(seq) < self._takeoff2_seq:
+            return "destination"
+        return "return"
 
 
 def wait_until(pred: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> bool:

@@ -8,6 +8,7 @@ not from anything the executor says.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -61,16 +62,22 @@ def _delta(table: Any, task: Task, soc: float) -> float:
     return soc if row.delta_soc is None else float(row.delta_soc)
 
 
-def _mock_ratios(table: Any) -> dict[Any, float]:
-    """Measured ΔSOC on the mock over the table's ΔSOC, per Table IX task, from one probe run
-    from a full battery (reserve 0, HLF): the drop of the executor's rested estimate across
-    each task against the table's prediction from the same start.
+@pytest.fixture(scope="module")
+def baseline(table: Any) -> tuple[Executor, Any, list[ExecutionEvent]]:
+    """Table IX from a full, healthy battery (HLF, reserve 0.10, ArduPilot)."""
+    return _run(table, TABLE_IX, start_soc=1.0, reserve=RESERVE, timeout_s=90.0)
+
+
+def _mock_ratios(table: Any, run: tuple[Executor, Any, list[ExecutionEvent]]) -> dict[Any, float]:
+    """Measured ΔSOC on the mock over the table's ΔSOC, per Table IX task, from the baseline
+    run: the drop of the executor's rested estimate across each task against the table's
+    prediction from the same start.
 
     The mock flies with accelerations, its own landing stages and idle power, so its energy
     per delivery need not equal the table's eq-11 profile; placing the scenario with measured
     ratios keeps it valid whatever the mock's physics are.
     """
-    ex, _truth, events = _run(table, TABLE_IX, start_soc=1.0, reserve=0.0, rest_s=3.0)
+    ex, _truth, events = run
     before = [e.data["soc"] for e in _of(events, "estimate")]  # before each decision
     assert ex.flown[:5] == HLF_IX[:5], ex.flown
     by_id = {t.id: t for t in TABLE_IX}
@@ -168,14 +175,19 @@ def _of(events: list[ExecutionEvent], kind: str) -> list[ExecutionEvent]:
 
 
 @pytest.fixture(scope="module")
-def ix_soc(table: Any) -> float:
-    return _ix_start_soc(table, _mock_ratios(table))
+def ix_soc(table: Any, baseline: tuple[Executor, Any, list[ExecutionEvent]]) -> float:
+    return _ix_start_soc(table, _mock_ratios(table, baseline))
 
 
 def test_table_ix_replans_and_says_no_go_before_the_last(table: Any, ix_soc: float) -> None:
     ex, truth, events = _run(table, TABLE_IX, start_soc=ix_soc, reserve=IX_RESERVE, timeout_s=90.0)
     assert ex.state == "done", ex.error
-    assert ex.flown == HLF_IX[:-1]  # HLF order, replanned each time
+    seen = [
+        (e.task_id, e.decision, round(e.data.get("soc_start") or -1, 3))
+        for e in events
+        if e.kind == "decision"
+    ]
+    assert ex.flown == HLF_IX[:-1], (ix_soc, seen)  # HLF order, replanned each time
     assert ex.skipped == [2]
     replans = _of(events, "replan")
     assert len(replans) == 6  # one re-plan before every task
@@ -211,31 +223,44 @@ def test_table_ix_forced_last_task_reaches_cutoff(table: Any, ix_soc: float) -> 
     assert truth.cutoff_time_s is not None
 
 
-def test_capacity_fade_estimate_diverges_and_replan_adapts(table: Any) -> None:
-    original = plan(TABLE_IX, table, policy="hlf", initial_soc=1.0, reserve_soc=RESERVE)
-    ex, truth, events = _run(
-        table, TABLE_IX, autopilot="px4", start_soc=1.0, fade=0.15, timeout_s=90.0
+def test_capacity_fade_estimate_diverges_and_replan_adapts(
+    table: Any, baseline: tuple[Executor, Any, list[ExecutionEvent]]
+) -> None:
+    base_ex, base_truth, base_events = baseline
+    ex, truth, events = _run(table, TABLE_IX, start_soc=1.0, fade=0.15, timeout_s=90.0)
+    assert not base_truth.hit_cutoff
+
+    def drops(evs: list[ExecutionEvent]) -> list[float]:
+        est = [e.data["soc"] for e in _of(evs, "estimate")]
+        return [a - b for a, b in itertools.pairwise(est)]
+
+    # Within the first task the estimate parts from what the (fade-unaware) plan predicts:
+    # the same delivery costs 1/0.85 ≈ 1.18× the SOC of the healthy battery (tolerance for
+    # estimator noise: ≥ 1.08×).
+    assert drops(events)[0] >= 1.08 * drops(base_events)[0]
+    first = _of(events, "task_done")[0]
+    assert (
+        first.data["soc_end_estimate"]
+        < _of(base_events, "task_done")[0].data["soc_end_estimate"] - 0.02
     )
-    estimates = _of(events, "estimate")
-    done = _of(events, "task_done")
-    # Within the first task the live estimate falls below the plan's prediction for it.
-    first = done[0]
-    assert first.data["soc_end_estimate"] < first.data["planned_soc_end"] - 0.02
-    # The re-plan starts from the measured SOC, not from the plan's chained prediction.
-    replans = _of(events, "replan")
-    assert replans[1].data["initial_soc"] == pytest.approx(
-        min(max(estimates[1].data["soc"], 0.0), 1.0)
-    )
-    assert replans[1].data["initial_soc"] < original.tasks[1].soc_start - 0.02
-    # ... and it adapts: fewer tasks flown than the unaware plan would fly, or other speeds.
-    orig_speed = {r.id: r.speed_mps for r in original.tasks}
-    new_speed = {d.task_id: d.data["speed_mps"] for d in _of(events, "decision")}
-    changed = any(
-        new_speed.get(k) is not None and abs(new_speed[k] - v) > 1e-3
-        for k, v in orig_speed.items()
-        if v is not None
-    )
-    assert len(ex.flown) < sum(r.go for r in original.tasks) or changed
+    # The re-plan starts from the measured SOC ...
+    replans, estimates = _of(events, "replan"), _of(events, "estimate")
+    assert replans[1].data["initial_soc"] == pytest.approx(estimates[1].data["soc"], abs=1e-9)
+
+    # ... and adapts (speeds, order or feasibility) relative to the healthy battery's run.
+    def speeds(evs: list[ExecutionEvent]) -> dict[Any, float]:
+        return {e.task_id: e.data["speed_mps"] for e in _of(evs, "decision") if e.decision == "GO"}
+
+    fade_v, base_v = speeds(events), speeds(base_events)
+    new_speed = any(abs(fade_v[k] - base_v[k]) > 0.01 for k in fade_v.keys() & base_v.keys())
+    new_feasibility = ex.skipped != base_ex.skipped or bool(_of(events, "rtl"))
+    new_order = [r.data["order"] for r in replans] != [
+        r.data["order"] for r in _of(base_events, "replan")
+    ]
+    assert new_speed or new_feasibility or new_order
+    # The autopilot's charge counting (nominal capacity) stays optimistic; the estimate does not.
+    last = estimates[-1].data
+    assert last["autopilot_remaining_frac"] - last["soc"] > 0.03
     assert not truth.hit_cutoff  # the faded battery is never run flat
 
 
@@ -314,3 +339,22 @@ def test_rejected_mission_is_typed(vehicle: tuple[Any, VehicleLink], table: Any)
         link.upload_mission(items, timeout_s=10.0)
     expected = 14 if link.autopilot == "ardupilot" else 1  # MAV_MISSION_DENIED / _ERROR
     assert err.value.result == expected
+
+
+def test_battery_fault_in_flight_triggers_rtl(table: Any) -> None:
+    # A sudden capacity loss (cell failure) right after take-off: the live estimate projects
+    # the end of the task below the reserve, so the executor sends the vehicle home.
+    def on_event(ev: ExecutionEvent, veh: Any) -> None:
+        if ev.kind == "takeoff":
+            veh.inject(capacity_fade_frac=0.5)
+
+    ex, truth, events = _run(
+        table, [Task(1, 0.3, 800.0)], start_soc=0.45, on_event=on_event, timeout_s=60.0
+    )
+    rtl = _of(events, "rtl")
+    assert rtl and rtl[0].decision == "RTL"
+    assert rtl[0].data["predicted_end_soc"] < RESERVE and "reserve" in rtl[0].reason
+    assert ex.returned == [1] and ex.flown == []
+    landings = [e for e in truth.events if e.kind == "landed"]
+    assert len(landings) == 1  # went home without landing at the destination
+    assert not truth.hit_cutoff
