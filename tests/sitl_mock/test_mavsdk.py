@@ -107,8 +107,15 @@ async def _fly(veh: SimVehicle, autopilot: str) -> dict[str, object]:
                     and len(veh.truth.events_of("landed")) >= 3
                 ):
                     break
-            out["armed_telemetry"] = await asyncio.wait_for(telemetry.armed(), 5.0)
-            out["landed_state"] = LandedState(await asyncio.wait_for(telemetry.landed_state(), 5.0))
+            # the client sees it in the next HEARTBEAT / EXTENDED_SYS_STATE: poll, bounded
+            for _ in range(50):
+                out["armed_telemetry"] = await asyncio.wait_for(telemetry.armed(), 5.0)
+                out["landed_state"] = LandedState(
+                    await asyncio.wait_for(telemetry.landed_state(), 5.0)
+                )
+                if out["armed_telemetry"] is False and out["landed_state"] == LandedState.ON_GROUND:
+                    break
+                await asyncio.sleep(0.1)
         finally:
             for t in tasks:
                 t.cancel()
