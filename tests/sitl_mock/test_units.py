@@ -130,3 +130,66 @@ def test_cli_bad_input_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "--home" in capsys.readouterr().err
     assert socplan(["sim", "--soc", "2", "--connect", "tcpin:127.0.0.1:0"]) == 2
     assert socplan(["sim", "--connect", "serial:/dev/tty0"]) == 2
+
+
+@pytest.mark.sitl
+def test_python_m_sitl_mock_serves_a_client(tmp_path: Path) -> None:
+    import os
+    import select
+    import socket
+    import subprocess
+    import sys
+
+    from sitl_helpers import Client
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    cfg = tmp_path / "sim.json"
+    cfg.write_text(json.dumps({"autopilot": "px4", "start_soc": 0.7}))
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sitl_mock",
+            "--connect",
+            f"tcpin:127.0.0.1:{port}",
+            "--config",
+            str(cfg),
+            "--sysid",
+            "7",
+            "--speedup",
+            "10",
+            "--duration",
+            "4",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=root,
+    )
+    try:
+        assert proc.stdout is not None
+        ready, _, _ = select.select([proc.stdout], [], [], 20.0)  # bounded wait
+        assert ready, "python -m sitl_mock printed nothing"
+        first = proc.stdout.readline()  # printed once the socket is listening
+        assert "px4 sysid 7" in first
+        cli = Client(f"tcp:127.0.0.1:{port}")
+        try:
+            hb = cli.heartbeat()
+            assert hb.get_srcSystem() == 7 and hb.autopilot == 12  # MAV_AUTOPILOT_PX4
+            batt = cli.wait("BATTERY_STATUS", 5.0)
+            assert 60 <= batt.battery_remaining <= 70  # counter starts at the 0.7 start SOC
+        finally:
+            cli.close()
+        out, _err = proc.communicate(timeout=15)
+        assert proc.returncode == 0
+        assert "stopped at sim time" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
