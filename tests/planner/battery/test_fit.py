@@ -128,14 +128,12 @@ def round_trip(
 # ------------------------------------------------------------------------------------------
 
 
-def test_round_trip_reproduces_the_curves_within_5_mv(
-    round_trip: tuple[CellParams, tuple[DischargeCurve, ...], CellFit],
+def assert_reproduces(
+    fit: CellFit, curves: tuple[DischargeCurve, ...], nominal_ah: float, tol_v: float
 ) -> None:
-    # Issue 9: curves from a known ECM are fitted back to parameters that reproduce the curves
-    # within 5 mV RMS. Checked independently of the fitter's own closed form: the fitted cell is
-    # re-simulated by planner.battery.simulate_current and compared point by point.
-    truth, curves, fit = round_trip
-    currents = np.array([c.c_rate * truth.capacity_ah for c in curves])
+    """Re-simulate the fitted cell with planner.battery.simulate_current (not the fitter's own
+    closed form) and compare with every curve point by point."""
+    currents = np.array([c.c_rate * nominal_ah for c in curves])
     n = int(max(c.capacity_ah[-1] * 3600.0 / i for c, i in zip(curves, currents, strict=True))) + 2
     drive = np.repeat(currents[:, None], n, axis=1)
     res = simulate_current(single(fit.cell), drive, 1.0, 1.0)
@@ -146,8 +144,39 @@ def test_round_trip_reproduces_the_curves_within_5_mv(
         assert ran.sum() >= curve.capacity_ah.size - 1
         err = res.voltage_v[j, k[ran]] - curve.voltage_v[ran]
         rms = float(np.sqrt(np.mean(err**2)))
-        assert rms < 5e-3, f"{curve.c_rate}C: {1e3 * rms:.2f} mV RMS"
-        assert fit.report.rms_v[f"{curve.c_rate:g}C"] < 5e-3
+        assert rms < tol_v, f"{curve.c_rate}C: {1e3 * rms:.2f} mV RMS"
+        assert fit.report.rms_v[f"{curve.c_rate:g}C"] < tol_v
+
+
+def test_round_trip_reproduces_the_curves_within_5_mv(
+    round_trip: tuple[CellParams, tuple[DischargeCurve, ...], CellFit],
+) -> None:
+    # Issue 9: curves from a known ECM are fitted back to parameters that reproduce the curves
+    # within 5 mV RMS (measured ≈ 1 mV).
+    truth, curves, fit = round_trip
+    assert_reproduces(fit, curves, truth.capacity_ah, 5e-3)
+
+
+def test_round_trip_of_the_ncr18650b_preset() -> None:
+    # A second known ECM, inside the fit's model class (tables, constant RC pairs): the shipped
+    # ncr18650b preset (Voc table, Kim & Qiao c = 0.9248, k' = 0.0008/s). Fitted back from its
+    # own curves and pulse test: curves within 5 mV RMS (measured ≤ 1.5 mV), capacity within
+    # 1 %, the rate-capacity constants within 0.03 (c) and 10 % (k').
+    truth = get_cell("ncr18650b")
+    curves = ecm_curves(truth)
+    fit = fit_cell(
+        curves,
+        name="ncr_refit",
+        nominal_capacity_ah=truth.capacity_ah,
+        pulse=ecm_pulse(truth),
+        v_cutoff_v=truth.v_cutoff_v,
+    )
+    assert_reproduces(fit, curves, truth.capacity_ah, 5e-3)
+    assert fit.cell.capacity_ah == pytest.approx(truth.capacity_ah, rel=0.01)
+    rc = fit.cell.rate_capacity
+    assert isinstance(rc, KimQiaoRateCapacity)
+    assert rc.c == pytest.approx(0.9248, abs=0.03)
+    assert rc.k_per_s == pytest.approx(0.0008, rel=0.10)
 
 
 def test_round_trip_recovers_capacity_resistance_and_time_constants(
