@@ -189,7 +189,10 @@ class Fleet:
             self._links[vehicle_id] = link
             self.store.upsert_vehicle(vehicle_id, connection, opts)
         if old is not None:
-            old.close()
+            try:
+                old.close()
+            except Exception:
+                logger.exception("closing the previous link of %s failed", vehicle_id)
         logger.info("vehicle %s registered at %s", vehicle_id, connection)
 
     def _reconnect_loop(self, vehicle_id: str, connection: str, options: dict[str, Any]) -> None:
@@ -438,6 +441,9 @@ class Fleet:
             self._links.clear()
         del executors  # left flying their current task; recover() records it at the next start
         for link in links:
-            link.close()
+            try:
+                link.close()
+            except Exception:  # a link that fails to close must not stop the shutdown
+                logger.exception("closing a vehicle link failed")
         for t in self._threads:
             t.join(timeout=1.0)

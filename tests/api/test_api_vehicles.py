@@ -23,6 +23,7 @@ HOME = (45.0, 7.6, 0.0)
 
 @pytest.fixture
 def sim() -> Iterator[SimVehicle]:
+    """Requested before ``client`` in the tests, so it stops after the app has shut down."""
     cfg = SimConfig(connect="tcpin:127.0.0.1:0", speedup=SPEEDUP, start_soc=0.9, home_deg=HOME)
     with SimVehicle(cfg) as vehicle:
         yield vehicle
@@ -47,7 +48,7 @@ def _wait_state(client: TestClient, execution_id: str, timeout_s: float) -> dict
 
 
 def test_register_read_and_stream_a_vehicle(
-    client: TestClient, sim: SimVehicle, auth: dict[str, str], api_table: Any
+    sim: SimVehicle, client: TestClient, auth: dict[str, str], api_table: Any
 ) -> None:
     doc = _register(client, sim, auth)
     assert doc["vehicle_id"] == "sim" and doc["executing"] is None
@@ -92,7 +93,7 @@ def test_unreachable_connection_is_422_and_stores_nothing(
 
 
 def test_second_execution_on_a_busy_vehicle_is_409_and_abort_stops_it(
-    client: TestClient, sim: SimVehicle, auth: dict[str, str]
+    sim: SimVehicle, client: TestClient, auth: dict[str, str]
 ) -> None:
     _register(client, sim, auth)
     body = {"tasks": [{"id": "a", "payload_kg": 0.2, "distance_m": 400}]}
