@@ -656,7 +656,7 @@ class Executor:
         self._feed_estimator()
         soc0, _ = self._soc()
         planned_delta = float(row.delta_soc) if row.delta_soc is not None else 1.0
-        duration = _expected_duration_s(row, speed_mps, self.config)
+        duration, energy_frac = self._planned_curve(row, speed_mps)
         limit = self.flight_timeout_s or (3.0 * duration + 120.0)
         self._emit(
             "takeoff",
@@ -668,7 +668,7 @@ class Executor:
         rtl_sent = False
         stayed = False
         history: deque[tuple[float, float]] = deque()
-        window_s = max(30.0, duration / 8.0)
+        window_s = max(60.0, duration / 4.0)
         lost_since: float | None = None
         next_report = t0
         armed_seen = False
@@ -706,7 +706,7 @@ class Executor:
             # live estimate and projection to the end of the task
             self._feed_estimator()
             soc_now, soc_std = self._soc()
-            frac = min(max((now - t0) / duration, 0.0), 1.0)
+            frac = energy_frac(now - t0)
             # Projection: the plan's remaining drop, scaled by how much faster than planned the
             # SOC is falling, over the whole flight so far and over a recent window (a sudden
             # fault shows in the latter first); the larger of the two.
@@ -718,8 +718,8 @@ class Executor:
             if planned_so_far > 0.02:
                 scale = (soc0 - soc_now) / planned_so_far
             t_old, soc_old = history[0]
-            planned_recent = planned_delta * (now - t_old) / duration
-            if planned_recent > 0.005 and frac > 0.1:
+            planned_recent = planned_delta * (frac - energy_frac(t_old - t0))
+            if planned_recent > 0.01 and frac > 0.15:
                 scale = max(scale, (soc_old - soc_now) / planned_recent)
             scale = min(max(scale, 0.5), 3.0)
             predicted_end = soc_now - planned_delta * (1.0 - frac) * scale
@@ -800,6 +800,42 @@ class Executor:
                 return "stayed" if stayed else ("rtl" if rtl_sent else "done")
             if now - t0 > limit:
                 raise LinkTimeout(f"task {row.id!r} not finished within {limit:.0f} s")
+
+    def _planned_curve(self, row: Any, speed_mps: float) -> tuple[float, Callable[[float], float]]:
+        """Expected flight time [s] and the planned fraction of the task's energy used after
+        ``t`` seconds (from the table's drone model, eq 11 profile; linear in time when the
+        table carries no model)."""
+        model = getattr(self.table, "model", None)
+        try:
+            from planner.drone.profile import delivery_profile
+
+            prof = delivery_profile(
+                model.airframe,
+                float(row.payload_kg),
+                float(row.distance_m),
+                speed_mps,
+                model.mission,
+            )
+            energy = [0.0]
+            for p_w in prof.power_w:
+                energy.append(energy[-1] + float(p_w) * float(prof.dt_s))
+            total = energy[-1]
+            dt = float(prof.dt_s)
+            duration = float(prof.duration_s)
+
+            def frac(t: float) -> float:
+                if t <= 0 or total <= 0:
+                    return 0.0
+                k = t / dt
+                i = int(k)
+                if i >= len(energy) - 1:
+                    return 1.0
+                return (energy[i] + (energy[i + 1] - energy[i]) * (k - i)) / total
+
+            return duration, frac
+        except (AttributeError, TypeError, ValueError):
+            duration = _expected_duration_s(row, speed_mps, self.config)
+            return duration, lambda t: min(max(t / duration, 0.0), 1.0)
 
     def _phase(self, snap: Any) -> str:
         """ "outbound" (before the destination landing), "destination" (landing there up to

@@ -341,20 +341,23 @@ def test_rejected_mission_is_typed(vehicle: tuple[Any, VehicleLink], table: Any)
     assert err.value.result == expected
 
 
-def test_battery_fault_in_flight_triggers_rtl(table: Any) -> None:
-    # A sudden capacity loss (cell failure) right after take-off: the live estimate projects
-    # the end of the task below the reserve, so the executor sends the vehicle home.
+def test_heavier_parcel_in_flight_triggers_rtl(table: Any) -> None:
+    # The parcel weighs 0.4 kg but was declared as 0.1 kg: the planned GO was made for the
+    # wrong load. In flight the live estimate falls faster than planned, the projection to the
+    # end of the task crosses the reserve while outbound, and the executor sends it home.
     def on_event(ev: ExecutionEvent, veh: Any) -> None:
-        if ev.kind == "takeoff":
-            veh.inject(capacity_fade_frac=0.5)
+        if ev.kind == "mission":
+            veh.set_payload(0.4)
 
     ex, truth, events = _run(
-        table, [Task(1, 0.3, 800.0)], start_soc=0.45, on_event=on_event, timeout_s=60.0
+        table, [Task(1, 0.1, 900.0)], start_soc=0.34, on_event=on_event, timeout_s=60.0
     )
+    decision = _of(events, "decision")[0]
+    assert decision.decision == "GO" and decision.data["soc_end"] >= RESERVE
     rtl = _of(events, "rtl")
     assert rtl and rtl[0].decision == "RTL"
     assert rtl[0].data["predicted_end_soc"] < RESERVE and "reserve" in rtl[0].reason
     assert ex.returned == [1] and ex.flown == []
     landings = [e for e in truth.events if e.kind == "landed"]
-    assert len(landings) == 1  # went home without landing at the destination
+    assert len(landings) == 1  # home, without landing at the destination
     assert not truth.hit_cutoff
