@@ -12,8 +12,10 @@ router = APIRouter(tags=["health"], route_class=GuardedRoute)
 
 
 @router.get("/health", response_model=Health, summary="Service status")
-def health(request: Request, store: StoreDep, fleet: FleetDep) -> Health:
-    """``ok`` when the table is loaded and the database answers, else ``degraded``."""
+async def health(request: Request, store: StoreDep, fleet: FleetDep) -> Health:
+    """``ok`` when the table is loaded and the database answers, else ``degraded``.
+
+    ``async``: two trivial queries on the local database cost less than a thread hop."""
     try:
         db_ok = store.ping()
     except Exception:  # the database is down: report it, do not fail the probe

@@ -13,6 +13,7 @@ from typing import Any
 
 from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from api.deps import GuardedRoute, StoreDep, TableDep
 from api.errors import FieldError, NotFoundError
@@ -131,6 +132,12 @@ def _planner_task(body: PlanRequest, table: Any, i: int, task: TaskIn, task_cls:
     )
 
 
+#: Plans of at most this many tasks with a cheap policy are computed on the event loop (measured
+#: on the default table: 6 tasks ≈ 0.5 ms including sorties); bigger ones in the thread pool so
+#: that a long plan never stalls the other requests.
+INLINE_MAX_TASKS = 6
+
+
 def new_id() -> str:
     """A new random id (32 hex digits)."""
     return uuid.uuid4().hex
@@ -143,10 +150,17 @@ def new_id() -> str:
     summary="Plan deliveries: order, speeds, SOC per task, go/no-go",
     openapi_extra={"requestBody": {"content": {"application/json": {"example": TABLE_IX_REQUEST}}}},
 )
-def create_plan(body: PlanRequest, table: TableDep, store: StoreDep) -> Any:
+async def create_plan(body: PlanRequest, table: TableDep, store: StoreDep) -> Any:
     """Order the tasks by ``policy``, pick each task's energy-best speed from the table, chain
     the SOC from ``initial_soc``, and decide GO/NO-GO per task against ``reserve_soc``. The
     classic (linear, ideal-battery) model's figures are given beside the battery-aware ones."""
+    if body.policy in ("hlf", "given") and len(body.tasks) <= INLINE_MAX_TASKS:
+        # About a millisecond of CPU: cheaper on the event loop than a thread-pool round trip.
+        return _create_plan(body, table, store)
+    return await run_in_threadpool(_create_plan, body, table, store)
+
+
+def _create_plan(body: PlanRequest, table: Any, store: Any) -> JSONResponse:
     from planner.schedule import plan
 
     tasks = planner_tasks(body, table)
