@@ -164,10 +164,11 @@ class DeliveryConfig:
     dwell_s : float
         Time on the ground at the destination [s] (``NAV_DELAY``); assumption: 0 unless the
         task says otherwise.
-    release : {"land", "gripper", "payload_place"}
-        ``land``: land, wait, take off (payload removed by hand); ``gripper``: land, then
-        ``DO_GRIPPER`` release; ``payload_place``: ArduCopter ``NAV_PAYLOAD_PLACE`` without
-        landing.
+    release : {"gripper", "land", "payload_place"}
+        ``gripper`` (default, mavlink.md 4.5 pattern A): land, then ``DO_GRIPPER`` release, so
+        the vehicle flies back empty as the energy model assumes; ``land``: land, wait, take
+        off (someone unloads by hand during the dwell); ``payload_place``: ArduCopter
+        ``NAV_PAYLOAD_PLACE`` without landing.
     gripper_id : int
         ``DO_GRIPPER`` param 1 (0 = all grippers).
     payload_place_max_descent_m : float
@@ -181,7 +182,7 @@ class DeliveryConfig:
     cruise_height_m: float = 40.0
     vertical_speed_mps: float = 3.0
     dwell_s: float = 0.0
-    release: Release = "land"
+    release: Release = "gripper"
     gripper_id: int = 0
     payload_place_max_descent_m: float = 0.0
     distance_tolerance_m: float = 5.0
@@ -396,7 +397,7 @@ def build_delivery_mission(
     >>> from types import SimpleNamespace
     >>> t = SimpleNamespace(distance_m=300.0, speed_mps=12.0)
     >>> [i.command for i in build_delivery_mission(t, (45.0, 7.0), "px4")]
-    [22, 178, 16, 21, 22, 178, 16, 21]
+    [22, 178, 16, 21, 211, 22, 178, 16, 21]
     """
     _check_autopilot(autopilot)
     cfg = config if config is not None else DeliveryConfig()

@@ -68,6 +68,12 @@ def baseline(table: Any) -> tuple[Executor, Any, list[ExecutionEvent]]:
     return _run(table, TABLE_IX, start_soc=1.0, reserve=RESERVE, timeout_s=90.0)
 
 
+@pytest.fixture(scope="module")
+def baseline_px4(table: Any) -> tuple[Executor, Any, list[ExecutionEvent]]:
+    """The same with the PX4 personality (its own landing speeds and mission pattern)."""
+    return _run(table, TABLE_IX, autopilot="px4", start_soc=1.0, reserve=RESERVE, timeout_s=90.0)
+
+
 def _mock_ratios(table: Any, run: tuple[Executor, Any, list[ExecutionEvent]]) -> dict[Any, float]:
     """Measured ΔSOC on the mock over the table's ΔSOC, per Table IX task, from the baseline
     run: the drop of the executor's rested estimate across each task against the table's
@@ -179,8 +185,20 @@ def ix_soc(table: Any, baseline: tuple[Executor, Any, list[ExecutionEvent]]) -> 
     return _ix_start_soc(table, _mock_ratios(table, baseline))
 
 
-def test_table_ix_replans_and_says_no_go_before_the_last(table: Any, ix_soc: float) -> None:
-    ex, truth, events = _run(table, TABLE_IX, start_soc=ix_soc, reserve=IX_RESERVE, timeout_s=90.0)
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_table_ix_replans_and_says_no_go_before_the_last(
+    table: Any, autopilot: str, request: pytest.FixtureRequest
+) -> None:
+    base = request.getfixturevalue("baseline" if autopilot == "ardupilot" else "baseline_px4")
+    ix_soc = _ix_start_soc(table, _mock_ratios(table, base))
+    ex, truth, events = _run(
+        table,
+        TABLE_IX,
+        autopilot=autopilot,
+        start_soc=ix_soc,
+        reserve=IX_RESERVE,
+        timeout_s=90.0,
+    )
     assert ex.state == "done", ex.error
     seen = [
         (e.task_id, e.decision, round(e.data.get("soc_start") or -1, 3))
@@ -226,38 +244,36 @@ def test_table_ix_forced_last_task_reaches_cutoff(table: Any, ix_soc: float) -> 
 def test_capacity_fade_estimate_diverges_and_replan_adapts(
     table: Any, baseline: tuple[Executor, Any, list[ExecutionEvent]]
 ) -> None:
-    base_ex, base_truth, base_events = baseline
-    ex, truth, events = _run(table, TABLE_IX, start_soc=1.0, fade=0.15, timeout_s=90.0)
-    assert not base_truth.hit_cutoff
+    # From SOC 0.85 the plan (which knows nothing of the fade) flies every Table IX task.
+    start = 0.85
+    original = plan(TABLE_IX, table, policy="hlf", initial_soc=start, reserve_soc=RESERVE)
+    assert all(r.go for r in original.tasks)
+    ex, truth, events = _run(table, TABLE_IX, start_soc=start, fade=0.15, timeout_s=90.0)
+    _base_ex, _base_truth, base_events = baseline
 
     def drops(evs: list[ExecutionEvent]) -> list[float]:
         est = [e.data["soc"] for e in _of(evs, "estimate")]
         return [a - b for a, b in itertools.pairwise(est)]
 
-    # Within the first task the estimate parts from what the (fade-unaware) plan predicts:
-    # the same delivery costs 1/0.85 ≈ 1.18× the SOC of the healthy battery (tolerance for
-    # estimator noise: ≥ 1.08×).
+    # Within the first task the estimate parts from the plan: the delivery costs about
+    # 1/0.85 ≈ 1.18× the SOC it costs the healthy battery of the baseline run (≥ 1.08× allowed
+    # for estimator noise and the lower start SOC).
     assert drops(events)[0] >= 1.08 * drops(base_events)[0]
     first = _of(events, "task_done")[0]
-    assert (
-        first.data["soc_end_estimate"]
-        < _of(base_events, "task_done")[0].data["soc_end_estimate"] - 0.02
-    )
+    assert first.data["soc_end_estimate"] < original.tasks[0].soc_end - 0.02
     # The re-plan starts from the measured SOC ...
     replans, estimates = _of(events, "replan"), _of(events, "estimate")
     assert replans[1].data["initial_soc"] == pytest.approx(estimates[1].data["soc"], abs=1e-9)
-
-    # ... and adapts (speeds, order or feasibility) relative to the healthy battery's run.
-    def speeds(evs: list[ExecutionEvent]) -> dict[Any, float]:
-        return {e.task_id: e.data["speed_mps"] for e in _of(evs, "decision") if e.decision == "GO"}
-
-    fade_v, base_v = speeds(events), speeds(base_events)
-    new_speed = any(abs(fade_v[k] - base_v[k]) > 0.01 for k in fade_v.keys() & base_v.keys())
-    new_feasibility = ex.skipped != base_ex.skipped or bool(_of(events, "rtl"))
+    assert replans[1].data["initial_soc"] < original.tasks[1].soc_start - 0.02
+    # ... and adapts (speeds, order or feasibility) where the unaware plan would fly on.
+    orig_v = {r.id: r.speed_mps for r in original.tasks}
+    fade_v = {e.task_id: e.data["speed_mps"] for e in _of(events, "decision") if e.decision == "GO"}
+    new_speed = any(abs(fade_v[k] - orig_v[k]) > 0.01 for k in fade_v)
     new_order = [r.data["order"] for r in replans] != [
-        r.data["order"] for r in _of(base_events, "replan")
+        original.order[k:] for k in range(len(replans))
     ]
-    assert new_speed or new_feasibility or new_order
+    assert ex.skipped or ex.returned or new_speed or new_order
+    assert ex.skipped or ex.returned  # here: a task the unaware plan calls GO is not flown
     # The autopilot's charge counting (nominal capacity) stays optimistic; the estimate does not.
     last = estimates[-1].data
     assert last["autopilot_remaining_frac"] - last["soc"] > 0.03

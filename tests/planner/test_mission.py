@@ -35,9 +35,10 @@ def test_constants_equal_pymavlink_enums() -> None:
 
 def test_ardupilot_pattern_matches_reference_table() -> None:
     # mavlink.md 4.5 pattern A: home placeholder, climb speed, takeoff, speed, wp, land,
-    # delay, takeoff, speed, wp home, land.
+    # gripper release, delay, takeoff, speed, wp home, land.
     items = m.build_delivery_mission(_task(), BASE, "ardupilot")
-    assert [i.command for i in items] == [16, 178, 22, 178, 16, 21, 93, 22, 178, 16, 21]
+    assert [i.command for i in items] == [16, 178, 22, 178, 16, 21, 211, 93, 22, 178, 16, 21]
+    assert items[6].param2 == m.GRIPPER_ACTION_RELEASE
     assert [i.seq for i in items] == list(range(len(items)))
     assert [i.current for i in items] == [1] + [0] * (len(items) - 1)
     assert items[0].frame == m.MAV_FRAME_GLOBAL and items[0].lat_deg == BASE[0]
@@ -61,10 +62,10 @@ def test_px4_pattern_land_gripper_takeoff_never_rtl() -> None:
 
 
 def test_ardupilot_gripper_and_payload_place() -> None:
-    grip = m.build_delivery_mission(
-        _task(), BASE, "ardupilot", config=m.DeliveryConfig(release="gripper")
+    by_hand = m.build_delivery_mission(
+        _task(), BASE, "ardupilot", config=m.DeliveryConfig(release="land")
     )
-    assert [i.command for i in grip][5:8] == [21, 211, 93]
+    assert [i.command for i in by_hand] == [16, 178, 22, 178, 16, 21, 93, 22, 178, 16, 21]
     place = m.build_delivery_mission(
         _task(),
         BASE,
