@@ -407,7 +407,8 @@ class Executor:
 
     def _fresh(self) -> tuple[bool, float | None]:
         age = self.link.snapshot().battery_age_s
-        return (age is not None and age <= self.stale_after_s), age
+        limit = max(self.stale_after_s, getattr(self.link, "jitter_floor_s", 0.0))
+        return (age is not None and age <= limit), age
 
     def _wait_fresh(self, task_id: Any) -> None:
         """HOLD until a battery message is fresh; fail after ``hold_timeout_s``."""
@@ -679,7 +680,9 @@ class Executor:
             snap = link.snapshot()
             hb_age = snap.heartbeat_age_s
             # link drop
-            if hb_age is None or hb_age > self.link_lost_after_s:
+            if hb_age is None or hb_age > max(
+                self.link_lost_after_s, getattr(link, "jitter_floor_s", 0.0)
+            ):
                 if lost_since is None:
                     lost_since = now
                     self._emit(
@@ -764,7 +767,7 @@ class Executor:
                 )
                 link.land()
                 stayed = True
-            if short and not rtl_sent and not stayed and phase == "outbound" and frac > 0.05:
+            if short and not rtl_sent and not stayed and phase == "outbound" and frac > 0.1:
                 reason = (
                     f"live estimate SOC {soc_now:.3f} projects end SOC {predicted_end:.3f} "
                     f"< reserve {self.reserve_soc:.2f} (plan said {row.soc_end})"

@@ -176,8 +176,13 @@ class VehicleLink:
         self._clock_lock = threading.Lock()
         self._vclock: tuple[float, float] | None = None
         self._last_now = 0.0
+        # With an accelerated simulator a window shorter than a few scheduler ticks flaps;
+        # floor the heartbeat windows at 0.1 wall seconds (0 for real vehicles).
+        self.jitter_floor_s = 0.1 * clock_scale if clock_scale != 1.0 else 0.0
         self.telemetry = TelemetryState(
-            self.now_s, stale_after_s=stale_after_s, lost_after_s=lost_after_s
+            self.now_s,
+            stale_after_s=max(stale_after_s, self.jitter_floor_s),
+            lost_after_s=max(lost_after_s, 2.0 * self.jitter_floor_s),
         )
         self._conn: Any = None
         self._send_lock = threading.Lock()

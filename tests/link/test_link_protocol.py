@@ -53,7 +53,10 @@ def test_rejected_upload_is_typed() -> None:
 
 
 def test_commands_params_and_rejection() -> None:
-    with FakeVehicle("ardupilot") as veh, VehicleLink(veh.url).connect(5.0) as link:
+    with (
+        FakeVehicle("ardupilot") as veh,
+        VehicleLink(veh.url, retry_timeout_s=0.1).connect(5.0) as link,
+    ):
         assert link.set_param("MIS_OPTIONS", 4) == 4.0
         assert veh.params["MIS_OPTIONS"][0] == 4.0
         with pytest.raises(CommandRejected) as err:
