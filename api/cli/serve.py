@@ -57,6 +57,8 @@ def register(subparsers: Any) -> None:
 
 
 def _settings(args: argparse.Namespace) -> Any:
+    from pydantic import ValidationError
+
     from api.settings import Settings
 
     overrides: dict[str, Any] = {}
@@ -64,16 +66,26 @@ def _settings(args: argparse.Namespace) -> Any:
         value = getattr(args, name)
         if value is not None:
             overrides[name] = value
-    return Settings(**overrides)
+    try:
+        return Settings(**overrides)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        field = ".".join(str(p) for p in err.get("loc", ())) or "settings"
+        raise CliError(f"setting {field}: {err.get('msg', 'invalid')}") from None
+
+
+def _check_sim_args(args: argparse.Namespace) -> None:
+    if args.sim_speedup <= 0:
+        raise CliError(f"--sim-speedup must be > 0, got {args.sim_speedup}")
+    if args.sim_soc is not None and not 0.0 < args.sim_soc <= 1.0:
+        raise CliError(f"--sim-soc must be a fraction in (0, 1], got {args.sim_soc}")
+    if args.sim_config is not None and not args.sim_config.is_file():
+        raise CliError(f"--sim-config {args.sim_config}: no such file")
 
 
 def _start_sim(args: argparse.Namespace) -> Any:
     from sitl_mock import SimConfig, SimVehicle
 
-    if args.sim_speedup <= 0:
-        raise CliError(f"--sim-speedup must be > 0, got {args.sim_speedup}")
-    if args.sim_soc is not None and not 0.0 < args.sim_soc <= 1.0:
-        raise CliError(f"--sim-soc must be a fraction in (0, 1], got {args.sim_soc}")
     if args.sim_config is not None:
         cfg = SimConfig.from_json_file(str(args.sim_config))
     else:
@@ -108,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
 
     from api.app import create_app, generate_token, load_table
 
+    if args.sim:
+        _check_sim_args(args)
     settings = _settings(args)
     logging.basicConfig(
         level=settings.log_level.upper(),

@@ -1,0 +1,67 @@
+"""``socplan serve``: bad flags and settings are one line and exit code 2, before anything runs."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _serve(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("SOCPLAN_")}
+    full_env |= {"PYTHONPATH": str(ROOT), **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "api", "serve", *args],
+        cwd=ROOT, env=full_env, capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--sim", "--sim-soc", "1.5"], "--sim-soc must be a fraction in (0, 1], got 1.5"),
+        (["--sim", "--sim-speedup", "0"], "--sim-speedup must be > 0"),
+        (["--sim", "--sim-config", "/nonexistent.json"], "no such file"),
+        (["--port", "70000"], "setting port: Input should be less than or equal to 65535"),
+    ],
+)
+def test_bad_flags_exit_2_with_one_line(tmp_path: Path, args: list[str], message: str) -> None:
+    proc = _serve("--data-dir", str(tmp_path), *args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert not (tmp_path / "socplan.db").exists()  # nothing started
+
+
+def test_port_in_use_is_one_line(tmp_path: Path) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        proc = _serve("--data-dir", str(tmp_path), "--port", str(port))
+    assert proc.returncode == 2
+    assert (
+        proc.stderr.strip()
+        .splitlines()[-1]
+        .startswith(f"socplan: error: cannot bind 127.0.0.1:{port}")
+    )
+
+
+def test_mismatched_table_file_is_refused_with_the_field(
+    tmp_path: Path, default_table_file: Path
+) -> None:
+    # The default table was built for airframe "ardrone2"; ask for another airframe with the
+    # same file named explicitly: the service must not start, and must say which field differs.
+    proc = _serve(
+        "--data-dir", str(tmp_path),
+        env={"SOCPLAN_TABLE_PATH": str(default_table_file), "SOCPLAN_AIRFRAME": "paper"},
+    )  # fmt: skip
+    assert proc.returncode == 2
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("socplan: error:") and "model.airframe" in last, proc.stderr
