@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
-from api.link import LinkError, LinkTimeout, MissionRejected, VehicleLink
+from api.link import LinkError, LinkTimeout, MissionRejected, VehicleLink, convert
 from planner import mission as pm
 from planner import schedule
 
@@ -37,6 +37,8 @@ STATES = ("idle", "running", "done", "aborted", "failed")
 LANDED_ON_GROUND = 1
 #: MISSION_CURRENT.mission_state COMPLETE (mavlink.md 1.1).
 MISSION_STATE_COMPLETE = 5
+#: MAV_BATTERY_CHARGE_STATE_CRITICAL; at or above it no task starts (mavlink.md 5.5).
+CHARGE_CRITICAL = 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,7 +54,8 @@ class ExecutionEvent:
     kind : str
         ``start``, ``hold``, ``estimate``, ``replan``, ``decision``, ``mission``, ``upload``,
         ``verify``, ``takeoff``, ``progress``, ``prediction``, ``rtl``, ``link_lost``,
-        ``link_restored``, ``stay``, ``task_done``, ``params``, ``abort``, ``done``, ``failed``.
+        ``link_restored``, ``stay``, ``autopilot``, ``task_done``, ``params``, ``abort``,
+        ``done``, ``failed``.
     task_id : str, int or None
         The task concerned.
     decision : str or None
@@ -536,7 +539,20 @@ class Executor:
             current_a=snap.battery_current_a,
             autopilot_remaining_frac=snap.battery_remaining_frac,
             estimator=getattr(self._estimator, "name", type(self._estimator).__name__),
+            charge_state=snap.battery_charge_state,
         )
+        if snap.battery_charge_state is not None and snap.battery_charge_state >= CHARGE_CRITICAL:
+            # mavlink.md 5.5: the autopilot's own battery state is a hard no-go signal.
+            self._emit(
+                "decision",
+                f"autopilot reports battery charge state {snap.battery_charge_state} "
+                "(CRITICAL or worse): no further task",
+                task_id=head,
+                decision="NO-GO",
+                charge_state=snap.battery_charge_state,
+            )
+            self.skipped.extend(t.id for t in remaining)
+            return []
         # 3. re-plan the remaining tasks from the measured SOC.
         soc_plan = min(max(soc, 0.0), 1.0)
         p = schedule.plan(
@@ -668,6 +684,9 @@ class Executor:
         )
         rtl_sent = False
         stayed = False
+        took_over = False
+        ap = self.autopilot or "ardupilot"
+        own_modes = {convert.mode_name(ap, convert.custom_mode_of(ap, m)) for m in ("rtl", "land")}
         history: deque[tuple[float, float]] = deque()
         window_s = max(60.0, duration / 4.0)
         lost_since: float | None = None
@@ -742,6 +761,24 @@ class Executor:
                     current_a=snap.battery_current_a,
                 )
             phase = self._phase(snap)
+            if (
+                not took_over
+                and not rtl_sent
+                and not stayed
+                and snap.mode in own_modes
+                and snap.armed
+            ):
+                # The autopilot left the mission on its own (battery failsafe, geofence, pilot):
+                # record it and stop commanding; follow it down.
+                took_over = True
+                self._emit(
+                    "autopilot",
+                    f"autopilot switched to {snap.mode} on its own; not commanding",
+                    task_id=row.id,
+                    mode=snap.mode,
+                    statustext=list(snap.statustext[-3:]),
+                    soc=soc_now,
+                )
             short = predicted_end < self.reserve_soc and row.id not in self.force_task_ids
             if (
                 short
@@ -799,8 +836,11 @@ class Executor:
                     planned_soc_end=row.soc_end,
                     rtl=rtl_sent,
                     stayed=stayed,
+                    autopilot_took_over=took_over,
                 )
-                return "stayed" if stayed else ("rtl" if rtl_sent else "done")
+                if stayed:
+                    return "stayed"
+                return "rtl" if (rtl_sent or took_over) else "done"
             if now - t0 > limit:
                 raise LinkTimeout(f"task {row.id!r} not finished within {limit:.0f} s")
 

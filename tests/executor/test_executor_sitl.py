@@ -138,6 +138,7 @@ def _run(
     on_event: Callable[[ExecutionEvent, Any], None] | None = None,
     timeout_s: float = 60.0,
     reserve: float = RESERVE,
+    link_setup: Callable[[VehicleLink], None] | None = None,
     **kw: Any,
 ) -> tuple[Executor, Any, list[ExecutionEvent]]:
     cfg = SimConfig(
@@ -156,6 +157,8 @@ def _run(
             veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
         )
         with link.connect(10.0):
+            if link_setup is not None:
+                link_setup(link)
             payloads = {t.id: t.payload_kg for t in tasks}
 
             def sink(ev: ExecutionEvent) -> None:
@@ -377,3 +380,19 @@ def test_heavier_parcel_in_flight_triggers_rtl(table: Any) -> None:
     landings = [e for e in truth.events if e.kind == "landed"]
     assert len(landings) == 1  # home, without landing at the destination
     assert not truth.hit_cutoff
+
+
+def test_autopilot_failsafe_taking_over_is_recorded(table: Any) -> None:
+    # ArduCopter battery failsafe set to RTL (BATT_FS_LOW_ACT = 2, BATT_LOW_VOLT 10.5 V held
+    # 10 s): a heavy task from a low SOC sags the voltage below it; the autopilot switches to
+    # RTL on its own, and the executor records that and stops commanding.
+    def setup(link: VehicleLink) -> None:
+        link.set_param("BATT_FS_LOW_ACT", 2)
+
+    ex, _truth, events = _run(
+        table, [Task(1, 0.4, 600.0)], start_soc=0.3, reserve=0.0, link_setup=setup
+    )
+    took = _of(events, "autopilot")
+    assert took and took[0].data["mode"] == "RTL"
+    assert not _of(events, "rtl")  # the executor itself did not command it
+    assert ex.returned == [1] and ex.state == "done"
