@@ -182,6 +182,9 @@ def _sqlite_pragmas(synchronous: str) -> Any:
         cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.execute("PRAGMA busy_timeout=30000")
+        # Checkpoints (the only fsyncs in WAL + NORMAL) run in the store's background thread,
+        # never inside a request's commit.
+        cursor.execute("PRAGMA wal_autocheckpoint=0")
         cursor.close()
 
     return on_connect
@@ -227,6 +230,30 @@ class Store:
         # is a queue, where waiting in SQLite's busy handler is a sleep of up to 100 ms per
         # retry. It also keeps each execution's event seq dense.
         self._write_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._checkpointer: threading.Thread | None = None
+        if self.is_sqlite:
+            self._checkpointer = threading.Thread(
+                target=self._checkpoint_loop, name="sqlite-checkpoint", daemon=True
+            )
+            self._checkpointer.start()
+
+    #: Seconds between background WAL checkpoints (SQLite only).
+    CHECKPOINT_INTERVAL_S = 1.0
+
+    def _checkpoint_loop(self) -> None:
+        while not self._stop.wait(self.CHECKPOINT_INTERVAL_S):
+            self.checkpoint("PASSIVE")
+
+    def checkpoint(self, mode: str = "PASSIVE") -> None:
+        """Copy the WAL into the database file (SQLite; ``PASSIVE`` never blocks writers)."""
+        if not self.is_sqlite or mode not in ("PASSIVE", "FULL", "TRUNCATE"):
+            return
+        try:
+            with self.engine.connect() as conn:
+                conn.exec_driver_sql(f"PRAGMA wal_checkpoint({mode})")
+        except Exception:  # a failed checkpoint is retried at the next interval
+            logger.exception("WAL checkpoint failed")
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
@@ -234,7 +261,11 @@ class Store:
             yield session
 
     def close(self) -> None:
-        """Release the engine's connections."""
+        """Stop the checkpointer, fold the WAL into the database file, release connections."""
+        self._stop.set()
+        if self._checkpointer is not None:
+            self._checkpointer.join(timeout=5.0)
+            self.checkpoint("TRUNCATE")
         self.engine.dispose()
 
     def ping(self) -> bool:
