@@ -252,8 +252,43 @@ class Fleet:
             "executing": execution_id,
             "link": snapshot,
         }
-        view["soc_estimate"] = self._estimates.get(vehicle_id)
+        view["soc_estimate"] = self._soc_estimate(vehicle_id, snapshot, execution_id)
         return view
+
+    #: Battery current below which the pack counts as resting [A] (assumption: about C/50 of
+    #: the 5 Ah default pack), so its voltage may be read as open-circuit voltage.
+    REST_CURRENT_A = 0.1
+
+    def _soc_estimate(
+        self, vehicle_id: str, snapshot: Mapping[str, Any], execution_id: str | None
+    ) -> dict[str, Any] | None:
+        """The running execution's estimate (EKF on voltage and current), else one from the
+        rest voltage when the battery is at rest, else the last known (with its time)."""
+        last = self._estimates.get(vehicle_id)
+        if execution_id is not None and last is not None:
+            return {**last, "source": "execution"}
+        voltage_v = snapshot.get("battery_voltage_v")
+        current_a = snapshot.get("battery_current_a")
+        pack = getattr(getattr(self.table, "model", None), "pack", None)
+        if (
+            pack is not None
+            and voltage_v is not None
+            and current_a is not None
+            and abs(current_a) <= self.REST_CURRENT_A
+        ):
+            from planner.battery.estimator import SocEstimator
+
+            try:
+                est = SocEstimator.from_rest_voltage(pack, float(voltage_v)).estimate
+            except ValueError:
+                return None if last is None else {**last, "source": "execution"}
+            return {
+                "soc": float(est.soc_eff),
+                "soc_std": float(est.sigma),
+                "time_s": snapshot.get("time_s"),
+                "source": "rest_voltage",
+            }
+        return None if last is None else {**last, "source": "execution"}
 
     # -- executions ----------------------------------------------------------------------------
 

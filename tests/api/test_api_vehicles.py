@@ -65,6 +65,11 @@ def test_register_read_and_stream_a_vehicle(
     assert pack.v_cutoff_v < link["battery_voltage_v"] <= pack.v_max_v
     assert link["lat_deg"] == pytest.approx(HOME[0], abs=1e-5)  # on the pad: 1e-5° ≈ 1 m
     assert link["lon_deg"] == pytest.approx(HOME[1], abs=1e-5)
+    # At rest the SOC comes from the rest voltage: the simulator started at SOC 0.9; the
+    # estimator's own sigma (≥ 0.02) plus the simulator's 1 mV voltage quantisation bound it.
+    estimate = client.get("/v1/vehicles/sim").json()["soc_estimate"]
+    assert estimate["source"] == "rest_voltage"
+    assert estimate["soc"] == pytest.approx(0.9, abs=3 * estimate["soc_std"])
     listing = client.get("/v1/vehicles").json()
     assert listing["count"] == 1 and listing["data"][0]["vehicle_id"] == "sim"
 
