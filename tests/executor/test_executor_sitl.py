@@ -396,3 +396,27 @@ def test_autopilot_failsafe_taking_over_is_recorded(table: Any) -> None:
     assert took and took[0].data["mode"] == "RTL"
     assert not _of(events, "rtl")  # the executor itself did not command it
     assert ex.returned == [1] and ex.state == "done"
+
+
+def test_abort_in_flight_sends_rtl(table: Any) -> None:
+    cfg = SimConfig(autopilot="px4", connect="tcpin:127.0.0.1:0", home_deg=HOME, speedup=SPEEDUP)
+    with SimVehicle(cfg) as veh:
+        link = VehicleLink(veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2)
+        with link.connect(10.0):
+            events: list[ExecutionEvent] = []
+            ex = Executor(
+                [Task(1, 0.2, 900.0)],
+                link,
+                table,
+                sink=events.append,
+                rest_s=2.0,
+                stale_after_s=15.0,
+                link_lost_after_s=20.0,
+            )
+            ex.start()
+            assert link.wait_for(lambda s: (s.rel_alt_m or 0.0) > 20.0, 30.0, "climb")
+            ex.abort("test abort")
+            assert ex.join(30.0)
+            assert ex.state == "aborted"
+            assert [e.kind for e in events][-1] == "abort"
+            assert veh.wait_until(lambda v: v.mode_name == "AUTO.RTL" or not v.armed, 10.0)
