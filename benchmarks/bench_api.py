@@ -184,7 +184,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=200.0, help="requests per second")
     ap.add_argument("--duration", type=float, default=20.0, help="seconds per phase")
     ap.add_argument("--data-dir", type=Path, default=None, help="default: a temporary dir")
+    ap.add_argument(
+        "--fuzz",
+        type=int,
+        default=0,
+        help="also run the schemathesis test with this many cases per operation (CI runs 15)",
+    )
     args = ap.parse_args(argv)
+    if args.fuzz > 0:
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "tests/api/test_api_schemathesis.py"],
+            cwd=ROOT,
+            env={**os.environ, "SOCPLAN_FUZZ_EXAMPLES": str(args.fuzz)},
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        summary = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else "?"
+        print(
+            f"schemathesis, {args.fuzz} cases per operation: {summary} "
+            f"({time.perf_counter() - t0:.0f} s, exit {proc.returncode})"
+        )
 
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     with tempfile.TemporaryDirectory() as tmp:

@@ -100,3 +100,16 @@ def test_health(client: TestClient, api_table: Any) -> None:
     assert r.status_code == 200
     assert r.json()["status"] == "ok"
     assert r.json()["table_hash"] == api_table.content_hash
+
+
+def test_lifespan_loads_the_table_file_named_in_the_settings(
+    tmp_path: Any, default_table_file: Any, default_table: Any
+) -> None:
+    from api.app import create_app
+    from api.settings import Settings
+
+    settings = Settings(data_dir=tmp_path, token="t", table_path=default_table_file)
+    with TestClient(create_app(settings)) as c:
+        doc = c.get("/v1/table").json()
+    assert doc["path"] == str(default_table_file)
+    assert doc["content_hash"] == default_table.content_hash
