@@ -118,6 +118,27 @@ def ncr18650b() -> CellParams:
     )
 
 
+def ecker3s1p() -> PackParams:
+    """A fitted drone pack: 3S1P of the ``ecker2015_5ah`` fitted cell, η = 0.9.
+
+    A 5 Ah high-power NMC/graphite pouch cell (PyBaMM ``Ecker2015``, Kokam SLPB 75106100
+    chemistry) fitted by :func:`planner.battery.fit.fit_cell` from DFN "datasheet" curves and a
+    pulse test alone (``planner/battery/data/ecker2015_5ah.json``). Three in series give the
+    seed's 11.1 V class, 5000 mAh drone battery; the 9.0 V pack cut-off is 3.0 V per cell, as
+    the seed's PX-04. Against the DFN reference on 152 held-out delivery flights it predicts
+    ΔSOC within 0.13 % SOC where the scaled 850 mAh Chen cell (``lipo3s5000``) misses by up to
+    8.8 % (docs/validation.md). It is not (yet) the default: see docs/battery.md, "Which pack
+    is the default".
+    """
+    return PackParams(
+        cell=get_cell("ecker2015_5ah"),
+        n_series=3,
+        n_parallel=1.0,
+        converter_efficiency=0.9,
+        name="ecker3s1p",
+    )
+
+
 def _chen2006_cell_pack() -> PackParams:
     return PackParams(
         cell=chen2006(), n_series=1, n_parallel=1.0, converter_efficiency=1.0, name="chen2006_cell"
@@ -157,6 +178,7 @@ CELL_PRESETS: dict[str, Callable[[], CellParams]] = {
 
 PACK_PRESETS: dict[str, Callable[[], PackParams]] = {
     "lipo3s5000": lipo3s5000,
+    "ecker3s1p": ecker3s1p,
     "chen2006_cell": _chen2006_cell_pack,
     "model_s": model_s,
 }
@@ -167,6 +189,10 @@ PACK_SOURCES: dict[str, str] = {
         "Seed section VI: 5000 mAh 3S pack modelled from the Ultimate PX-04 (11.1 V, 9.0 V "
         "cut-off), converter efficiency 90 %; cell: chen2006 (assumption: stands in for the "
         "PX-04 cell), Np = 5000/850 (effective, ideal scaling)"
+    ),
+    "ecker3s1p": (
+        "3S1P of the ecker2015_5ah cell fitted to PyBaMM DFN Ecker2015 curves (planner.battery.fit;"
+        " docs/validation.md); converter efficiency 90 % (seed section VI)"
     ),
     "chen2006_cell": "One chen2006 cell, no converter (η = 1): cell-level checks",
     "model_s": (
