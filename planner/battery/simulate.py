@@ -542,6 +542,9 @@ def _run(
         soc = soc - i * dt_over_q
         if regen:
             np.minimum(soc, 1.0, out=soc)
+        # The step that empties the battery may overdraw it by less than one step's charge;
+        # the profile stops on the next step (SOC_eff ≤ 0), so hold it at empty.
+        np.maximum(soc, 0.0, out=soc)
         if kq:
             cu = cu * kq_decay
             cu += kq_gain * (np.maximum(i, 0.0) if regen else i)

@@ -403,3 +403,16 @@ def test_batch_equals_one_profile_at_a_time(with_lengths: bool) -> None:
         # after its own end the trace is frozen
         assert np.all(batch.soc_eff[k, m:] == batch.soc_eff[k, m])
         assert np.all(batch.current_a[k, m:] == 0.0)
+
+
+def test_running_empty_without_rate_capacity_stops_at_zero_not_below() -> None:
+    # Regression: the step that empties the pack used to leave SOC at about -4e-6 and the final
+    # BatteryState refused it. 20 kW from SOC 0.1 on the 251.6 Ah, 345.6 V pack: the charge
+    # (0.1 × 251.6 Ah ≈ 90.6 kA·s at ≈ 70 A) lasts ≈ 1300 s, so it empties inside 20 000 s.
+    pack = get_pack("model_s")
+    res = simulate_power(
+        pack, np.full(20_000, 20e3), 1.0, 0.1, rate_capacity=False, frequency_loss=False
+    )
+    assert res.hit_cutoff[0]
+    assert 1000.0 < res.cutoff_time_s[0] < 1500.0
+    assert res.soc.min() >= 0.0 and res.final_state.soc[0] >= 0.0
