@@ -1,4 +1,4 @@
-"""The layer rules of docs/architecture.md, enforced by import-linter's contracts in pyproject.toml."""
+"""The layer rules of docs/architecture.md, as import-linter contracts in pyproject.toml."""
 
 from __future__ import annotations
 

@@ -69,8 +69,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(func(args) or 0)
     except KeyboardInterrupt:
         return 130
-    except (CliError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError,
-            json.JSONDecodeError, KeyError) as exc:
+    except (
+        CliError,
+        ValueError,
+        FileNotFoundError,
+        IsADirectoryError,
+        PermissionError,
+        json.JSONDecodeError,
+        KeyError,
+    ) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"socplan: error: {msg}", file=sys.stderr)
         return EXIT_USAGE
