@@ -17,8 +17,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-#: Topic modules, in the order their commands appear in ``socplan --help``. A module that is
-#: listed here must exist; add yours when you add a topic.
+#: Topic modules, in the order their commands appear in ``socplan --help``.
 TOPICS: tuple[str, ...] = (
     "api.cli.table",
     "api.cli.plan",
@@ -48,13 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in TOPICS:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:  # topic not written yet
-                continue
-            raise
-        module.register(subparsers)
+        importlib.import_module(name).register(subparsers)
     return parser
 
 
