@@ -116,3 +116,25 @@ def test_every_acknowledged_event_survives_sigkill(tmp_path: Path) -> None:
     assert execution is not None and execution.state == "running"
     assert len(seqs) >= acknowledged + 1
     assert seqs == list(range(len(seqs)))  # dense, nothing half-written
+
+
+def test_an_execution_left_running_is_closed_out_at_the_next_start(
+    tmp_path: Path, default_table: object
+) -> None:
+    from fastapi.testclient import TestClient
+
+    from api.app import create_app
+    from api.settings import Settings
+
+    # A previous process died while executing: its rows say "running".
+    store = Store(_url(tmp_path))
+    store.add_plan("p", {"tasks": []}, {"order": []})
+    store.add_execution("e", "p", "v")
+    store.add_event("e", {"kind": "takeoff", "task_id": "1", "time": "2026-01-01T00:00:00Z"})
+    store.close()
+    settings = Settings(data_dir=tmp_path, token="t")
+    with TestClient(create_app(settings, table=default_table)) as client:
+        doc = client.get("/v1/executions/e").json()
+    assert doc["state"] == "failed"
+    assert [e["kind"] for e in doc["events"]] == ["takeoff", "interrupted"]
+    assert "check the vehicle" in doc["events"][-1]["reason"]
