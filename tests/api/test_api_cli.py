@@ -65,3 +65,44 @@ def test_mismatched_table_file_is_refused_with_the_field(
     assert proc.returncode == 2
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("socplan: error:") and "model.airframe" in last, proc.stderr
+
+
+@pytest.mark.sitl
+def test_sim_config_file_sets_the_simulated_vehicle(
+    tmp_path: Path, default_table_file: Path
+) -> None:
+    import json
+    import time
+
+    import httpx
+
+    cfg = tmp_path / "sim.json"
+    cfg.write_text(json.dumps({"autopilot": "px4", "start_soc": 0.8, "home_deg": [46.0, 8.0, 0]}))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SOCPLAN_")}
+    env |= {"PYTHONPATH": str(ROOT), "SOCPLAN_TABLE_PATH": str(default_table_file)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "api", "serve", "--port", "0", "--data-dir", str(tmp_path / "d"),
+         "--sim", "--sim-config", str(cfg), "--log-level", "warning"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None
+        url = proc.stdout.readline().split()[3]  # "socplan: serving on URL (docs: /docs)"
+        link: dict[str, object] = {}
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                link = httpx.get(f"{url}/v1/vehicles/sim-1", timeout=5).json().get("link", {})
+            except httpx.TransportError:
+                link = {}
+            if link.get("battery_remaining_frac") is not None and link.get("lat_deg"):
+                break
+            time.sleep(0.1)
+        assert link["autopilot"] == "px4"
+        assert link["battery_remaining_frac"] == pytest.approx(0.8, abs=0.01)  # 1 % on the wire
+        assert link["lat_deg"] == pytest.approx(46.0, abs=1e-5)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+        if proc.stdout is not None:
+            proc.stdout.close()
