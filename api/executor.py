@@ -699,8 +699,10 @@ class Executor:
             snap = link.snapshot()
             hb_age = snap.heartbeat_age_s
             # link drop
+            # (an accelerated simulator gets twice the link's jitter floor, as its telemetry
+            # state does: one stalled scheduler tick is not a lost link)
             if hb_age is None or hb_age > max(
-                self.link_lost_after_s, getattr(link, "jitter_floor_s", 0.0)
+                self.link_lost_after_s, 2.0 * getattr(link, "jitter_floor_s", 0.0)
             ):
                 if lost_since is None:
                     lost_since = now
