@@ -22,9 +22,10 @@ MissionFormat = Literal["qgc-plan", "qgc-wpl"]
 #: Most tasks one plan request may hold.
 MAX_TASKS = 64
 #: Most tasks for the exhaustive policies (``optimal``, ``worst``) in one request: their exact
-#: search grows as 2^n (measured on the default table: 10 tasks ≈ 0.7 s, 12 ≈ 2–5 s, 14 ≈ 35 s),
-#: too long for a request. Assumption of the service, not a planner limit.
-MAX_EXACT_POLICY_TASKS = 10
+#: search grows as 2^n. Issue 4 asks for ≥ 12 tasks within a second; measured on the default
+#: table with sorties on a quiet 2-core machine: 12 tasks 0.17–0.64 s, 14 tasks ≈ 0.6 s quiet
+#: but 1.4–2.7 s under load. Assumption of the service, not a planner limit.
+MAX_EXACT_POLICY_TASKS = 12
 _ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}$"
 
 

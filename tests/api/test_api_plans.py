@@ -113,3 +113,18 @@ def test_lifespan_loads_the_table_file_named_in_the_settings(
         doc = c.get("/v1/table").json()
     assert doc["path"] == str(default_table_file)
     assert doc["content_hash"] == default_table.content_hash
+
+
+def test_optimal_takes_twelve_tasks_and_refuses_thirteen(client: TestClient) -> None:
+    # Issue 4: the exact order for >= 12 tasks; the service caps the exhaustive policies there
+    # (api.schemas.MAX_EXACT_POLICY_TASKS) and names the field for one more.
+    tasks = [
+        {"id": f"t{i}", "payload_kg": 0.1 + 0.1 * (i % 4), "distance_m": 100.0 + 50.0 * i}
+        for i in range(13)
+    ]
+    ok = client.post("/v1/plans", json={"tasks": tasks[:12], "policy": "optimal"})
+    assert ok.status_code == 201, ok.text
+    assert sorted(ok.json()["order"]) == sorted(t["id"] for t in tasks[:12])
+    too_many = client.post("/v1/plans", json={"tasks": tasks, "policy": "optimal"})
+    assert too_many.status_code == 422
+    assert any(item["field"] == "tasks" for item in too_many.json()["detail"])
