@@ -68,7 +68,10 @@ class Settings(BaseSettings):
         description="ΔSOC table file; default: the planner's cache path for the model below.",
     )
     airframe: str = Field(default="ardrone2", description="planner.drone airframe preset name.")
-    pack: str = Field(default="lipo3s5000", description="planner.battery pack preset name.")
+    pack: str = Field(
+        default="ecker3s1p",
+        description="planner.battery pack preset name (ecker3s1p: the fitted 3S 5 Ah pack).",
+    )
     table_axes: dict[str, Any] | None = Field(
         default=None,
         description="Table grid (planner.table.TableAxes.from_dict); default Algorithm 1's.",

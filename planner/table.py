@@ -167,8 +167,12 @@ class DroneModel:
 
     @classmethod
     def default(cls) -> DroneModel:
-        """AR.Drone 2.0 (``ardrone2``), 3S 5000 mAh pack, the seed's mission, dt 1 s."""
-        return cls(airframe=get_airframe("ardrone2"), pack=get_pack("lipo3s5000"))
+        """AR.Drone 2.0 (``ardrone2``), the ``ecker3s1p`` pack, the seed's mission, dt 1 s.
+
+        ``ecker3s1p`` is the fitted 3S 5 A·h pack (issue 9; docs/battery.md, "Which pack is the
+        default"); ``lipo3s5000``, the scaled 850 mAh Chen cell, stays available by name.
+        """
+        return cls(airframe=get_airframe("ardrone2"), pack=get_pack("ecker3s1p"))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary (lossless; see :meth:`from_dict`)."""

@@ -154,7 +154,8 @@ class SimConfig:
     start_soc
         True state of charge at start (0-1], rested battery.
     airframe, pack
-        Names for ``planner.drone.get_airframe`` and ``planner.battery.get_pack``.
+        Names for ``planner.drone.get_airframe`` and ``planner.battery.get_pack`` (default
+        ``"ecker3s1p"``, the planner's default pack; ``"lipo3s5000"`` for the seed's pack).
     capacity_fade_frac, resistance_growth_frac
         Truth ageing applied to the pack (the autopilot does not know it).
     wind_mps
@@ -187,7 +188,7 @@ class SimConfig:
     system_id: int = 1
     start_soc: float = 1.0
     airframe: str = "ardrone2"
-    pack: str = "lipo3s5000"
+    pack: str = "ecker3s1p"
     capacity_fade_frac: float = 0.0
     resistance_growth_frac: float = 0.0
     wind_mps: tuple[float, float] = (0.0, 0.0)

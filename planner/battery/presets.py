@@ -3,8 +3,10 @@
 Cells: ``"chen2006"`` (the 850 mAh polymer Li-ion cell of Chen & Rincón-Mora 2006, TCL
 PL-383562), ``"ncr18650b"`` (Panasonic NCR18650B, datasheet level), plus every
 ``planner/battery/data/*.json`` cell document (registered under its ``name``).
-Packs: ``"lipo3s5000"`` (the seed's 5000 mAh 3S drone pack), ``"chen2006_cell"`` (one chen2006
-cell, no converter, for cell-level checks) and ``"model_s"`` (74p96s NCR18650B, seed Table II).
+Packs: ``"ecker3s1p"`` (the default drone pack: 3S1P of the fitted ``ecker2015_5ah`` cell),
+``"lipo3s5000"`` (the seed's 5000 mAh 3S drone pack from the scaled Chen 2006 cell; the
+``paper`` preset's pack), ``"chen2006_cell"`` (one chen2006 cell, no converter, for cell-level
+checks) and ``"model_s"`` (74p96s NCR18650B, seed Table II).
 
 :func:`get_cell` and :func:`get_pack` also accept a path to a JSON file.
 """
@@ -127,7 +129,8 @@ def ecker3s1p() -> PackParams:
     seed's 11.1 V class, 5000 mAh drone battery; the 9.0 V pack cut-off is 3.0 V per cell, as
     the seed's PX-04. Against the DFN reference on 152 held-out delivery flights it predicts
     ΔSOC within 0.13 % SOC where the scaled 850 mAh Chen cell (``lipo3s5000``) misses by up to
-    8.8 % (docs/validation.md). It is not (yet) the default: see docs/battery.md, "Which pack
+    8.8 % (docs/validation.md). It is the default drone pack (``DroneModel.default()``, the
+    service's ``pack`` setting, ``sitl_mock.SimConfig.pack``): see docs/battery.md, "Which pack
     is the default".
     """
     return PackParams(
