@@ -1,9 +1,12 @@
 """Shared fixtures for the whole test suite.
 
 ``default_table`` is the paper's Algorithm 1 table (4400 cells) for the default model
-(``ardrone2`` airframe, ``lipo3s5000`` pack, seed mission, dt 1 s), built once per session
+(``ardrone2`` airframe, ``ecker3s1p`` pack, seed mission, dt 1 s), built once per session
 (≈ 0.2 s). It is immutable (its arrays are read-only), so every test may share it.
 ``default_table_file`` is the same table saved once to a session temporary directory.
+``lipo_model`` / ``lipo_table`` are the same on the ``lipo3s5000`` pack (the scaled 850 mAh
+Chen cell, the default before issue 9), for the claims of the seed paper that hold on that
+pack but not on the fitted default (docs/battery.md, "Which pack is the default").
 """
 
 from __future__ import annotations
@@ -31,6 +34,23 @@ def default_table(default_model: DroneModel) -> DeltaSocTable:
     from planner.table import TableAxes, build_table
 
     return build_table(default_model, TableAxes.paper())
+
+
+@pytest.fixture(scope="session")
+def lipo_model() -> DroneModel:
+    """The default drone model on the ``lipo3s5000`` pack instead of the default pack."""
+    from planner.battery import get_pack
+    from planner.table import DroneModel
+
+    return DroneModel(airframe=DroneModel.default().airframe, pack=get_pack("lipo3s5000"))
+
+
+@pytest.fixture(scope="session")
+def lipo_table(lipo_model: DroneModel) -> DeltaSocTable:
+    """``lipo_model``'s ΔSOC table over the paper's grid, built once per session."""
+    from planner.table import TableAxes, build_table
+
+    return build_table(lipo_model, TableAxes.paper())
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,5 @@
-"""The scheduler on the real ΔSOC table (``default_table`` fixture, default drone model).
+"""The scheduler on the real ΔSOC table (``default_table`` fixture, default drone model;
+``lipo_table`` where a test is about the lipo3s5000 pack).
 
 References: the table's own best-speed query (the adapter must agree with it), brute force over
 all orders, and the battery engine run continuously over a whole plan.
@@ -11,6 +12,8 @@ import random
 import numpy as np
 import pytest
 
+from planner.battery import simulate_power
+from planner.drone.profile import delivery_profile
 from planner.errors import InfeasibleError, OutOfTableError, ParameterError
 from planner.schedule import (
     Task,
@@ -130,11 +133,14 @@ def test_go_no_go_on_the_table(default_table: DeltaSocTable) -> None:
 
 
 def test_continuous_simulation_against_the_chain(
-    default_table: DeltaSocTable, default_model: DroneModel
+    lipo_table: DeltaSocTable, lipo_model: DroneModel
 ) -> None:
+    # On the lipo3s5000 pack (slow rate-capacity recovery, ≈ 20 min; the default before
+    # issue 9, docs/planning.md section 7 lists its values) the chain and the continuous run
+    # agree to well under 1 % SOC.
     for tasks in (SET_A, SET_B, TABLE_IX):
-        p = plan(list(tasks), default_table)
-        c = continuous_check(p, default_model)
+        p = plan(list(tasks), lipo_table)
+        c = continuous_check(p, lipo_model)
         # First task: the same rested start and profile; only the table's interpolation in
         # speed differs (Hermite between 1 m/s nodes), well below 1e-3 in SOC.
         assert c.continuous_soc_end[0] == pytest.approx(p.tasks[0].soc_end, abs=1e-3)
@@ -143,3 +149,38 @@ def test_continuous_simulation_against_the_chain(
         assert c.final_difference is not None and abs(c.final_difference) < 0.01
         assert c.continuous_cutoff_task is None
         assert c.time_s.shape[0] == c.soc_eff.shape[0] == c.current_a.shape[0] + 1
+
+
+def test_continuous_simulation_against_the_chain_default_pack(
+    default_table: DeltaSocTable, default_model: DroneModel
+) -> None:
+    # On the default pack (ecker3s1p) the unavailable charge recovers in ≈ 30 s (k' = 0.027
+    # 1/s), within the next task. The chain starts each task rested and writes off what was
+    # unavailable at the end of the previous one, so the continuous run ends higher by about
+    # the sum of those write-offs, less the RC polarisation the chain forgets. Independent
+    # check: each task of the plan simulated alone from its chained start SOC gives the
+    # written-off charge. Measured (HLF, reserve 0): continuous − chain 1.51 / 1.64 / 1.61 %
+    # SOC for A / B / IX against write-offs of 1.75 / 1.83 / 1.88 %; the RC share is ≤ 0.3 %,
+    # bound 0.6 % (twice that).
+    model = default_model
+    for tasks in (SET_A, SET_B, TABLE_IX):
+        p = plan(list(tasks), default_table)
+        c = continuous_check(p, model)
+        assert c.continuous_soc_end[0] == pytest.approx(p.tasks[0].soc_end, abs=1e-3)
+        written_off = 0.0
+        for row in p.tasks[:-1]:
+            assert row.speed_mps is not None and row.soc_start is not None
+            prof = delivery_profile(
+                model.airframe,
+                row.payload_kg,
+                row.distance_m,
+                row.speed_mps,
+                model.mission,
+                dt_s=model.dt_s,
+            )
+            end = simulate_power(model.pack, prof.power_w, model.dt_s, row.soc_start).final_state
+            written_off += float(end.c_unavail_as[0] / model.pack.capacity_as)
+        assert written_off > 0.01
+        assert c.final_difference is not None
+        assert written_off - 0.006 <= c.final_difference <= written_off
+        assert c.continuous_cutoff_task is None

@@ -119,15 +119,51 @@ def test_delta_soc_grows_with_payload_and_distance(default_table: DeltaSocTable)
         assert step.size > 1000 and np.all(step > 0), axis
 
 
-def test_same_task_costs_more_at_lower_start_soc(default_table: DeltaSocTable) -> None:
+@pytest.mark.parametrize("which", ["default", "lipo3s5000"])
+def test_same_task_costs_more_at_lower_start_soc(
+    which: str, default_table: DeltaSocTable, lipo_table: DeltaSocTable
+) -> None:
     # Lower SOC → lower voltage → more current for the same power (and more rate-capacity
-    # loss): ΔSOC falls as the start SOC rises, for every completed task of the table.
-    d, ok = default_table.delta_soc, _valid(default_table)
+    # loss): ΔSOC falls as the start SOC rises, for every completed task of the table, on the
+    # default pack (ecker3s1p) and on lipo3s5000 alike.
+    table = default_table if which == "default" else lipo_table
+    d, ok = table.delta_soc, _valid(table)
     both = ok[..., 1:] & ok[..., :-1]
     step = np.diff(d, axis=3)[both]
     assert step.size > 2500 and np.all(step < 0)
-    # ... and the battery-aware ΔSOC exceeds the classic one (η included in both)
-    assert np.all(d[ok] > default_table.classic_delta_soc[ok])
+
+
+def test_classic_is_optimistic_on_the_seed_pack(lipo_table: DeltaSocTable) -> None:
+    # Seed sec. VI (Figs. 11-12): the classic model underestimates the energy a task costs.
+    # On the seed's pack (lipo3s5000: the Chen cell, OCV below the 3.7 V nominal over most of
+    # the range, slow rate-capacity recovery) the battery-aware ΔSOC exceeds the classic one
+    # (η included in both) for every completed task of the table, at every start SOC.
+    d, ok = lipo_table.delta_soc, _valid(lipo_table)
+    assert ok.sum() > 3000 and np.all(d[ok] > lipo_table.classic_delta_soc[ok])
+
+
+def test_default_pack_classic_optimistic_only_below_high_soc(default_table: DeltaSocTable) -> None:
+    # On the default pack (ecker3s1p, fitted cell) the seed's "classic is optimistic" holds
+    # for tasks started at SOC ≤ 0.8 only. The fitted OCV lies above the 3.75 V nominal at high
+    # SOC (the pack delivers more energy per % SOC than E_nominal assumes) and its rate-capacity
+    # loss is small (c = 0.82, k' = 0.027 1/s: recovers in ≈ 30 s), so near full charge the
+    # battery-aware ΔSOC is BELOW the classic one. Measured (table build, η in both):
+    # aware/classic over completed tasks 1.236-1.291 at SOC 0.1, 1.0003-1.062 at 0.8,
+    # 0.977-1.036 at 0.9 (34 % of cells above classic), 0.949-1.021 at 1.0 (3 % above).
+    d, cl, ok = default_table.delta_soc, default_table.classic_delta_soc, _valid(default_table)
+    soc = np.asarray(default_table.axes.soc)
+    low = ok & (soc <= 0.8 + 1e-9)
+    assert low.sum() > 2000 and np.all(d[low] > cl[low])
+    full = ok & np.isclose(soc, 1.0)
+    ratio = d[full] / cl[full]
+    assert ratio.size > 300 and np.mean(ratio < 1.0) > 0.9  # classic pessimistic at SOC 1
+    # and the ratio falls steadily as the start SOC rises (the OCV-over-nominal effect grows)
+    mean_ratio = [
+        float(np.mean(d[..., k][ok[..., k]] / cl[..., k][ok[..., k]]))
+        for k in range(soc.size)
+        if ok[..., k].any()
+    ]
+    assert np.all(np.diff(mean_ratio) < 0)
 
 
 def test_interpolation_error_at_200_random_points(default_table: DeltaSocTable) -> None:
@@ -316,11 +352,33 @@ def test_load_or_build_caches_by_configuration(
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_chaining_tasks_from_rested_starts(default_table: DeltaSocTable) -> None:
-    # What the rested-start ΔSOC means for tasks flown back to back (docs/drone.md): chaining
-    # soc_next = soc − ΔSOC is within 0.2 % SOC of one continuous simulation without rest
-    # (slightly optimistic: the RC over-potentials are forgotten) and pessimistic once the
-    # battery rests 10 min between the tasks (the unavailable charge recovers).
+def test_chaining_tasks_from_rested_starts(lipo_table: DeltaSocTable) -> None:
+    # What the rested-start ΔSOC means for tasks flown back to back (docs/drone.md), on the
+    # lipo3s5000 pack (slow rate-capacity recovery, ≈ 20 min): chaining soc_next = soc − ΔSOC
+    # is within 0.2 % SOC of one continuous simulation without rest (slightly optimistic: the
+    # RC over-potentials are forgotten) and pessimistic once the battery rests 10 min between
+    # the tasks (the unavailable charge recovers).
+    model = lipo_table.model
+    a = delivery_profile(model.airframe, 0.3, 800.0, 8.0, model.mission)
+    b = delivery_profile(model.airframe, 0.2, 600.0, 8.0, model.mission)
+    for soc0 in (1.0, 0.6):
+        first = lipo_table.delta_soc_at(0.3, 800.0, 8.0, soc0)
+        chained = first + lipo_table.delta_soc_at(0.2, 600.0, 8.0, soc0 - first)
+        no_rest = simulate_power(model.pack, np.concatenate([a.power_w, b.power_w]), 1.0, soc0)
+        rest = simulate_power(
+            model.pack, np.concatenate([a.power_w, np.zeros(600), b.power_w]), 1.0, soc0
+        )
+        assert abs(chained - no_rest.delta_soc[0]) <= 0.002
+        assert chained > rest.delta_soc[0]
+
+
+def test_chaining_tasks_from_rested_starts_default_pack(default_table: DeltaSocTable) -> None:
+    # The same on the default pack (ecker3s1p): its unavailable charge recovers in ≈ 30 s
+    # (k' = 0.027 1/s), i.e. during the next task even without a rest. The chain writes off
+    # what was unavailable at the end of task a, so it is pessimistic by that amount, less the
+    # small RC polarisation it forgets. Measured: chain − continuous 0.29 / 0.32 % SOC from
+    # SOC 1.0 / 0.6, unavailable charge at the end of a 0.34 / 0.37 %, RC share −0.05 %; the
+    # bound 0.1 % SOC is twice that RC share. A 10 min rest changes little more (0.05 %).
     model = default_table.model
     a = delivery_profile(model.airframe, 0.3, 800.0, 8.0, model.mission)
     b = delivery_profile(model.airframe, 0.2, 600.0, 8.0, model.mission)
@@ -331,7 +389,10 @@ def test_chaining_tasks_from_rested_starts(default_table: DeltaSocTable) -> None
         rest = simulate_power(
             model.pack, np.concatenate([a.power_w, np.zeros(600), b.power_w]), 1.0, soc0
         )
-        assert abs(chained - no_rest.delta_soc[0]) <= 0.002
+        after_a = simulate_power(model.pack, a.power_w, 1.0, soc0).final_state
+        unavail_a = float(after_a.c_unavail_as[0] / model.pack.capacity_as)
+        assert unavail_a > 0.002  # a real write-off, not round-off
+        assert chained - no_rest.delta_soc[0] == pytest.approx(unavail_a, abs=0.001)
         assert chained > rest.delta_soc[0]
 
 
@@ -350,9 +411,14 @@ def test_axes_validation_and_ranges() -> None:
     with pytest.raises(ParameterError, match="unknown"):
         TableAxes.from_dict({"mass": [1, 2]})
     with pytest.raises(ParameterError, match="model: unknown"):
-        DroneModel.from_dict({"airframe": "ardrone2", "pack": "lipo3s5000", "color": "red"})
-    model = DroneModel.from_dict({"airframe": "ardrone2", "pack": "lipo3s5000"})
+        DroneModel.from_dict({"airframe": "ardrone2", "pack": "ecker3s1p", "color": "red"})
+    # preset names resolve to the default model (default pack: ecker3s1p, issue 9) ...
+    model = DroneModel.from_dict({"airframe": "ardrone2", "pack": "ecker3s1p"})
     assert model.config_hash() == DroneModel.default().config_hash()
+    # ... and another pack is another configuration
+    lipo = DroneModel.from_dict({"airframe": "ardrone2", "pack": "lipo3s5000"})
+    assert lipo.config_hash() != DroneModel.default().config_hash()
+    assert DroneModel.from_dict(lipo.to_dict()).to_dict() == lipo.to_dict()
     assert DroneModel.from_dict(model.to_dict()).to_dict() == model.to_dict()
 
 
