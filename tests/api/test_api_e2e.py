@@ -4,8 +4,10 @@ the embedded simulator, then SIGKILL and restart: nothing recorded is lost.
 Expected outcome, computed independently in this process: the plan of the Table IX tasks from
 SOC 0.45 on the same ΔSOC table (``planner.schedule.plan``, HLF as in the seed paper VI-D4).
 The tasks it calls GO are the ones that fit; the executor re-plans from its own SOC estimate
-before each task, so the flown set must equal that GO set (the margins of the two borderline
-tasks, +0.08 and −0.02 SOC, are far wider than the estimator's ±0.02).
+before each task, so the flown set must equal that GO set. On the default pack (ecker3s1p,
+issue 9) tasks 5, 3, 4 fit and task 1 is the first NO-GO; the margins of the two borderline
+tasks to the 0.1 reserve are +0.026 (task 4, GO) and −0.030 SOC (task 1, NO-GO), both wider
+than the estimator's ±0.02 (on lipo3s5000 they were +0.087 and −0.018, tasks 3 and 4).
 """
 
 from __future__ import annotations

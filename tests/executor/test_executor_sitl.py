@@ -45,7 +45,7 @@ HLF_IX = [5, 3, 4, 1, 6, 2]  # seed paper, Section VI-D
 
 @pytest.fixture(scope="module")
 def table() -> Any:
-    # Same airframe and pack as the mock's defaults ("ardrone2", "lipo3s5000"); Algorithm 1's
+    # Same airframe and pack as the mock's defaults ("ardrone2", "ecker3s1p"); Algorithm 1's
     # grid but SOC every 0.02 (not 0.1), so the cut-off flag is resolved near empty.
     ax = TableAxes.paper()
     soc = tuple(round(0.02 * i, 10) for i in range(1, 51))
@@ -247,8 +247,13 @@ def test_table_ix_forced_last_task_reaches_cutoff(table: Any, ix_soc: float) -> 
 def test_capacity_fade_estimate_diverges_and_replan_adapts(
     table: Any, baseline: tuple[Executor, Any, list[ExecutionEvent]]
 ) -> None:
-    # From SOC 0.85 the plan (which knows nothing of the fade) flies every Table IX task.
-    start = 0.85
+    # From SOC 0.75 the plan (which knows nothing of the fade) flies every Table IX task.
+    # Start SOC re-derived for the default pack (ecker3s1p, issue 9; it was 0.85 on
+    # lipo3s5000, whose Table IX costs ≈ 10 % SOC more): on this module's table the unaware
+    # plan ends at 0.176, 7.6 % SOC above the reserve (lipo3s5000 from 0.85: 0.185), while on
+    # a table of the 15 %-faded pack the last task is a NO-GO (5 tasks fit, 0.065 before the
+    # last). From 0.85 the faded ecker3s1p pack still flies all six (ends at 0.18).
+    start = 0.75
     original = plan(TABLE_IX, table, policy="hlf", initial_soc=start, reserve_soc=RESERVE)
     assert all(r.go for r in original.tasks)
     ex, truth, events = _run(table, TABLE_IX, start_soc=start, fade=0.15, timeout_s=90.0)

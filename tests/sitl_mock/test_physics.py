@@ -136,16 +136,21 @@ def test_six_deliveries_energy_matches_eq11_within_1pct() -> None:
 
     # the battery engine, fed the recorded power trace, gives the same state (round-off)
     arr = truth.arrays()
-    pack = dataclasses.replace(get_pack("lipo3s5000"), capacity_fade_frac=0.1)
+    # (the vehicle's configured pack: the default ecker3s1p since issue 9)
+    nominal = get_pack(cfg.pack)
+    pack = dataclasses.replace(nominal, capacity_fade_frac=0.1)
     sim = simulate_power(pack, arr["power_w"], cfg.dt_s, initial=BatteryState.rested(1.0))
     np.testing.assert_allclose(sim.soc_eff[0, -1], arr["soc_eff"][-1], atol=1e-9)
 
-    # charge counting against BATT_CAPACITY = 5000 mAh, not the faded 4500 mAh truth
+    # charge counting against BATT_CAPACITY = the nominal capacity (an INT32 parameter: 5485
+    # mAh for ecker3s1p), not the 10 % faded truth (4937 mAh)
+    batt_mah = float(round(nominal.capacity_ah * 1000.0))
+    faded_mah = 0.9 * nominal.capacity_ah * 1000.0
     consumed_mah = float(np.sum(arr["current_a"]) * cfg.dt_s / 3.6)
     assert status.current_consumed == pytest.approx(consumed_mah, abs=1.0)
-    assert status.battery_remaining == int(100 * (1 - consumed_mah / 5000.0))
+    assert status.battery_remaining == int(100 * (1 - consumed_mah / batt_mah))
     true_soc = arr["soc"][-1]
-    assert true_soc == pytest.approx(1 - consumed_mah / 4500.0, abs=1e-6)
+    assert true_soc == pytest.approx(1 - consumed_mah / faded_mah, abs=1e-6)
     assert status.battery_remaining / 100 > true_soc  # the autopilot is optimistic
 
 

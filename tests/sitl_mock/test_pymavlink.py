@@ -15,6 +15,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_helpers import HOME, Client, Item, delivery_items, encode, offset
 
+from planner.battery import get_pack
 from sitl_mock import SimConfig, SimVehicle
 
 pytestmark = pytest.mark.sitl
@@ -268,7 +269,10 @@ def test_params_over_the_parameter_protocol(ap: tuple[SimVehicle, Client]) -> No
     assert pv.param_value == pytest.approx(550.0)
     cli.conn.mav.param_request_read_send(1, 1, b"BATT_CAPACITY", -1)
     cap = cli.wait("PARAM_VALUE", cond=lambda m: m.param_id == "BATT_CAPACITY")
-    assert cap.param_value == pytest.approx(5000.0)  # lipo3s5000 nominal (reference §1)
+    # set from the configured pack's nominal capacity, rounded (INT32): the default pack
+    # ecker3s1p holds 5.485 A·h (its fitted cell, planner/battery/data/ecker2015_5ah.json)
+    nominal_mah = get_pack(_veh.config.pack).capacity_ah * 1000.0
+    assert cap.param_value == pytest.approx(round(nominal_mah)) == 5485.0
 
 
 def test_mission_start_needs_arming_and_clear_refused_in_auto(
