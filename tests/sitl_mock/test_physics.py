@@ -8,8 +8,9 @@
   time (WPNAV_ACCEL(_Z) = 1000 m/s²); every leg is a geodesic of the task's distance.
 * The truth battery trace is what ``planner.battery.simulate_power`` gives for the recorded
   power trace (same engine, same steps: agreement to round-off).
-* BATTERY_STATUS counts charge against BATT_CAPACITY (5000 mAh) while the truth pack has lost
-  10 % of its capacity: the reported remaining % is higher than the true SOC by the fade.
+* BATTERY_STATUS counts charge against BATT_CAPACITY (the pack's nominal capacity: 5485 mAh for
+  the default ecker3s1p) while the truth pack has lost 10 % of its capacity: the reported
+  remaining % is higher than the true SOC by the fade.
 * A battery driven to cut-off makes the vehicle fall, crash and say so.
 """
 
@@ -106,8 +107,12 @@ def test_six_deliveries_energy_matches_eq11_within_1pct() -> None:
             assert cli.command(mavlink.MAV_CMD_MISSION_START, 0, 0).result == 0
             assert veh.wait_until(lambda v: not v.armed, 50.0), "flight did not finish"
             wall_s = time.monotonic() - t_wall
+            # The client read nothing during the flight, so its socket filled and the vehicle
+            # dropped packets for it (sitl_mock/transport.py): what is queued may date from
+            # mid-flight. Discard it and take a report sent after landing (disarmed: final).
             cli.pump(0.1)
-            status = cli.drain("BATTERY_STATUS")[-1]
+            cli.drain("BATTERY_STATUS")
+            status = cli.wait("BATTERY_STATUS", 5.0)
         finally:
             cli.close()
         truth = veh.truth
