@@ -1,13 +1,20 @@
-"""End to end: ``socplan serve --sim --sim-soc 0.45`` in a subprocess, the Table IX plan flown on
+"""End to end: ``socplan serve --sim --sim-soc 0.47`` in a subprocess, the Table IX plan flown on
 the embedded simulator, then SIGKILL and restart: nothing recorded is lost.
 
 Expected outcome, computed independently in this process: the plan of the Table IX tasks from
-SOC 0.45 on the same ΔSOC table (``planner.schedule.plan``, HLF as in the seed paper VI-D4).
+SOC 0.47 on the same ΔSOC table (``planner.schedule.plan``, HLF as in the seed paper VI-D4).
 The tasks it calls GO are the ones that fit; the executor re-plans from its own SOC estimate
-before each task, so the flown set must equal that GO set. On the default pack (ecker3s1p,
-issue 9) tasks 5, 3, 4 fit and task 1 is the first NO-GO; the margins of the two borderline
-tasks to the 0.1 reserve are +0.026 (task 4, GO) and −0.030 SOC (task 1, NO-GO), both wider
-than the estimator's ±0.02 (on lipo3s5000 they were +0.087 and −0.018, tasks 3 and 4).
+before each task, so the flown set must equal that GO set, and every task after the first NO-GO
+must be a NO-GO too.
+
+Start SOC re-derived for the default pack (ecker3s1p, issue 9; it was 0.45 on lipo3s5000). The
+simulator's deliveries cost ≈ 1.09× the table's ΔSOC (measured: accelerations, landing stages,
+idle power), so the executor decides from lower SOCs than the plan. From 0.47, tasks 5, 3, 4
+fit and task 1 is the first NO-GO: margins to the 0.1 reserve +0.047 and −0.007 in the plan,
+and, replaying the executor's re-plans at 1.09× consumption, +0.026 (task 4, GO), −0.039
+(task 1), −0.055 and −0.045 (tasks 6, 2: still NO-GO on the re-plan from the lower SOC). The
+same set results for any consumption ratio from 1.0 to 1.15. From 0.45 the executor's task-4
+margin is only +0.004 (a NO-GO there would let the smaller task 1 fly after it).
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from planner.schedule import Task, plan
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
-START_SOC = 0.45
+START_SOC = 0.47
 TABLE_IX = [("1", 0.3, 100.0), ("2", 0.1, 200.0), ("3", 0.4, 300.0),
             ("4", 0.3, 400.0), ("5", 0.4, 600.0), ("6", 0.2, 900.0)]  # fmt: skip
 
