@@ -10,7 +10,8 @@ PyBaMM):
    model (``simulate_power``) and the classic model (``classic_delta_soc``);
 3. print, per profile and at worst, the error of each against the DFN: ΔSOC, end voltage,
    cut-off (hit or not, and when). The scaled 850 mAh Chen & Rincón-Mora cell (the
-   ``lipo3s5000`` drone default's cell) is run on the same profiles for comparison.
+   cell of ``lipo3s5000``, the drone default before issue 9) is run on the same profiles for
+   comparison.
 
 ``python benchmarks/validate_pybamm.py`` uses the committed data (no PyBaMM needed);
 ``--regenerate`` first re-runs ``make_dfn_data.py`` (needs the ``validate`` extra);
