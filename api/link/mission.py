@@ -114,7 +114,11 @@ def upload(link: VehicleLink, items: Sequence[MissionItem], *, timeout_s: float 
                         return True
                     continue  # a late ACK of an earlier operation
                 if result == MAV_MISSION_INVALID_SEQUENCE:
-                    continue  # ArduPilot NACKs a duplicate/out-of-order item and carries on
+                    # ArduPilot NACKs a duplicate/out-of-order item and carries on: it is alive
+                    # and still in the transfer, re-requesting the item it wants once a second
+                    # (that request may be lost); not a stall, so keep waiting for it.
+                    misses = 0
+                    continue
                 raise MissionRejected(result, "upload")
             seq = int(msg.seq)
             if not 0 <= seq < n:
