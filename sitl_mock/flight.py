@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -140,9 +141,11 @@ def _breaks(pieces: list[_Piece]) -> list[float]:
     return out
 
 
-class Primitive:
-    def advance(self, ctx: FlightContext, tau_s: float) -> tuple[float, bool]:
-        raise NotImplementedError
+class Primitive(ABC):
+    """One flight manoeuvre; ``advance`` returns (time used [s], finished)."""
+
+    @abstractmethod
+    def advance(self, ctx: FlightContext, tau_s: float) -> tuple[float, bool]: ...
 
 
 class GoTo(Primitive):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import errno
 import socket
 import time
+from abc import ABC, abstractmethod
 
 from planner.errors import ParameterError
 
@@ -40,7 +41,7 @@ def parse_url(url: str) -> tuple[str, str, int]:
     return scheme, host, port
 
 
-class Transport:
+class Transport(ABC):
     """Base class: non-blocking byte transport with a list of selectable sockets."""
 
     scheme = ""
@@ -49,27 +50,27 @@ class Transport:
         self.host = host
         self.port = port
 
-    def sockets(self) -> list[socket.socket]:
-        raise NotImplementedError
+    @abstractmethod
+    def sockets(self) -> list[socket.socket]: ...
 
-    def recv(self) -> list[tuple[Peer, bytes]]:
-        raise NotImplementedError
+    @abstractmethod
+    def recv(self) -> list[tuple[Peer, bytes]]: ...
 
-    def send(self, buf: bytes) -> None:
-        raise NotImplementedError
+    @abstractmethod
+    def send(self, buf: bytes) -> None: ...
 
-    def close(self) -> None:
-        raise NotImplementedError
+    @abstractmethod
+    def close(self) -> None: ...
 
     @property
+    @abstractmethod
     def client_url(self) -> str:
         """The pymavlink URL a client uses to reach this vehicle."""
-        raise NotImplementedError
 
     @property
+    @abstractmethod
     def mavsdk_url(self) -> str:
         """The MAVSDK (4.x) URL a client uses to reach this vehicle."""
-        raise NotImplementedError
 
 
 class TcpInTransport(Transport):
