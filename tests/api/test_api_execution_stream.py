@@ -11,41 +11,23 @@ import json
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-
-from api.app import create_app
-from api.settings import Settings
+from support.app_pair import BACKENDS, app_pair, database_url
 
 TOKEN = "stream-token-0123456789"
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
+@pytest.fixture(params=BACKENDS)
 def two_instances(
     request: pytest.FixtureRequest, tmp_path: Path, default_table: Any
 ) -> Iterator[tuple[TestClient, TestClient]]:
-    if request.param == "sqlite":
-        url = f"sqlite:///{tmp_path / 'socplan.db'}"
-    else:
-        url = str(request.getfixturevalue("pg_server").new_database())
-    with ExitStack() as stack:
-        clients = [
-            stack.enter_context(
-                TestClient(
-                    create_app(
-                        Settings(data_dir=tmp_path / name, token=TOKEN, database_url=url,
-                                 instance_id=name),
-                        table=default_table,
-                    )
-                )
-            )
-            for name in ("A", "B")
-        ]  # fmt: skip
-        yield clients[0], clients[1]
+    url = database_url(request, request.param, tmp_path)
+    with app_pair(url, tmp_path, default_table, TOKEN) as pair:
+        yield pair
 
 
 def _frames(text: str) -> list[tuple[str, str | None, dict[str, Any]]]:

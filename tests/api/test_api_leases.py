@@ -12,16 +12,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
-from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from support.app_pair import BACKENDS, app_pair, database_url
 
-from api.app import create_app
-from api.settings import Settings
-from api.store import Store
 from sitl_mock import SimConfig, SimVehicle
 
 TOKEN = "lease-token-0123456789"
@@ -38,31 +35,16 @@ def sim() -> Iterator[SimVehicle]:
         yield vehicle
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
+@pytest.fixture(params=BACKENDS)
 def pair(
     request: pytest.FixtureRequest, tmp_path: Path, default_table: Any, sim: SimVehicle
 ) -> Iterator[tuple[TestClient, TestClient]]:
-    if request.param == "sqlite":
-        url = f"sqlite:///{tmp_path / 'socplan.db'}"
-    else:
-        url = str(request.getfixturevalue("pg_server").new_database())
-    with ExitStack() as stack:
-        clients = [
-            stack.enter_context(
-                TestClient(
-                    create_app(
-                        Settings(data_dir=tmp_path / name, token=TOKEN, database_url=url,
-                                 instance_id=name, lease_ttl_s=10.0, lease_renew_s=0.5),
-                        table=default_table,
-                        # SQLite: stores without the data-directory lock, as two processes
-                        # would need (the service itself refuses that; the protocol is tested)
-                        store=Store(url) if url.startswith("sqlite") else None,
-                    )
-                )
-            )
-            for name in ("A", "B")
-        ]  # fmt: skip
-        yield clients[0], clients[1]
+    url = database_url(request, request.param, tmp_path)
+    with app_pair(
+        url, tmp_path, default_table, TOKEN, sqlite_without_lock=True,
+        lease_ttl_s=10.0, lease_renew_s=0.5,
+    ) as instances:  # fmt: skip
+        yield instances
 
 
 def _wait(what: str, check: Any, timeout_s: float = 20.0) -> Any:
