@@ -39,6 +39,20 @@ def default_data_dir() -> Path:
     return Path(base) / "socplan"
 
 
+def _duration_s(
+    default: float, description: str, *, most_s: float | None, zero_turns_off: bool = False
+) -> Any:
+    """A duration setting [s]: above 0 (or 0 too, where 0 turns the feature off), at most
+    ``most_s`` (``None``: no upper bound). pydantic's error names the setting and the bound."""
+    low = {"ge": 0} if zero_turns_off else {"gt": 0}
+    return Field(default=default, le=most_s, description=description, **low)
+
+
+def _count(default: int, description: str, *, least: int, most: int | None) -> Any:
+    """A whole-number setting from ``least`` to ``most`` (``None``: no upper bound)."""
+    return Field(default=default, ge=least, le=most, description=description)
+
+
 class Settings(BaseSettings):
     """Configuration of the socplan service (see the module docstring for the sources)."""
 
@@ -87,15 +101,15 @@ class Settings(BaseSettings):
         default=True,
         description="Build (Algorithm 1) and cache the table when the file is missing.",
     )
-    vehicle_connect_timeout_s: float = Field(
-        default=10.0, gt=0, le=600, description="Wait for a vehicle's first heartbeat [s]."
+    vehicle_connect_timeout_s: float = _duration_s(
+        10.0, "Wait for a vehicle's first heartbeat [s].", most_s=600
     )
     log_level: str = Field(default="info", description="Log level of the service loggers.")
-    max_body_bytes: int = Field(
-        default=1_000_000,
-        ge=1024,
-        le=1_000_000_000,
-        description="Largest request body [bytes]; a longer one is answered 413 unread.",
+    max_body_bytes: int = _count(
+        1_000_000,
+        "Largest request body [bytes]; a longer one is answered 413 unread.",
+        least=1024,
+        most=1_000_000_000,
     )
     allowed_hosts: list[str] = Field(
         default_factory=list,
@@ -108,9 +122,7 @@ class Settings(BaseSettings):
         le=100_000,
         description="Requests per second per client address (token bucket; 0: no limit).",
     )
-    rate_limit_burst: int = Field(
-        default=40, ge=1, le=100_000, description="Requests a client may send at once."
-    )
+    rate_limit_burst: int = _count(40, "Requests a client may send at once.", least=1, most=100_000)
     rate_limit_loopback: bool = Field(
         default=False,
         description="Rate-limit loopback clients too (by default only remote ones are).",
@@ -118,20 +130,17 @@ class Settings(BaseSettings):
     plans_need_token: bool = Field(
         default=False, description="POST /v1/plans needs the bearer token as well."
     )
-    max_sse_clients: int = Field(
-        default=16, ge=1, le=10_000, description="Concurrent vehicle streams (SSE); more: 503."
+    max_sse_clients: int = _count(
+        16, "Concurrent vehicle streams (SSE); more: 503.", least=1, most=10_000
     )
-    http_header_timeout_s: float = Field(
-        default=10.0,
-        gt=0,
-        le=600,
-        description="A connection must send its first request's headers within this [s].",
+    http_header_timeout_s: float = _duration_s(
+        10.0, "A connection must send its first request's headers within this [s].", most_s=600
     )
-    http_keep_alive_s: float = Field(
-        default=5.0, gt=0, le=600, description="Idle keep-alive connections close after [s]."
+    http_keep_alive_s: float = _duration_s(
+        5.0, "Idle keep-alive connections close after [s].", most_s=600
     )
-    max_connections: int = Field(
-        default=1000, ge=1, le=100_000, description="Open HTTP connections; more get 503."
+    max_connections: int = _count(
+        1000, "Open HTTP connections; more get 503.", least=1, most=100_000
     )
     work_pool_size: int = Field(
         default_factory=lambda: min(2, os.cpu_count() or 1),
@@ -140,50 +149,50 @@ class Settings(BaseSettings):
         description="Worker processes for CPU-heavy requests (range, exact orders, larger plans, "
         "fleet plans); default min(2, CPUs); 0 computes them in the service's thread pool.",
     )
-    work_queue_max: int = Field(
-        default=16,
-        ge=0,
-        le=10_000,
-        description="Heavy requests that may wait for a free worker; one more gets 503.",
+    work_queue_max: int = _count(
+        16,
+        "Heavy requests that may wait for a free worker; one more gets 503.",
+        least=0,
+        most=10_000,
     )
-    work_deadline_s: float = Field(
-        default=30.0,
-        gt=0,
-        le=3600,
-        description="Longest a heavy computation may run in its worker [s] (and wait for one); "
-        "past it: 503 with Retry-After, and the worker is killed and replaced.",
+    work_deadline_s: float = _duration_s(
+        30.0,
+        "Longest a heavy computation may run in its worker [s] (and wait for one); past it: "
+        "503 with Retry-After, and the worker is killed and replaced.",
+        most_s=3600,
     )
     work_pool_prestart: bool = Field(
         default=True,
         description="Start the workers' forkserver with the service (it imports the planner "
         "once, 1–3 s of CPU), so the first heavy request does not wait for it.",
     )
-    plans_max_kept: int = Field(
-        default=10_000,
-        ge=0,
-        le=100_000_000,
-        description="Stored plans kept; beyond it the oldest that no execution refers to are "
-        "removed (0: no limit). Full of executed plans: 507.",
+    plans_max_kept: int = _count(
+        10_000,
+        "Stored plans kept; beyond it the oldest that no execution refers to are removed (0: "
+        "no limit). Full of executed plans: 507.",
+        least=0,
+        most=100_000_000,
     )
-    plans_max_age_s: float = Field(
-        default=90 * 86400.0,
-        ge=0,
-        description="Plans older than this [s] that no execution refers to are removed "
-        "(default 90 days; 0: kept for ever).",
+    plans_max_age_s: float = _duration_s(
+        90 * 86400.0,
+        "Plans older than this [s] that no execution refers to are removed (default 90 days; "
+        "0: kept for ever).",
+        most_s=None,
+        zero_turns_off=True,
     )
-    plans_max_bytes_per_client: int = Field(
-        default=200_000_000,
-        ge=0,
-        description="Bytes of stored plans (request + document JSON) per client (the token "
-        "holder, or an address); beyond it the client's oldest go first; no room: 429 (0: no "
-        "limit).",
+    plans_max_bytes_per_client: int = _count(
+        200_000_000,
+        "Bytes of stored plans (request + document JSON) per client (the token holder, or an "
+        "address); beyond it the client's oldest go first; no room: 429 (0: no limit).",
+        least=0,
+        most=None,
     )
-    store_check_interval_s: float = Field(
-        default=30.0,
-        ge=0,
-        le=86400,
-        description="Seconds between the store's integrity checks (SQLite quick_check and "
-        "'is the file still the one opened'); 0 turns the periodic check off.",
+    store_check_interval_s: float = _duration_s(
+        30.0,
+        "Seconds between the store's integrity checks (SQLite quick_check and 'is the file "
+        "still the one opened'); 0 turns the periodic check off.",
+        most_s=86400,
+        zero_turns_off=True,
     )
     instance_id: str | None = Field(
         default=None,
@@ -199,19 +208,17 @@ class Settings(BaseSettings):
         description="A vehicle lease lasts this long after its last renewal [s]; another "
         "instance takes the vehicle over once it has expired.",
     )
-    lease_renew_s: float = Field(
-        default=2.0,
-        gt=0,
-        le=600,
-        description="The holder renews its leases (and takes free ones) this often [s]; "
-        "must be below a third of lease_ttl_s.",
+    lease_renew_s: float = _duration_s(
+        2.0,
+        "The holder renews its leases (and takes free ones) this often [s]; must be below a "
+        "third of lease_ttl_s.",
+        most_s=600,
     )
-    closeout_timeout_s: float = Field(
-        default=3600.0,
-        gt=0,
-        le=86400,
-        description="How long an instance that took over an interrupted execution watches "
-        "the vehicle for landing and disarm before closing it out as unknown [s].",
+    closeout_timeout_s: float = _duration_s(
+        3600.0,
+        "How long an instance that took over an interrupted execution watches the vehicle for "
+        "landing and disarm before closing it out as unknown [s].",
+        most_s=86400,
     )
 
     @model_validator(mode="after")

@@ -61,3 +61,27 @@ def test_bad_settings_name_the_problem(monkeypatch: pytest.MonkeyPatch, tmp_path
     monkeypatch.delenv("SOCPLAN_SETTINGS_FILE")
     with pytest.raises(ValueError, match="port"):
         Settings(port=70000)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "reason"),
+    [
+        ("work_deadline_s", 0, "greater than 0"),  # a duration: above 0
+        ("http_keep_alive_s", 601, "less than or equal to 600"),
+        ("plans_max_age_s", -1, "greater than or equal to 0"),  # 0 turns retention by age off
+        ("store_check_interval_s", 86401, "less than or equal to 86400"),
+        ("max_sse_clients", 0, "greater than or equal to 1"),  # a count from 1
+        ("work_queue_max", 10_001, "less than or equal to 10000"),
+        ("plans_max_bytes_per_client", -1, "greater than or equal to 0"),
+    ],
+)
+def test_a_bound_setting_out_of_range_names_the_setting_and_its_bound(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, field: str, value: float, reason: str
+) -> None:
+    _clear(monkeypatch)
+    with pytest.raises(ValueError, match=rf"(?s){field}\n.*{reason}"):
+        Settings(data_dir=tmp_path, **{field: value})
+    # the bound itself is accepted (the constraint is the documented one, not off by one)
+    if "equal" in reason:
+        bound = float(reason.rsplit(" ", 1)[1])
+        assert getattr(Settings(data_dir=tmp_path, **{field: bound}), field) == bound
