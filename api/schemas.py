@@ -4,45 +4,61 @@ SOC is a fraction 0–1 everywhere. Positions are WGS-84 degrees (``lat_deg``/``
 shorter ``lat``/``lon`` are accepted on input). Constraints live in ``Field(...)`` so that a bad
 value is a 422 naming the field before anything runs; checks that need the loaded table
 (distance or payload outside its grid) are made by the routes and reported the same way.
+
+This module holds the requests, the health and the error answers; the responses of the
+planning endpoints are in :mod:`api.schemas_plans`, those of vehicles and executions in
+:mod:`api.schemas_live`, their shared bases and limits in :mod:`api.schemas_base`. All are
+importable from here.
 """
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import (
-    AliasChoices,
-    BaseModel,
-    ConfigDict,
-    Field,
-    SecretStr,
-    field_validator,
-    model_validator,
+from pydantic import AliasChoices, Field, SecretStr, field_validator, model_validator
+
+from api.schemas_base import (
+    _ID_PATTERN,
+    MAX_EXACT_POLICY_TASKS,
+    MAX_TASKS,
+    POLICIES,
+    ExecutionState,
+    MissionFormat,
+    Policy,
+    _In,
+    _Out,
 )
-
-#: Scheduling policies of ``planner.schedule.plan``.
-POLICIES = ("hlf", "optimal", "given", "worst")
-Policy = Literal["hlf", "optimal", "given", "worst"]
-ExecutionState = Literal["running", "done", "held", "aborted", "failed"]
-MissionFormat = Literal["qgc-plan", "qgc-wpl"]
-
-#: Most tasks one plan request may hold.
-MAX_TASKS = 64
-#: Most tasks for the exhaustive policies (``optimal``, ``worst``) in one request: their exact
-#: search grows as 2^n. Issue 4 asks for ≥ 12 tasks within a second; measured on the default
-#: table with sorties on a quiet 2-core machine: 12 tasks 0.17–0.64 s, 14 tasks ≈ 0.6 s quiet
-#: but 1.4–2.7 s under load. Assumption of the service, not a planner limit.
-MAX_EXACT_POLICY_TASKS = 12
-_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.:-]{0,63}$"
-
-
-class _In(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, populate_by_name=True)
-
-
-class _Out(BaseModel):
-    model_config = ConfigDict(extra="allow", allow_inf_nan=True)
+from api.schemas_live import (
+    EventOut,
+    ExecutionCreated,
+    ExecutionList,
+    ExecutionOut,
+    ExecutionSummary,
+    LeaseOut,
+    SocEstimateOut,
+    TelemetryOut,
+    TruthEventOut,
+    TruthOut,
+    VehicleList,
+    VehicleOut,
+)
+from api.schemas_plans import (
+    ClassicGoNoGoOut,
+    ClassicOut,
+    GeometryBase,
+    GeometryPoint,
+    GoNoGoOut,
+    PaperRuleOut,
+    PlanGeometry,
+    PlanList,
+    PlannedTaskOut,
+    PlannedWithOut,
+    PlanOut,
+    SocSourceOut,
+    SortieOut,
+    TableAxesOut,
+    TableOut,
+)
 
 
 class LatLon(_In):
@@ -218,383 +234,6 @@ class Health(_Out):
     )
 
 
-class TableAxesOut(_Out):
-    payload_kg: list[float]
-    distance_m: list[float]
-    speed_mps: list[float]
-    soc: list[float]
-
-
-class TableOut(_Out):
-    axes: TableAxesOut
-    model: dict[str, Any] = Field(description="The drone model configuration the table is for.")
-    config_hash: str
-    content_hash: str
-    path: str | None
-
-
-class PlannedWithOut(_Out):
-    """What a decision was computed with (the vehicle's own model, or the service's)."""
-
-    airframe: str = Field(description="Airframe name.")
-    pack: str = Field(description="Pack preset (or name).")
-    table_config_hash: str = Field(description="Configuration hash of the ΔSOC table.")
-    table_hash: str = Field(description="Content hash of the ΔSOC table.")
-
-
-class SocSourceOut(_Out):
-    """Where the start SOC of a decision came from."""
-
-    source: str | None = Field(
-        default=None,
-        description="`request` (operator-given, σ 0), `execution` (the executor's EKF) or "
-        "`rest_voltage` (from the battery at rest).",
-    )
-    soc_std: float | None = Field(default=None, description="σ of the start SOC used (0–1).")
-    soc_estimated: float | None = Field(
-        default=None, description="The estimate before clamping into 0–1."
-    )
-    time_s: float | None = Field(default=None, description="Vehicle time of the estimate [s].")
-
-
-class PaperRuleOut(_Out):
-    """The paper's plain rule on the same prediction (end SOC ≥ reserve, no cut-off)."""
-
-    decision: Literal["GO", "NO-GO"]
-    margin_soc: float | None = Field(default=None, description="soc_end − reserve_soc.")
-
-
-class GoNoGoOut(_Out):
-    """The decision for one task on the executor's rule (docs/safety.md), with the paper's
-    plain rule and the classic model's answer beside it."""
-
-    decision: Literal["GO", "NO-GO"]
-    go: bool | None = None
-    reason: str | None = Field(default=None, description="Why, in words, with the numbers.")
-    soc: float | None = Field(default=None, description="The start SOC decided from (0–1).")
-    soc_end: float | None = Field(default=None, description="Predicted end SOC (0–1).")
-    delta_soc: float | None = None
-    margin_soc: float | None = Field(
-        default=None, description="soc_end − k·σ − reserve_soc (negative: NO-GO)."
-    )
-    speed_mps: float | None = Field(default=None, description="Energy-best speed [m/s].")
-    hits_cutoff: bool | None = None
-    reserve_soc: float | None = None
-    k_sigma: float | None = Field(default=None, description="k of the rule [σ].")
-    sigma_soc: float | None = Field(
-        default=None, description="σ of the predicted end SOC (estimate and model error) (0–1)."
-    )
-    consumption_multiplier: float | None = Field(
-        default=None, description="The vehicle's learned multiplier on the table's ΔSOC."
-    )
-    consumption_multiplier_sigma: float | None = None
-    validity: dict[str, Any] | None = Field(
-        default=None,
-        description="The task against the models' validity envelope (in_range, "
-        "peak_cell_c_rate, fitted_c_rate_max, reason); null when not checked.",
-    )
-    vehicle_id: str | None = None
-    soc_source: SocSourceOut | None = None
-    planned_with: PlannedWithOut | None = None
-    paper_rule: PaperRuleOut | None = None
-    classic: ClassicGoNoGoOut | None = None
-
-
-class ClassicGoNoGoOut(_Out):
-    """The classic model's answer to the same go/no-go question."""
-
-    decision: Literal["GO", "NO-GO"]
-    speed_mps: float | None = Field(default=None, description="[m/s]")
-    delta_soc: float | None = None
-    soc_end: float | None = None
-    margin_soc: float | None = None
-
-
-class ClassicOut(_Out):
-    """The classic (linear energy count, ideal battery) model's answer for the same task."""
-
-    speed_mps: float | None = Field(default=None, description="Its energy-best speed [m/s].")
-    soc_start: float | None = Field(default=None, description="SOC at the task's start (0–1).")
-    delta_soc: float | None = Field(default=None, description="SOC the task costs (0–1).")
-    soc_end: float | None = Field(default=None, description="SOC at the task's end; may be < 0.")
-    decision: Literal["GO", "NO-GO"] | None = None
-
-
-class PlannedTaskOut(_Out):
-    """One task of a plan, in flight order, with its decision."""
-
-    id: str | int = Field(description="The task's id as given.")
-    payload_kg: float = Field(description="[kg]")
-    distance_m: float = Field(description="One-way distance [m].")
-    speed_mps: float | None = Field(
-        default=None, description="Planned cruise speed [m/s]; null when not reachable."
-    )
-    soc_start: float | None = Field(default=None, description="Predicted SOC at the start.")
-    delta_soc: float | None = Field(default=None, description="Predicted SOC cost of the task.")
-    soc_end: float | None = Field(default=None, description="Predicted SOC at the landing.")
-    decision: Literal["GO", "NO-GO"] = Field(description="GO only with the reserve kept.")
-    reason: str = Field(description="Why, in words (end SOC against the reserve, cut-off …).")
-    margin_soc: float | None = Field(
-        default=None,
-        description="soc_end − reserve_soc; with the uncertain-estimate rule "
-        "soc_end − k·σ − reserve_soc.",
-    )
-    hits_cutoff: bool = Field(default=False, description="The battery reaches cut-off in it.")
-    classic: ClassicOut = Field(description="The classic model's answer beside.")
-    validity: dict[str, Any] | None = Field(
-        default=None,
-        description="The task against the models' validity envelope (peak per-cell C-rate, "
-        "airframe limits); null when not checked.",
-    )
-    uncertainty: dict[str, Any] | None = Field(
-        default=None,
-        description="With the uncertain-estimate rule (docs/safety.md): k_sigma, sigma_soc, "
-        "consumption_multiplier and its sigma; margin_soc is then soc_end − k·σ − reserve.",
-    )
-
-
-class SortieOut(_Out):
-    """One battery's share of the plan (fewest battery swaps)."""
-
-    index: int
-    battery: Literal["current", "fresh"] | str
-    initial_soc: float
-    order: list[str | int]
-    final_soc: float | None = None
-    classic_final_soc: float | None = None
-    tasks: list[PlannedTaskOut] = Field(default_factory=list)
-
-
-class PlanOut(_Out):
-    """The plan document (``planner.schedule.Plan.to_dict()``) with its ``plan_id``.
-
-    The same document ``socplan plan --json`` prints. SOC fractions 0–1."""
-
-    plan_id: str
-    policy: Policy | str
-    order_method: str | None = Field(default=None, description="How the order was found.")
-    initial_soc: float
-    reserve_soc: float
-    order: list[str | int] = Field(description="Task ids in flight order.")
-    tasks: list[PlannedTaskOut]
-    final_soc: float | None = Field(default=None, description="Predicted SOC after the GO tasks.")
-    classic_final_soc: float | None = None
-    first_no_go: str | int | None = Field(default=None, description="First NO-GO task's id.")
-    feasible_task_ids: list[str | int] = Field(default_factory=list)
-    all_go: bool = False
-    depleted_during: str | int | None = Field(
-        default=None, description="The task during which the battery would run flat, if any."
-    )
-    sorties: list[SortieOut] = Field(default_factory=list)
-    battery_swaps: int = 0
-    sortie_method: str | None = None
-    unservable_task_ids: list[str | int] = Field(
-        default_factory=list, description="Tasks no full battery can fly with the reserve."
-    )
-    table_hash: str | None = Field(default=None, description="The ΔSOC table planned on.")
-    vehicle_id: str | None = Field(default=None, description="The vehicle planned for.")
-    soc_source: SocSourceOut | None = None
-    planned_with: PlannedWithOut | None = None
-
-
-class PlanList(_Out):
-    data: list[PlanOut]
-    count: int
-
-
-class TelemetryOut(_Out):
-    """A vehicle's link and telemetry snapshot. Ages are wall seconds since the last message."""
-
-    link_state: Literal["connecting", "alive", "stale", "lost", "closed", "remote"] | str
-    time_s: float | None = Field(default=None, description="Vehicle clock of the snapshot [s].")
-    system_id: int | None = None
-    autopilot: Literal["ardupilot", "px4"] | str | None = None
-    armed: bool | None = None
-    mode: str | None = Field(default=None, description="Flight mode name (AUTO, RTL, …).")
-    battery_voltage_v: float | None = Field(default=None, description="[V]")
-    battery_current_a: float | None = Field(default=None, description="[A], > 0 discharging.")
-    battery_consumed_ah: float | None = Field(default=None, description="[Ah]")
-    battery_remaining_frac: float | None = Field(
-        default=None, description="The autopilot's own remaining estimate (0–1)."
-    )
-    battery_time_remaining_s: float | None = Field(default=None, description="[s]")
-    battery_charge_state: int | None = Field(default=None, description="MAV_BATTERY_CHARGE_STATE")
-    lat_deg: float | None = Field(default=None, description="[deg]")
-    lon_deg: float | None = Field(default=None, description="[deg]")
-    rel_alt_m: float | None = Field(default=None, description="Height above home [m].")
-    ground_speed_mps: float | None = Field(default=None, description="[m/s]")
-    home_lat_deg: float | None = Field(default=None, description="[deg]")
-    home_lon_deg: float | None = Field(default=None, description="[deg]")
-    mission_seq: int | None = None
-    mission_total: int | None = None
-    mission_state: int | None = None
-    last_reached_seq: int | None = None
-    landed_state: int | None = Field(default=None, description="MAV_LANDED_STATE")
-    heartbeat_age_s: float | None = Field(default=None, description="[s]")
-    battery_age_s: float | None = Field(default=None, description="[s]")
-    position_age_s: float | None = Field(default=None, description="[s]")
-    message_ages_s: dict[str, float] = Field(default_factory=dict, description="[s] per type")
-    statustext: list[str] = Field(default_factory=list, description="Latest STATUSTEXTs.")
-
-
-class SocEstimateOut(_Out):
-    """The service's SOC estimate of a vehicle's battery."""
-
-    soc: float = Field(description="SOC (0–1).")
-    soc_std: float | None = Field(default=None, description="Its standard deviation.")
-    time_s: float | None = Field(default=None, description="Vehicle clock [s].")
-    source: Literal["execution", "rest_voltage"] | str = Field(
-        description="`execution`: the running executor's EKF; `rest_voltage`: from the voltage "
-        "at rest through the pack's open-circuit curve."
-    )
-    execution_id: str | None = None
-
-
-class LeaseOut(_Out):
-    """Which service instance commands the vehicle (docs/scaling.md)."""
-
-    holder: str = Field(description="The instance id holding the vehicle's lease.")
-    this_instance: bool = Field(description="True when the answering instance holds it.")
-    acquired_at: datetime
-    expires_at: datetime = Field(description="Another instance may take it over after this.")
-    expired: bool
-    previous_holder: str | None = Field(
-        default=None, description="The instance it was taken over from, if any."
-    )
-    previous_expires_at: datetime | None = Field(
-        default=None, description="When the previous holder's lease expired."
-    )
-    status: dict[str, Any] = Field(
-        default_factory=dict, description="The holder's last view of the vehicle (SI units)."
-    )
-
-
-class VehicleOut(_Out):
-    """A registered vehicle with its live link snapshot (SI units); ``link.link_state`` is
-    ``remote`` when another instance commands it (the snapshot is then that instance's, from
-    its last lease renewal)."""
-
-    vehicle_id: str
-    connection: str
-    executing: str | None = Field(description="The running execution_id, if any.")
-    link: TelemetryOut = Field(description="Link state and telemetry snapshot (SI units).")
-    soc_estimate: SocEstimateOut | None = Field(
-        default=None, description="The service's SOC estimate, when it has one."
-    )
-    lease: LeaseOut | None = Field(
-        default=None, description="The vehicle's lease (None: no instance holds it)."
-    )
-
-
-class VehicleList(_Out):
-    data: list[VehicleOut]
-    count: int
-
-
-class EventOut(_Out):
-    """One event of an execution, committed as it happened."""
-
-    seq: int = Field(description="0, 1, 2 … within the execution.")
-    time: datetime = Field(description="Wall-clock time it was recorded (UTC).")
-    kind: str = Field(
-        description="accepted, start, params, estimate, replan, decision, payload_loaded, "
-        "mission, verify, takeoff, prediction, task_done, rtl, link_lost, link_restored, "
-        "abort_requested, abort, done, failed, interrupted, …"
-    )
-    task_id: str | None = None
-    decision: Literal["GO", "NO-GO", "RTL", "STAY"] | str | None = Field(
-        default=None, description="Set on decisions: GO, NO-GO, RTL …"
-    )
-    reason: str | None = Field(default=None, description="Why, in words.")
-    time_s: float | None = Field(default=None, description="Vehicle clock [s].")
-    iso_time: str | None = Field(default=None, description="The executor's own timestamp.")
-    data: dict[str, Any] | None = Field(
-        default=None, description="The kind's figures (SI units, SOC 0–1)."
-    )
-
-
-class ExecutionCreated(_Out):
-    execution_id: str
-    state: ExecutionState
-    parameters: dict[str, float] = Field(
-        default_factory=dict,
-        description="Autopilot parameters the executor sets before the first task (wire units;"
-        " MIS_OPTIONS: the bit OR-ed into the vehicle's value); each is read first and restored"
-        " when the execution ends (events 'params' and 'params_restored').",
-    )
-
-
-class ExecutionOut(_Out):
-    execution_id: str
-    plan_id: str
-    vehicle_id: str
-    state: ExecutionState
-    created_at: datetime
-    updated_at: datetime
-    events: list[EventOut]
-
-
-class ExecutionSummary(_Out):
-    execution_id: str
-    plan_id: str
-    vehicle_id: str
-    state: ExecutionState
-    created_at: datetime
-    updated_at: datetime
-
-
-class ExecutionList(_Out):
-    data: list[ExecutionSummary]
-    count: int
-
-
-class TruthEventOut(_Out):
-    time_s: float = Field(description="Simulated time [s].")
-    kind: str
-    detail: str
-
-
-class TruthOut(_Out):
-    """An embedded simulator's ground truth, summarised (simulated time, SI units)."""
-
-    sim_time_s: float = Field(description="[s]")
-    hit_cutoff: bool
-    cutoff_time_s: float | None = Field(default=None, description="[s]")
-    energy_j: float = Field(description="Energy at the motors [J].")
-    battery_energy_j: float = Field(description="Energy out of the battery [J].")
-    samples: int
-    events: list[TruthEventOut]
-    soc: float | None = Field(default=None, description="True SOC now (0–1).")
-    soc_eff: float | None = Field(default=None, description="True effective SOC now (0–1).")
-    voltage_v: float | None = Field(default=None, description="[V]")
-    min_soc_eff: float | None = Field(default=None, description="Lowest effective SOC.")
-    min_voltage_v: float | None = Field(default=None, description="[V]")
-
-
-class GeometryPoint(_Out):
-    """Where one task delivers (null when the plan has no base and the task no destination)."""
-
-    id: str
-    lat_deg: float | None = Field(description="[deg]")
-    lon_deg: float | None = Field(description="[deg]")
-
-
-class GeometryBase(_Out):
-    lat_deg: float = Field(description="[deg]")
-    lon_deg: float = Field(description="[deg]")
-
-
-class PlanGeometry(_Out):
-    """``GET /v1/plans/{plan_id}/geometry``: the base and the delivery points of a plan."""
-
-    plan_id: str
-    base: GeometryBase | None
-    base_source: Literal["plan", "query"] | None = Field(
-        description="`plan`: the plan's own base; `query`: the one given in the request."
-    )
-    tasks: list[GeometryPoint]
-
-
 class ValidationItem(_Out):
     loc: list[str | int] = Field(description='Where, FastAPI style: ["body", "tasks", 0].')
     field: str = Field(description="The field, e.g. `tasks[0].payload_kg`.")
@@ -618,3 +257,50 @@ COMMON_ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": Message, "description": "Request body too large"},
     422: {"model": ValidationErrorOut, "description": "Bad input: field and reason per item"},
 }
+
+__all__ = (
+    "COMMON_ERRORS",
+    "MAX_EXACT_POLICY_TASKS",
+    "MAX_TASKS",
+    "POLICIES",
+    "ClassicGoNoGoOut",
+    "ClassicOut",
+    "EventOut",
+    "ExecuteRequest",
+    "ExecutionCreated",
+    "ExecutionList",
+    "ExecutionOut",
+    "ExecutionState",
+    "ExecutionSummary",
+    "GeometryBase",
+    "GeometryPoint",
+    "GoNoGoOut",
+    "GoNoGoRequest",
+    "Health",
+    "LatLon",
+    "LeaseOut",
+    "Message",
+    "MissionFormat",
+    "PaperRuleOut",
+    "PlanGeometry",
+    "PlanList",
+    "PlanOut",
+    "PlanRequest",
+    "PlannedTaskOut",
+    "PlannedWithOut",
+    "Policy",
+    "SocEstimateOut",
+    "SocSourceOut",
+    "SortieOut",
+    "TableAxesOut",
+    "TableOut",
+    "TaskIn",
+    "TelemetryOut",
+    "TruthEventOut",
+    "TruthOut",
+    "ValidationErrorOut",
+    "ValidationItem",
+    "VehicleIn",
+    "VehicleList",
+    "VehicleOut",
+)

@@ -16,7 +16,8 @@ from api.schemas import ClassicOut, PlannedTaskOut, PlanOut, SortieOut, Telemetr
 
 def _undeclared(doc: dict[str, Any], model: type[BaseModel]) -> set[str]:
     """Keys the service sends that the response model does not declare (add them to
-    api/schemas.py with their unit and meaning, so /openapi.json describes them)."""
+    api/schemas_plans.py or api/schemas_live.py with their unit and meaning, so /openapi.json
+    describes them)."""
     return set(doc) - set(model.model_fields)
 
 
