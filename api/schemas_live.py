@@ -134,16 +134,6 @@ class ExecutionCreated(_Out):
     )
 
 
-class ExecutionOut(_Out):
-    execution_id: str
-    plan_id: str
-    vehicle_id: str
-    state: ExecutionState
-    created_at: datetime
-    updated_at: datetime
-    events: list[EventOut]
-
-
 class ExecutionSummary(_Out):
     execution_id: str
     plan_id: str
@@ -151,6 +141,12 @@ class ExecutionSummary(_Out):
     state: ExecutionState
     created_at: datetime
     updated_at: datetime
+
+
+class ExecutionOut(ExecutionSummary):
+    """An execution with its events."""
+
+    events: list[EventOut]
 
 
 class ExecutionList(_Out):
