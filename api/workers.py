@@ -33,28 +33,28 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import contextvars
-import functools
-import inspect
 import logging
 import multiprocessing
 import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, get_type_hints
+from typing import Any
 
-from fastapi import Request, Response
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
-from fastapi.routing import APIRoute
-from pydantic import BaseModel, ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from api.errors import FieldError, ServiceBusy, planner_error_loc
+from api.errors import ServiceBusy
+from api.worker_process import (
+    LOCAL_JOB,
+    Job,
+    init_worker,
+    raise_or_return,
+    run_job,
+    worker_table,
+)
 
 logger = logging.getLogger(__name__)
 logger.addHandler(logging.NullHandler())
@@ -62,6 +62,7 @@ logger.addHandler(logging.NullHandler())
 #: Modules the forkserver imports once, so that a new worker starts in milliseconds.
 PRELOAD = (
     "api.workers",
+    "api.pooled_route",
     "api.routes.range",
     "api.routes.fleet",
     "api.taskfile",
@@ -70,124 +71,9 @@ PRELOAD = (
     "planner.fleet",
 )
 
-Job = Callable[[Any], Any]
-
 #: Longest a new worker may take to start [s] (assumption: a fork of the forkserver and one
 #: unpickled table take well under a second; 60 s allows for a machine under heavy load).
 START_TIMEOUT_S = 60.0
-
-# -- the worker side -----------------------------------------------------------------------------
-
-_WORKER: dict[str, Any] = {}
-#: In-process jobs (no pool) see their app's table and settings here instead of ``_WORKER``.
-_LOCAL: contextvars.ContextVar[dict[str, Any] | None] = contextvars.ContextVar(
-    "socplan_local_job", default=None
-)
-
-
-#: Niceness added to every worker (assumption): on a CPU shared with the service's own process,
-#: the scheduler then serves the event loop (health, light requests) before the heavy work.
-WORKER_NICE = 10
-
-
-#: How often a worker checks that its service is still alive [s] (assumption).
-PARENT_CHECK_S = 1.0
-
-
-def _exit_when_gone(service_pid: int) -> None:
-    """In a worker: end this process once the service that started it is gone.
-
-    A service killed with SIGKILL cannot stop its pool; its workers (children of the
-    forkserver, not of the service) would go on computing a request nobody will read."""
-    while True:
-        time.sleep(PARENT_CHECK_S)
-        try:
-            os.kill(service_pid, 0)
-        except ProcessLookupError:
-            os._exit(0)
-        except PermissionError:  # alive, another user's: cannot happen for our own parent
-            pass
-
-
-def _init_worker(table: Any, settings: Any, service_pid: int | None = None) -> None:
-    """Initializer of every worker: lower its priority, keep the table and settings, and end
-    with the service (``service_pid``)."""
-    if service_pid is not None:
-        threading.Thread(
-            target=_exit_when_gone, args=(service_pid,), name="service-watch", daemon=True
-        ).start()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the service stops us
-    try:
-        os.nice(WORKER_NICE)
-    except OSError:  # not permitted here: run at the service's priority
-        pass
-    _WORKER.clear()
-    _WORKER.update(table=table, settings=settings, tables={})
-
-
-def worker_table(airframe: str | None = None, pack: str | None = None) -> Any:
-    """The service's ΔSOC table, or (named airframe/pack) another one, loaded or built once
-    per worker (Algorithm 1, cached in the data directory as the service's own is).
-
-    In the service's process (pool size 0) it is the table the app was created with.
-    """
-    state = _LOCAL.get() or _WORKER
-    table, settings = state["table"], state.get("settings")
-    if settings is None or (airframe or settings.airframe, pack or settings.pack) == (
-        settings.airframe,
-        settings.pack,
-    ):
-        return table
-    from api.app import load_table
-
-    key = (airframe or settings.airframe, pack or settings.pack)
-    tables: dict[tuple[str, str], Any] = state.setdefault("tables", {})
-    if key not in tables:
-        tables[key] = load_table(
-            settings.with_updates(airframe=key[0], pack=key[1], table_path=None)
-        )[0]
-    return tables[key]
-
-
-def _plain_errors(exc: ValidationError) -> list[dict[str, Any]]:
-    """pydantic errors as FastAPI reports a request body's: ``body`` first, ``ctx`` as text."""
-    out = []
-    for e in exc.errors(include_url=False, include_input=False):
-        item: dict[str, Any] = {"type": e["type"], "loc": ("body", *e["loc"]), "msg": e["msg"]}
-        if e.get("ctx"):
-            item["ctx"] = {k: str(v) for k, v in e["ctx"].items()}
-        out.append(item)
-    return out
-
-
-def run_job(job: Job, payload: Any) -> tuple[str, Any]:
-    """Run ``job(payload)`` and return ``("ok", value)`` or the request error as data."""
-    from planner.errors import InfeasibleScheduleError, PlannerError
-
-    try:
-        return "ok", job(payload)
-    except FieldError as exc:
-        return "field", (exc.loc, exc.reason, exc.type)
-    except ValidationError as exc:
-        return "invalid", _plain_errors(exc)
-    except RequestValidationError as exc:
-        return "invalid", list(exc.errors())
-    except PlannerError as exc:
-        if isinstance(exc, ValueError | InfeasibleScheduleError):
-            kind = type(exc).__name__
-            return "field", (planner_error_loc(exc), str(exc) or kind, kind)
-        raise
-
-
-def _raise_or_return(outcome: tuple[str, Any]) -> Any:
-    tag, value = outcome
-    if tag == "ok":
-        return value
-    if tag == "field":
-        loc, reason, type_ = value
-        raise FieldError(loc, reason, type_=type_)
-    raise RequestValidationError(value)
-
 
 # -- the service side ----------------------------------------------------------------------------
 
@@ -314,7 +200,7 @@ class WorkPool:
             slot.executor = ProcessPoolExecutor(
                 max_workers=1,
                 mp_context=context,
-                initializer=_init_worker,
+                initializer=init_worker,
                 initargs=(table, settings, os.getpid()),
             )
             # The first submit forks the worker (a round trip to the forkserver, which may still
@@ -348,7 +234,7 @@ class WorkPool:
             outcome = await self._run_in(slot, job, payload)
         finally:
             self._release(slot)
-        return _raise_or_return(outcome)
+        return raise_or_return(outcome)
 
     async def _run_in(self, slot: _Slot, job: Job, payload: Any) -> tuple[str, Any]:
         name = getattr(job, "__name__", repr(job))
@@ -424,50 +310,13 @@ async def compute(state: Any, job: Job, payload: Any) -> Any:
     }
 
     def in_thread() -> Any:
-        token = _LOCAL.set(local)
+        token = LOCAL_JOB.set(local)
         try:
-            return _raise_or_return(run_job(job, payload))
+            return raise_or_return(run_job(job, payload))
         finally:
-            _LOCAL.reset(token)
+            LOCAL_JOB.reset(token)
 
     return await run_in_threadpool(in_thread)
 
 
-# -- routes whose body is validated in the worker -------------------------------------------
-
-
-def validated_call(endpoint: Callable[[Any], Any], body: bytes) -> Any:
-    """Parse and validate ``body`` as ``endpoint``'s one parameter (a pydantic model), call
-    it, and return its answer as JSON-ready data. Runs in the worker."""
-    hints = get_type_hints(endpoint)
-    (param,) = inspect.signature(endpoint).parameters
-    model = hints[param]
-    if not body.strip():
-        missing = {"type": "missing", "loc": ("body",), "msg": "Field required"}
-        raise RequestValidationError([missing])
-    answer = endpoint(model.model_validate_json(body))
-    return answer.model_dump(mode="json") if isinstance(answer, BaseModel) else answer
-
-
-class PooledBodyRoute(APIRoute):
-    """A route whose raw body goes to the work pool: JSON parsing, validation and the
-    computation all run in the worker (:func:`validated_call`), never on the event loop.
-
-    The endpoint is declared as usual (one pydantic body parameter, a response model), so the
-    OpenAPI document is FastAPI's; it must take no other parameter or dependency.
-    """
-
-    def __init__(self, path: str, endpoint: Callable[..., Any], **kwargs: Any) -> None:
-        super().__init__(path, endpoint, **kwargs)
-        if len(inspect.signature(endpoint).parameters) != 1 or self.dependencies:
-            raise TypeError(f"{endpoint.__name__}: a pooled route takes one body parameter only")
-
-    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
-        job = functools.partial(validated_call, self.endpoint)
-        status = self.status_code or 200
-
-        async def handler(request: Request) -> Response:
-            body = await request.body()
-            return JSONResponse(await compute(request.app.state, job, body), status_code=status)
-
-        return handler
+__all__ = ("PRELOAD", "START_TIMEOUT_S", "Job", "WorkPool", "compute", "worker_table")

@@ -8,7 +8,7 @@ the service includes it under ``/v1`` (``api.app.ROUTER_MODULES``).
 Bad input is a 422 naming the field: pydantic checks shapes and bounds here, and the planner's
 :class:`~planner.errors.ParameterError` (for example non-increasing point distances) is mapped
 to the field it names. The work is CPU-bound (seconds for a long route), so the raw body goes
-to the work pool (:class:`api.workers.PooledBodyRoute`): parsing, validation and the estimate
+to the work pool (:class:`api.pooled_route.PooledBodyRoute`): parsing, validation and the estimate
 run in a worker process, under its deadline, never on the event loop; and its size is bounded
 (``MAX_ITEMS`` route items, ``MAX_STEPS`` steps).
 """
@@ -23,7 +23,7 @@ from fastapi import APIRouter
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from api.errors import FieldError
-from api.workers import PooledBodyRoute
+from api.pooled_route import PooledBodyRoute
 from planner.errors import InfeasibleError, ParameterError
 
 router = APIRouter(tags=["car"], route_class=PooledBodyRoute)
