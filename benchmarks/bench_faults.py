@@ -34,12 +34,15 @@ def _what_if_anomaly(capacity_frac_limit: float, n_sigma: float) -> None:
     """Replace, in this process only, the anomaly check the executor's hooks call."""
     import functools
 
-    import api.executor.safety as hooks
+    import api.executor.anomaly as check
+    import api.executor.learning as learn
     from planner.safety import battery_anomaly
 
-    hooks.battery_anomaly = functools.partial(  # type: ignore[assignment]
+    patched = functools.partial(
         battery_anomaly, capacity_frac_limit=capacity_frac_limit, n_sigma=n_sigma
     )
+    check.battery_anomaly = patched  # type: ignore[assignment]
+    learn.battery_anomaly = patched  # type: ignore[assignment]
     print(f"WHAT-IF: anomaly limits capacity < {capacity_frac_limit:g}, {n_sigma:g} sigma")
 
 

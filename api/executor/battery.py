@@ -6,11 +6,68 @@ import dataclasses
 import math
 from typing import Any
 
+import numpy as np
+
 from api.link import LinkTimeout
 
 #: A battery current below this is "not measured" [A]: PX4 SIH reports −1 A (−100 cA, not the
 #: −1 cA of "unknown"), and a multicopter never charges its battery in flight.
 NOT_MEASURED_BELOW_A = -0.5
+
+#: A battery sample more than this after the previous one closes a telemetry gap [s]
+#: (assumption: four lost samples at ArduPilot's 1 Hz BATTERY_STATUS; the count's 1 mAh
+#: resolution is then at most 0.7 A of mean current). Over a gap the sample's own current says
+#: nothing about the interval: a 90 s blackout that ends on the ground reads ~0 A for 90 s of
+#: flight, and the charge and the estimator's predict step would miss them.
+GAP_S = 5.0
+
+
+def interval_current(
+    dt_s: Any, current_a: Any, consumed_ah: Any, prev_consumed_ah: Any, gap_s: float = GAP_S
+) -> tuple[Any, Any]:
+    """The mean current over a sample interval [A], and whether it is the autopilot's count.
+
+    Over a gap (``dt_s > gap_s``) with both counts reported (finite, not NaN) and not
+    decreasing, it is the charge the autopilot counted over the gap
+    (``BATTERY_STATUS.current_consumed``, which the autopilot integrates at its own rate
+    through a telemetry blackout) over ``dt_s``: ``(consumed − prev)·3600 / dt_s``. Otherwise
+    it is the sample's own current (held over the interval). Works on floats and, element-wise,
+    on numpy arrays (the fault matrix, ``benchmarks/faults/loop.py``, calls it so).
+
+    Parameters
+    ----------
+    dt_s : interval since the previous sample [s]
+    current_a : the sample's current [A]
+    consumed_ah, prev_consumed_ah : the autopilot's count at this and the previous sample
+        [A·h]; NaN when not reported
+    gap_s : the gap threshold [s]
+    """
+    dt = np.asarray(dt_s, dtype=float)
+    c, c0 = np.asarray(consumed_ah, dtype=float), np.asarray(prev_consumed_ah, dtype=float)
+    with np.errstate(invalid="ignore"):
+        counted = (dt > gap_s) & np.isfinite(c) & np.isfinite(c0) & (c >= c0)
+    mean = np.where(counted, (np.nan_to_num(c) - np.nan_to_num(c0)) * 3600.0 / np.maximum(dt, 1e-9),
+                    np.asarray(current_a, dtype=float))  # fmt: skip
+    if mean.ndim == 0:
+        return float(mean), bool(counted)
+    return mean, counted
+
+
+def flight_charge(t0_s: Any, t1_s: Any, t_land_s: Any, mean_current_a: Any, current_a: Any) -> Any:
+    """The part of a sample interval's charge drawn in flight [A·s].
+
+    The interval ``(t0_s, t1_s]`` ends at a sample with current ``current_a`` [A]; its mean
+    current is ``mean_current_a`` [A] (:func:`interval_current`); the vehicle landed at
+    ``t_land_s`` [s] (``inf``: still flying). All of it before the landing, nothing after it;
+    an interval across the landing (a telemetry gap that ends on the ground) gives its charge
+    less the ground part at the sample's current, ``mean·(t1 − t0) − I·(t1 − t_land)``, ≥ 0.
+    Floats or numpy arrays (the fault matrix calls it so)."""
+    t0, t1, tl = (np.asarray(x, dtype=float) for x in (t0_s, t1_s, t_land_s))
+    mean, i = np.asarray(mean_current_a, dtype=float), np.asarray(current_a, dtype=float)
+    whole = mean * (t1 - t0)
+    across = np.maximum(whole - i * np.maximum(t1 - tl, 0.0), 0.0)
+    out = np.where(t1 <= tl, whole, np.where(t0 >= tl, 0.0, across))
+    return float(out) if out.ndim == 0 else out
 
 
 class RestVoltageEstimator:
@@ -134,14 +191,61 @@ class BatteryMixin:
             if s.current_a is None and getattr(self._estimator, "supports_current_sigma", False):
                 # an inferred current: 30 % of it plus 0.5 A (assumption: planned vs real power)
                 extra["current_sigma_a"] = 0.3 * abs(current) + 0.5
+            consumed = math.nan if s.consumed_ah is None else float(s.consumed_ah)
             if self._estimator is None:
                 self._estimator = self._make_estimator(s.voltage_v, current)
             else:
                 dt = s.time_s - (self._est_t if self._est_t is not None else s.time_s)
                 if dt > 0:
+                    mean, counted = self._gap_current(s, dt, current, consumed)
+                    if counted and getattr(self._estimator, "supports_mean_current", False):
+                        extra["mean_current_a"] = mean
+                        f = getattr(self, "_flight", None)
+                        t_land = None if f is None else f.t_land_s
+                        if t_land is not None and s.time_s - dt < t_land < s.time_s:
+                            # the gap ends on the ground: its last part at the sample's current
+                            extra["tail_s"] = s.time_s - t_land
                     self._estimator.update(dt, s.voltage_v, current, **extra)
-                    self._on_battery_sample(s, dt, current)  # type: ignore[attr-defined]
+                    self._on_battery_sample(s, dt, current, mean)  # type: ignore[attr-defined]
             self._est_t = s.time_s
+            self._est_consumed_ah = consumed
+
+    def _gap_current(
+        self, s: Any, dt_s: float, current_a: float, consumed_ah: float
+    ) -> tuple[float, bool]:
+        """The mean current over the interval before ``s`` (:func:`interval_current`); a gap
+        is said once in an ``estimate`` event, with what stood in for the missing samples."""
+        prev = getattr(self, "_est_consumed_ah", math.nan)
+        if s.current_a is None:  # no current reported: no count either (PX4 SIH)
+            return current_a, False
+        mean, counted = interval_current(dt_s, current_a, consumed_ah, prev)
+        if dt_s > GAP_S:
+            f = getattr(self, "_flight", None)
+            if counted:
+                how = (
+                    f"the autopilot counted {(consumed_ah - prev) * 1000.0:.0f} mAh over it: "
+                    f"the estimator steps over the gap with its mean {mean:.1f} A"
+                )
+            else:
+                how = (
+                    "no charge count over it (BATTERY_STATUS current_consumed not reported): "
+                    f"the sample's {current_a:.1f} A stands for the gap; the capacity this "
+                    "flight shows is not checked"
+                )
+                t_land = None if f is None else f.t_land_s
+                if f is not None and (
+                    not f.landed or (t_land is not None and s.time_s - dt_s < t_land)
+                ):
+                    f.uncounted_gap_s += dt_s  # the gap was (partly) in flight
+            self._emit(
+                "estimate",
+                f"battery telemetry gap of {dt_s:.1f} s; {how}",
+                gap_s=dt_s,
+                gap_counted=counted,
+                gap_mean_current_a=mean,
+                fallback=None if counted else "sample current over the gap",
+            )
+        return mean, counted
 
     def _soc(self) -> tuple[float, float]:
         est = self._estimator

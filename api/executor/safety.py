@@ -1,124 +1,50 @@
 """The executor's safety hooks (issue 13): the decision on the uncertain estimate, learning the
 vehicle from each flight, a battery unlike its model, incidents in flight, no current reported.
 
-* **Before each re-plan** :meth:`SafetyMixin._safety_inputs` builds the
-  :class:`planner.safety.SafetyInputs`: the estimator's σ, the vehicle's consumption multiplier
-  (persisted per vehicle through ``safety_memory``), and a block while a battery anomaly is
-  latched and not acknowledged (``POST /v1/vehicles/{id}/battery-ack``).
-* **After each flight**, once the battery has rested before the next estimate (or at the end
-  of the run), :meth:`_learn_from_flight` compares the measured ΔSOC with the table's ΔSOC of
-  the flown task and updates the multiplier (:func:`planner.safety.update_correction`). The
-  measured ΔSOC is the larger of the flight's charge ∫I dt over the pack's nominal capacity
-  and the rested estimate before − after ("a battery does not gain capacity": the rested drop
-  is larger only when the pack holds less than its nominal charge, a fade; it is smaller when
-  the pack's voltage curve is not the model's, as on the real ArduCopter SITL, where it read
-  0.154 for a flight that drew 0.208 of the charge). Without a current (PX4 SIH) it is the
-  rested drop, and it may only raise the multiplier: a rested drop below the prediction is not
-  learned from (PX4 SIH's voltage drains by time, not by load). The charge and the energy
-  ∫V·I dt are in the event beside it.
-* **The vehicle's own range**: once a flight has taught the multiplier, the per-cell C-rate
-  that flight covers (the larger of its measured peak current and the envelope bound of the
-  flown task with the learned multiplier at the reserve SOC) extends the cell
-  model's validity envelope for this vehicle (:meth:`_vehicle_model`): a task no more
-  demanding than one it has flown is predicted from its own measured flights, not
-  extrapolated from the cell model's fit.
-* **In flight** :meth:`_watch_incident` feeds :class:`planner.safety.IncidentDetector`; a
-  cut-off, a collapse or a link lost at low voltage fails the execution with that reason
-  (:class:`IncidentError`), not with a timeout.
-* **No current** (PX4 SIH reports −1): :meth:`_fallback_current` gives the estimator 0 A on the
-  ground and, in flight, the current of the planned power at the measured voltage
-  (``m·P_plan(t)/(η·V)``), and says so once in an event.
+:class:`SafetyMixin` is what :class:`api.executor.Executor` mixes in; its parts, by
+responsibility:
+
+* :mod:`api.executor.safety_memory` — the vehicle's safety state that outlives an execution
+  (:class:`SafetyMemory`, persisted by :class:`StoreSafetyMemory`);
+* :mod:`api.executor.anomaly` — a battery unlike its model latched as a NO-GO until the
+  operator acknowledges it, and incidents in flight (:class:`IncidentError`);
+* :mod:`api.executor.learning` — learning the consumption multiplier from each flight, the
+  vehicle's own flown range, the charge count, and the current when none is reported.
+
+Here: **before each re-plan** :meth:`SafetyMixin._safety_inputs` builds the
+:class:`planner.safety.SafetyInputs`: the estimator's σ, the vehicle's consumption multiplier,
+its own flown C-rate range (:meth:`_vehicle_model`) and a block while a battery anomaly is
+latched and not acknowledged (``POST /v1/vehicles/{id}/battery-ack``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
-from api.link import LinkError
+from api.executor.anomaly import REARM_FRAC, IncidentError
+from api.executor.learning import CHARGE_SIGMA_FRAC, LearningMixin, _Flight
+from api.executor.safety_memory import SafetyMemory, StoreSafetyMemory
 from planner.safety import (
     ConsumptionCorrection,
-    IncidentDetector,
     SafetyInputs,
-    battery_anomaly,
-    blocked_reason,
-    capacity_from_flight,
-    correction_from_state,
     estimate_sigma,
     inputs_from_state,
-    peak_cell_c_rate_bound,
-    update_correction,
 )
 from planner.safety.learning import FLOWN_C_RATE_KEY, vehicle_range_model
 
-
-class IncidentError(LinkError):
-    """The vehicle's flight ended in an incident (cut-off, collapse, link lost when low)."""
-
-
-class SafetyMemory:
-    """Per-vehicle safety state that outlives an execution (in memory; see
-    :class:`StoreSafetyMemory` for the persisted one). The document::
-
-        {"correction": {...}, "anomaly": {"kind", "factor", "message", "acknowledged",
-         "acknowledged_factor"} | None}
-    """
-
-    def __init__(self, doc: Mapping[str, Any] | None = None) -> None:
-        self.doc: dict[str, Any] = dict(doc or {})
-
-    def load(self) -> dict[str, Any]:
-        return dict(self.doc)
-
-    def save(self, doc: Mapping[str, Any]) -> None:
-        self.doc = dict(doc)
+__all__ = [
+    "CHARGE_SIGMA_FRAC",
+    "REARM_FRAC",
+    "IncidentError",
+    "SafetyMemory",
+    "SafetyMixin",
+    "StoreSafetyMemory",
+    "_Flight",
+]
 
 
-class StoreSafetyMemory(SafetyMemory):
-    """The vehicle's safety state in the store (``api.store.Store.vehicle_safety``)."""
-
-    def __init__(self, store: Any, vehicle_id: str) -> None:
-        super().__init__(None)
-        self.store = store
-        self.vehicle_id = vehicle_id
-
-    def load(self) -> dict[str, Any]:
-        return dict(self.store.get_vehicle_safety(self.vehicle_id) or {})
-
-    def save(self, doc: Mapping[str, Any]) -> None:
-        self.store.put_vehicle_safety(self.vehicle_id, dict(doc))
-
-
-#: Relative σ of a flight's charge ∫I dt from the autopilot's current sensor [1]; assumption:
-#: a calibrated hall/shunt sensor (SITL's current is exact).
-CHARGE_SIGMA_FRAC = 0.02
-
-#: An acknowledged anomaly is raised again only if the factor moves this much further
-#: (relative; assumption: 25 %).
-REARM_FRAC = 0.25
-
-
-@dataclass
-class _Flight:
-    task_id: Any
-    table_delta_soc: float
-    soc_before: float
-    sigma_before: float
-    power_at: Callable[[float], float] | None
-    t0: float
-    charge_as: float = 0.0
-    energy_j: float = 0.0
-    samples: int = 0
-    no_current: int = 0
-    peak_current_a: float = 0.0
-    landed: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-class SafetyMixin:
+class SafetyMixin(LearningMixin):
     """Mixed into :class:`api.executor.Executor`."""
 
     link: Any
@@ -128,60 +54,6 @@ class SafetyMixin:
     safety_memory: SafetyMemory
     _emit: Any
     _estimator: Any
-
-    # -------------------------------------------------------------- state
-
-    def _safety_state(self) -> dict[str, Any]:
-        return self.safety_memory.load()
-
-    def _correction(self) -> ConsumptionCorrection:
-        return correction_from_state(self._safety_state())
-
-    # -------------------------------------------------------------- anomaly / block
-
-    def _check_anomaly(self, task_id: Any, extra: list[Any] | None = None) -> str | None:
-        """Latch a battery anomaly seen by the estimator (or in ``extra``, e.g. the capacity a
-        flight showed); the block reason while it is not acknowledged."""
-        state = self._safety_state()
-        est = getattr(self._estimator, "estimate", None)
-        if est is not None and self.pack is not None:
-            found = list(extra or []) + battery_anomaly(
-                float(getattr(est, "resistance_factor", 1.0)),
-                float(getattr(est, "resistance_sigma", 0.0)),
-                float(getattr(est, "capacity_ah", self.pack.capacity_ah)),
-                float(getattr(est, "capacity_sigma_ah", 0.0)),
-                float(self.pack.capacity_ah),
-            )
-            latched = state.get("anomaly")
-            for a in found:
-                if latched and latched.get("kind") == a.kind:
-                    ref = float(
-                        latched.get("acknowledged_factor") or latched.get("factor") or a.factor
-                    )
-                    if latched.get("acknowledged") and abs(a.factor - ref) <= REARM_FRAC * ref:
-                        continue
-                    if not latched.get("acknowledged"):
-                        continue
-                state["anomaly"] = {
-                    "kind": a.kind,
-                    "factor": a.factor,
-                    "sigma": a.sigma,
-                    "message": a.message,
-                    "acknowledged": False,
-                }
-                self.safety_memory.save(state)
-                self._emit(
-                    "battery_anomaly",
-                    f"{a.message}: NO-GO until the operator acknowledges it "
-                    "(POST /v1/vehicles/{id}/battery-ack)",
-                    task_id=task_id,
-                    decision="NO-GO",
-                    anomaly_kind=a.kind,
-                    factor=a.factor,
-                    factor_sigma=a.sigma,
-                )
-                latched = state["anomaly"]
-        return blocked_reason(state)
 
     def _safety_inputs(self, soc_std: float, task_id: Any) -> SafetyInputs:
         # Latch what the estimator sees first; then the same inputs the REST go/no-go builds
@@ -201,271 +73,3 @@ class SafetyMixin:
             return None
         flown = self._safety_state().get(FLOWN_C_RATE_KEY)
         return vehicle_range_model(model, flown, correction.flights)
-
-    # -------------------------------------------------------------- learning
-
-    def _planned_power(self, row: Any, speed_mps: float) -> Callable[[float], float] | None:
-        """Motor power of the planned delivery at time ``t`` after take-off [W] (eq 11)."""
-        model = getattr(getattr(self, "table", None), "model", None)
-        if model is None:
-            return None
-        try:
-            from planner.drone.profile import delivery_profile
-
-            prof = delivery_profile(
-                model.airframe, float(row.payload_kg), float(row.distance_m), speed_mps,
-                model.mission,
-            )  # fmt: skip
-        except (AttributeError, TypeError, ValueError):
-            return None
-        power = [float(p) for p in prof.power_w]
-        dt = float(prof.dt_s)
-
-        def at(t: float) -> float:
-            i = int(t / dt) if t > 0 else 0
-            return power[min(i, len(power) - 1)] if power else 0.0
-
-        return at
-
-    def _flight_started(self, row: Any, soc0: float, sigma0: float, speed_mps: float) -> None:
-        power_at = self._planned_power(row, speed_mps)
-        detail = row.decision_detail
-        mult = float(getattr(detail, "multiplier", 1.0) or 1.0)
-        table_delta = float(row.delta_soc) / mult if row.delta_soc is not None else math.nan
-        self._flight = _Flight(row.id, table_delta, soc0, sigma0, power_at, self.link.now_s())
-        est = getattr(self._estimator, "estimate", None)
-        self._flight.extra = {
-            "payload_kg": float(row.payload_kg),
-            "distance_m": float(row.distance_m),
-            "speed_mps": float(speed_mps),
-        }
-        if getattr(self, "_count_soc", None) is None and est is not None:
-            self._count_soc = float(est.soc)
-        self._incident = (
-            IncidentDetector(float(self.pack.v_cutoff_v)) if self.pack is not None else None
-        )
-
-    def _flown_range(self, f: _Flight, peak_c: float, multiplier: float) -> float:
-        """Per-cell C-rate a learned flight covers: the larger of its measured peak and the
-        envelope bound of the flown task with the learned multiplier at the reserve SOC.
-
-        The bound is the figure the envelope check computes for a task (the corrected peak
-        power through the pack at the task's end SOC), and it rises as the SOC falls (lower
-        voltage, more current for the same power: +10 % from SOC 0.86 to 0.56 on the default
-        pack). Taken at the reserve, the lowest end SOC a GO plans for, it covers the flown
-        task's power at every SOC a GO can reach: a task no more demanding than one the
-        vehicle has flown is in range; one 10-20 % more demanding may be at high SOC.
-        """
-        model = getattr(getattr(self, "table", None), "model", None)
-        bound = 0.0
-        x = f.extra
-        if model is not None and x:
-            try:
-                bound, _ok = peak_cell_c_rate_bound(
-                    model, x["payload_kg"], x["distance_m"], x["speed_mps"],
-                    float(self.reserve_soc), multiplier,
-                )  # fmt: skip
-            except (AttributeError, TypeError, ValueError):
-                bound = 0.0
-        return max(peak_c, bound)
-
-    def _charge_offset(self) -> float:
-        """How far the estimate is above the charge count, as a correction (≤ 0) [1].
-
-        The count starts from the estimator's charge state when the first flight of the
-        execution takes off and subtracts every flight's charge ∫I dt over the nominal
-        capacity (and, in flight, the charge so far): a pack holds no more than that (it
-        gains no capacity). An estimate above the count by more than 2σ is a voltage curve
-        unlike the model's (the real ArduCopter SITL: 0.735 rested against 0.664 counted
-        after the first delivery); decisions (the re-plan's start SOC, the in-flight
-        projection) then take the count. An estimate below it is left alone (a fade, or a
-        voltage curve that reads low: conservative). 0 without a count (no current)."""
-        counted = self._counted_soc()
-        est = getattr(self._estimator, "estimate", None)
-        if counted is None or est is None:
-            return 0.0
-        excess = float(est.soc) - counted
-        sigma = float(getattr(est, "sigma", 0.0))
-        return -excess if excess > 2.0 * sigma else 0.0
-
-    def _counted_soc(self) -> float | None:
-        """The charge count of :meth:`_charge_offset` now (None: not counting)."""
-        c0 = getattr(self, "_count_soc", None)
-        if c0 is None or self.pack is None:
-            return None
-        f: _Flight | None = getattr(self, "_flight", None)
-        drawn = 0.0 if f is None else f.charge_as
-        return float(c0) - drawn / 3600.0 / float(self.pack.capacity_ah)
-
-    def _flight_landed(self) -> None:
-        f = getattr(self, "_flight", None)
-        if f is not None:
-            f.landed = True
-
-    def _flight_outcome(self, outcome: str) -> None:
-        """How the flight ended ("done", "rtl", "stayed", "stranded")."""
-        f = getattr(self, "_flight", None)
-        if f is not None:
-            f.extra["outcome"] = outcome
-
-    def _learn_from_flight(self, soc_now: float, soc_std: float) -> None:
-        """After the rest that follows a landing: update the vehicle's multiplier."""
-        f: _Flight | None = getattr(self, "_flight", None)
-        if f is None or not f.landed:
-            return
-        self._flight = None
-        c0 = getattr(self, "_count_soc", None)
-        if f.no_current == 0 and c0 is not None and self.pack is not None:
-            self._count_soc = float(c0) - f.charge_as / 3600.0 / float(self.pack.capacity_ah)
-        else:
-            self._count_soc = None  # no current reported: no count
-        if not math.isfinite(f.table_delta_soc):
-            return
-        outcome = f.extra.get("outcome", "done")
-        if outcome != "done":
-            # an RTL or a stay flew part of the task: its cost is not the task's ΔSOC
-            self._emit(
-                "learn",
-                f"not learned from: the flight ended {outcome!r}, not the whole delivery",
-                task_id=f.task_id,
-                used=False,
-                outcome=outcome,
-                charge_ah=f.charge_as / 3600.0,
-                energy_wh=f.energy_j / 3600.0,
-            )
-            return
-        rested = f.soc_before - soc_now
-        rested_sigma = math.hypot(f.sigma_before, soc_std) if math.isfinite(soc_std) else 0.05
-        measured, sigma, source = rested, rested_sigma, "rested estimate before − after"
-        counted = f.no_current == 0 and f.samples > 0 and self.pack is not None
-        if counted:
-            by_charge = f.charge_as / 3600.0 / float(self.pack.capacity_ah)
-            if by_charge >= rested:
-                measured, sigma = by_charge, CHARGE_SIGMA_FRAC * by_charge
-                source = f"charge {f.charge_as / 3600.0:.3f} A·h over the nominal capacity"
-            else:
-                source += " (larger than the charge over the nominal capacity: a fade)"
-        prior = self._correction()
-        if not counted and measured < prior.multiplier * f.table_delta_soc:
-            # a voltage-only measurement never lowers the multiplier: on PX4 SIH the rested
-            # voltage drains by time, not by load (0.008 for a flight planned at 0.046 took
-            # the multiplier to its floor of 0.2 in three flights), and a rested voltage that
-            # reads high (a pack recovering) says nothing about the next flight's cost
-            self._emit(
-                "learn",
-                f"not learned from: no current reported, and the rested drop {rested:.3f} is "
-                f"below the predicted {prior.multiplier * f.table_delta_soc:.3f}; a voltage-"
-                "only measurement may raise the consumption multiplier, never lower it",
-                task_id=f.task_id,
-                used=False,
-                predicted_delta_soc=f.table_delta_soc,
-                rested_delta_soc=rested,
-                rested_sigma=rested_sigma,
-                consumption_multiplier=prior.multiplier,
-                consumption_multiplier_sigma=prior.sigma,
-                current_reported=False,
-            )
-            return
-        up = update_correction(prior, f.table_delta_soc, measured, max(sigma, 1e-3))
-        state = self._safety_state()
-        if up.used:
-            state["correction"] = up.correction.to_dict()
-        peak_c = covered_c = None
-        if counted and self.pack is not None:
-            peak_c = f.peak_current_a / (
-                float(self.pack.n_parallel) * float(self.pack.cell.capacity_ah)
-            )
-            if up.used:
-                covered_c = self._flown_range(f, peak_c, up.correction.multiplier)
-                state[FLOWN_C_RATE_KEY] = max(float(state.get(FLOWN_C_RATE_KEY) or 0.0), covered_c)
-        self.safety_memory.save(state)
-        if counted and rested > 0.02 and self.pack is not None:
-            # the capacity this flight showed (charge over rested ΔSOC): a fade the coulomb
-            # count cannot see
-            q, q_sigma = capacity_from_flight(f.charge_as / 3600.0, rested, rested_sigma)
-            seen = battery_anomaly(1.0, 1.0, q, q_sigma, float(self.pack.capacity_ah))
-            if seen:
-                self._check_anomaly(f.task_id, seen)
-        self._emit(
-            "learn",
-            f"{up.reason}; measured: {source}",
-            task_id=f.task_id,
-            predicted_delta_soc=f.table_delta_soc,
-            measured_delta_soc=measured,
-            measured_sigma=sigma,
-            measured_from=source,
-            rested_delta_soc=rested,
-            rested_sigma=rested_sigma,
-            peak_cell_c_rate=peak_c,
-            flown_c_rate_max=state.get(FLOWN_C_RATE_KEY),
-            observed_ratio=up.observed_ratio,
-            consumption_multiplier=up.correction.multiplier,
-            consumption_multiplier_sigma=up.correction.sigma,
-            flights=up.correction.flights,
-            charge_ah=f.charge_as / 3600.0,
-            energy_wh=f.energy_j / 3600.0,
-            current_reported=f.no_current == 0,
-            used=up.used,
-        )
-
-    # -------------------------------------------------------------- telemetry hooks
-
-    def _fallback_current(self, sample: Any) -> float | None:
-        """Current for a sample without one (PX4 SIH: −1), or None to skip the sample."""
-        if sample.voltage_v is None:
-            return None
-        if sample.current_a is not None:
-            return float(sample.current_a)
-        if not getattr(self, "_said_no_current", False):
-            self._said_no_current = True
-            self._emit(
-                "estimate",
-                "the autopilot reports no battery current (−1): the SOC comes from the voltage "
-                "at rest and, in flight, from the planned energy (current = planned power at "
-                "the measured voltage); its σ is larger",
-                fallback="voltage+energy",
-            )
-        f: _Flight | None = getattr(self, "_flight", None)
-        snap = self.link.snapshot()
-        if f is None or f.landed or not snap.armed or f.power_at is None or self.pack is None:
-            return 0.0
-        p_w = f.power_at(float(sample.time_s) - f.t0) * self._correction().multiplier
-        return p_w / (self.pack.converter_efficiency * max(float(sample.voltage_v), 1e-3))
-
-    def _on_battery_sample(self, sample: Any, dt_s: float, current_a: float) -> None:
-        f: _Flight | None = getattr(self, "_flight", None)
-        if f is None or f.landed or dt_s <= 0:
-            return
-        f.samples += 1
-        if sample.current_a is None:
-            f.no_current += 1
-        f.charge_as += current_a * dt_s
-        f.peak_current_a = max(f.peak_current_a, current_a)
-        f.energy_j += current_a * float(sample.voltage_v) * dt_s
-
-    def _watch_incident(self, now: float, snap: Any, phase: str) -> None:
-        det: IncidentDetector | None = getattr(self, "_incident", None)
-        if det is None:
-            return
-        inc = det.sample(
-            now,
-            armed=bool(snap.armed),
-            voltage_v=snap.battery_voltage_v,
-            altitude_m=snap.rel_alt_m,
-            descending_commanded=phase == "destination" or snap.landed_state == 4,
-        )
-        if inc is not None:
-            self._raise_incident(inc)
-
-    def _watch_silence(self, now: float) -> None:
-        det: IncidentDetector | None = getattr(self, "_incident", None)
-        if det is not None:
-            inc = det.silence(now)
-            if inc is not None:
-                self._raise_incident(inc)
-
-    def _raise_incident(self, inc: Any) -> None:
-        f: _Flight | None = getattr(self, "_flight", None)
-        task_id = None if f is None else f.task_id
-        self._emit("incident", inc.message, task_id=task_id, decision="FAILED", incident=inc.kind)
-        raise IncidentError(f"incident during task {task_id!r}: {inc.message}")

@@ -12,7 +12,8 @@ to the scalar filter that is not made here fails that test.
 
 A filter with no sample at a step (``active`` False: a blackout, or its timeline has ended) is
 left unchanged, as the executor does when no sample arrives; the next sample's ``dt_s`` covers
-the gap.
+the gap, and its ``mean_current_a`` (the charge the autopilot counted over the gap, see
+:func:`api.executor.battery.interval_current`) drives the predict step over it.
 """
 
 from __future__ import annotations
@@ -120,19 +121,12 @@ class BatchExecutorEkf:
         self._dr = (r0[2] - r0[0]) / (hi - lo)
         self._rc = tuple(np.asarray(a, dtype=float) * np.ones_like(s) for a in pack.rc(s))
 
-    def update(
-        self, dt_s: np.ndarray, voltage_v: np.ndarray, current_a: np.ndarray, active: np.ndarray
-    ) -> None:
-        """One sample for each ``active`` filter: (N,) interval [s], voltage [V], current [A]."""
-        if not active.any():
-            return
-        x, p = self.x, self.p
-        dt = np.where(active, dt_s, 1.0)
-        i = np.where(active, current_a, 0.0)
-        v_meas = np.where(active, voltage_v, self._voc)
-        q_as = 1.0 / x[:, IC]
-        g = x[:, IR]
-        # --- predict
+    def _predict(
+        self, x: np.ndarray, p: np.ndarray, cu: np.ndarray, dt: np.ndarray, i: np.ndarray,
+        q_as: np.ndarray, g: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """The scalar filter's ``_predict`` over (N,) intervals ``dt`` [s] at currents ``i`` [A]
+        (``dt`` = 0: unchanged)."""
         r_ts, c_ts, r_tl, c_tl = self._rc
         d_ts, d_tl = np.exp(-dt / (r_ts * c_ts)), np.exp(-dt / (r_tl * c_tl))
         g_ts, g_tl = r_ts * (1.0 - d_ts), r_tl * (1.0 - d_tl)
@@ -152,15 +146,52 @@ class BatchExecutorEkf:
         qk[:, IC, IC] = (1e-6 * x[:, IC]) ** 2 * dt
         qk[:, IR, IR] = (1e-4) ** 2 * dt
         pn = f @ p @ f.transpose(0, 2, 1) + qk
-        cu = self.cu
         if self._rc_model is not None:
             decay, gain = self._rc_model.step_coefficients(dt)
             cu = cu * decay + gain * np.maximum(i, 0.0)
         xn[:, 0] = np.clip(xn[:, 0], 0.0, 1.0)
+        return xn, pn, cu
+
+    def update(
+        self,
+        dt_s: np.ndarray,
+        voltage_v: np.ndarray,
+        current_a: np.ndarray,
+        active: np.ndarray,
+        mean_current_a: np.ndarray | None = None,
+        tail_s: np.ndarray | None = None,
+    ) -> None:
+        """One sample for each ``active`` filter: (N,) interval [s], voltage [V], current [A];
+        ``mean_current_a``: the mean current over the interval where it is known apart from
+        the sample's (a counted telemetry gap; the scalar filter's ``mean_current_a``), NaN
+        elsewhere [A]; ``tail_s``: the scalar filter's ``tail_s`` (NaN: none) [s]."""
+        if not active.any():
+            return
+        x, p = self.x, self.p
+        dt = np.where(active, dt_s, 1.0)
+        i_meas = np.where(active, current_a, 0.0)
+        gap = None if mean_current_a is None else active & np.isfinite(mean_current_a)
+        i = i_meas if gap is None else np.where(gap, np.nan_to_num(mean_current_a), i_meas)
+        v_meas = np.where(active, voltage_v, self._voc)
+        q_as = 1.0 / x[:, IC]
+        g = x[:, IR]
+        # --- predict (two segments where a gap ends after a landing: the scalar's tail_s)
+        segs = [(dt, i)]
+        if tail_s is not None and gap is not None:
+            tail = np.where(gap & np.isfinite(tail_s) & (np.nan_to_num(tail_s) > 0.0)
+                            & (np.nan_to_num(tail_s) < dt), np.nan_to_num(tail_s), 0.0)  # fmt: skip
+            split = tail > 0.0
+            head_a = np.maximum((i * dt - i_meas * tail) / np.where(split, dt - tail, 1.0), 0.0)
+            segs = [(np.where(split, dt - tail, dt), np.where(split, head_a, i)),
+                    (tail, np.where(split, i_meas, 0.0))]  # fmt: skip
+        xn, pn, cu = x, p, self.cu
+        for dt_k, i_k in segs:
+            xn, pn, cu = self._predict(xn, pn, cu, dt_k, i_k, q_as, g)
         # --- correct
         old = (self._voc, self._r0, self._dvoc, self._dr, self._rc)
         self._evaluate(xn[:, 0] - cu / q_as)
         voc, r0, dvoc, dr = self._voc, self._r0, self._dvoc, self._dr
+        i = i_meas  # the measurement is the voltage under the sample's current
         v_pred = voc - i * g * r0 - xn[:, 1] - xn[:, 2]
         h = np.zeros_like(x)
         h[:, 0] = dvoc - i * g * dr

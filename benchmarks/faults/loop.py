@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from api.executor.battery import flight_charge, interval_current
 from api.executor.safety import SafetyMemory, SafetyMixin, _Flight
 from benchmarks.faults.ekf_batch import BatchEstimate, BatchExecutorEkf
 from benchmarks.faults.inflight import Trace, count_rule, judge
@@ -76,6 +77,14 @@ class Sensor:
         i_n = i_n + rng.normal(0.0, self.i_noise_a, i.shape)
         cell_mv = np.round(np.nan_to_num(vn) * 1000.0 / n_series)
         return cell_mv * n_series / 1000.0, np.round(i_n * 100.0) / 100.0
+
+    @staticmethod
+    def count(i: np.ndarray) -> np.ndarray:
+        """BATTERY_STATUS ``current_consumed`` at the end of each 1 s step [A·h]: the
+        autopilot's own integral of its current from take-off, also through a telemetry
+        blackout (it integrates at its loop rate, so the sensor noise averages out;
+        assumption: no gain error), in whole mAh as the mock sends it."""
+        return np.round(np.cumsum(np.nan_to_num(i), axis=1) / 3.6) / 1000.0
 
 
 class ExecutorSafety(SafetyMixin):
@@ -348,16 +357,22 @@ def _feed_flight(
     v_meas, i_meas = sensor.read(fl.v, fl.i, ns, rng)
     width = max(t_max, REST_S)
     v_all, i_all = np.zeros((n, width)), np.zeros((n, width))
+    c_all = np.zeros((n, width))
     act = np.zeros((n, width), dtype=bool)
     v_all[:, :t_max], i_all[:, :t_max] = v_meas, i_meas
+    c_all[:, :t_max] = sensor.count(fl.i)
+    c_all[:, t_max:] = c_all[:, t_max - 1 : t_max]
     act[:, :t_max] = sampled & flown[:, None]
     v_r, i_r = sensor.read(np.repeat(v_rest[:, None], REST_S, 1), np.zeros((n, REST_S)), ns, rng)
     idle = ~flown
     v_all[idle, :REST_S], i_all[idle, :REST_S] = v_r[idle], i_r[idle]
+    c_all[idle] = 0.0
     act[idle, :REST_S] = True
-    # charge of the flight only (the executor counts until it sees the landing)
+    # charge of the flight only (the executor counts until it sees the landing, and the flight
+    # part of an interval across it)
     in_flight = act & (np.arange(width)[None, :] < fl.lengths[:, None]) & flown[:, None]
-    ekf_f, n_samples, peak = _advance_split(ekf, v_all, i_all, act, in_flight, trace)
+    t_land = np.where(flown, fl.lengths.astype(float), -1.0)
+    ekf_f, n_samples, peak = _advance_split(ekf, v_all, i_all, act, in_flight, trace, c_all, t_land)
     before, sigma_before = est.soc_eff, est.sigma
     if ekf.x.shape[1] == 6:  # what-if: ΔSOC from the clone, with the σ of the difference
         now = ekf.estimate
@@ -381,12 +396,18 @@ def _feed_flight(
 
 def _advance_split(
     ekf: BatchExecutorEkf, v: np.ndarray, i: np.ndarray, act: np.ndarray, in_flight: np.ndarray,
-    trace: Trace | None = None,
+    trace: Trace | None = None, consumed: np.ndarray | None = None,
+    t_land: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Feed the samples (column c is at c + 1 s); return, of the in-flight samples, the charge
     ∫I dt [A·s], their number and the peak current [A] (``SafetyMixin._on_battery_sample``).
-    ``trace`` gets the estimate after each in-flight sample."""
+    ``trace`` gets the estimate after each in-flight sample. ``consumed``: the autopilot's
+    charge count per column [A·h] (0 at take-off); over a gap the mean current is the count's,
+    as the executor takes it (:func:`api.executor.battery.interval_current`). ``t_land``: the
+    landing [s]; the charge is the in-flight part of each interval
+    (:func:`api.executor.battery.flight_charge`, as ``SafetyMixin._on_battery_sample``)."""
     last = np.zeros(v.shape[0])
+    prev_count = np.zeros(v.shape[0])
     charge = np.zeros(v.shape[0])
     count = np.zeros(v.shape[0], dtype=int)
     peak = np.zeros(v.shape[0])
@@ -395,9 +416,22 @@ def _advance_split(
         if not a.any():
             continue
         dt = (c + 1.0) - last
-        ekf.update(dt, v[:, c], i[:, c], a)
+        mean, gap = i[:, c], None
+        if consumed is not None:
+            mean, counted = interval_current(dt, i[:, c], consumed[:, c], prev_count)
+            prev_count = np.where(a, consumed[:, c], prev_count)
+            gap = np.where(counted, mean, np.nan)  # the executor passes it only over a gap
+        tail = None
+        if gap is not None and t_land is not None:  # a gap that ends after the landing
+            across = counted & (last < t_land) & (c + 1.0 > t_land)
+            tail = np.where(across, c + 1.0 - t_land, np.nan)
+        ekf.update(dt, v[:, c], i[:, c], a, mean_current_a=gap, tail_s=tail)
         fly_c = in_flight[:, c]
-        charge += np.where(fly_c, i[:, c] * dt, 0.0)
+        if t_land is None:
+            charge += np.where(fly_c, mean * dt, 0.0)
+        else:
+            part = flight_charge(last, c + 1.0, t_land, mean, i[:, c])
+            charge += np.where(a, part, 0.0)
         count += fly_c
         peak = np.where(fly_c, np.maximum(peak, i[:, c]), peak)
         last = np.where(a, c + 1.0, last)

@@ -297,44 +297,20 @@ class SocEstimator:
         self._dr = float(r0[2] - r0[0]) / (hi - lo)
         self._rc = tuple(float(a) for a in pack.rc(s))
 
-    def update(
+    def _predict(
         self,
-        voltage_v: float,
-        current_a: float,
-        dt_s: float,
-        *,
-        current_sigma_a: float | None = None,
-    ) -> SocEstimate:
-        """Take one telemetry sample and return the new estimate.
-
-        Parameters
-        ----------
-        voltage_v : measured pack voltage [V]
-        current_a : measured battery current, > 0 discharging (its mean over ``dt_s``) [A]
-        dt_s : time since the previous sample, > 0 [s]
-        current_sigma_a : σ of this sample's current instead of the sensor's [A] (a current
-            that was not measured but inferred, e.g. from the planned power)
-
-        Raises
-        ------
-        ParameterError
-            On a non-finite or non-positive voltage, a non-finite current, or dt_s ≤ 0 (the
-            filter is left unchanged).
-        """
-        v_meas = _finite("voltage_v", voltage_v)
-        if v_meas <= 0.0:
-            raise ParameterError(f"voltage_v must be > 0, got {v_meas}")
-        i = _finite("current_a", current_a)
-        dt = _finite("dt_s", dt_s)
-        if dt <= 0.0:
-            raise ParameterError(f"dt_s must be > 0, got {dt}")
-        x, p = self._x, self._p
+        x: FloatArray,
+        p: FloatArray,
+        i: float,
+        dt: float,
+        q_as: float,
+        g: float,
+        current_sigma_a: float | None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """The predict step over ``dt`` [s] at the constant current ``i`` [A] (the unavailable
+        charge moves with it); returns the predicted state and covariance."""
         n = x.shape[0]
         ic, ir = self._ic, self._ir
-        q_as = self.capacity_as
-        g = self.resistance_factor
-
-        # --- predict --------------------------------------------------------------------
         r_ts, c_ts, r_tl, c_tl = self._rc  # at the start of the interval
         d_ts = math.exp(-dt / (r_ts * c_ts))
         d_tl = math.exp(-dt / (r_tl * c_tl))
@@ -372,11 +348,73 @@ class SocEstimator:
         elif isinstance(rc, UsableCapacityTable):
             self._cu = float(rc.lost_frac(i / (q_as / 3600.0))) * q_as
         x_new[0] = min(max(x_new[0], 0.0), 1.0)
+        return x_new, p
+
+    def update(
+        self,
+        voltage_v: float,
+        current_a: float,
+        dt_s: float,
+        *,
+        current_sigma_a: float | None = None,
+        mean_current_a: float | None = None,
+        tail_s: float | None = None,
+    ) -> SocEstimate:
+        """Take one telemetry sample and return the new estimate.
+
+        Parameters
+        ----------
+        voltage_v : measured pack voltage [V]
+        current_a : measured battery current, > 0 discharging (its mean over ``dt_s`` unless
+            ``mean_current_a`` is given) [A]
+        dt_s : time since the previous sample, > 0 [s]
+        current_sigma_a : σ of this sample's current instead of the sensor's [A] (a current
+            that was not measured but inferred, e.g. from the planned power)
+        mean_current_a : the mean current over the ``dt_s`` before the sample, when it is
+            known apart from the sample's own (over a telemetry gap: the charge the autopilot
+            counted over the gap / ``dt_s``) [A]; the predict step takes it, the correction
+            the sample's ``current_a``
+        tail_s : with ``mean_current_a``: the last ``tail_s`` seconds of the interval were at
+            the sample's ``current_a`` (a gap across a landing: the vehicle has been on the
+            ground since) [s]; the rest of the counted charge is spread over the time before
+
+        Raises
+        ------
+        ParameterError
+            On a non-finite or non-positive voltage, a non-finite current, or dt_s ≤ 0 (the
+            filter is left unchanged).
+        """
+        v_meas = _finite("voltage_v", voltage_v)
+        if v_meas <= 0.0:
+            raise ParameterError(f"voltage_v must be > 0, got {v_meas}")
+        i_meas = _finite("current_a", current_a)
+        i = i_meas if mean_current_a is None else _finite("mean_current_a", mean_current_a)
+        dt = _finite("dt_s", dt_s)
+        if dt <= 0.0:
+            raise ParameterError(f"dt_s must be > 0, got {dt}")
+        x, p = self._x, self._p
+        n = x.shape[0]
+        ic, ir = self._ic, self._ir
+        q_as = self.capacity_as
+        g = self.resistance_factor
+
+        # --- predict --------------------------------------------------------------------
+        segments = [(dt, i)]
+        if mean_current_a is not None and tail_s is not None and 0.0 < float(tail_s) < dt:
+            # the interval's last tail_s at the sample's current, the rest at what is left of
+            # the counted charge (a gap that ends after a landing: the rest is the flight)
+            tail = float(tail_s)
+            head_a = max((i * dt - i_meas * tail) / (dt - tail), 0.0)
+            segments = [(dt - tail, head_a), (tail, i_meas)]
+        x_new = x
+        for dt_k, i_k in segments:
+            x_new, p = self._predict(x_new, p, i_k, dt_k, q_as, g, current_sigma_a)
 
         # --- correct --------------------------------------------------------------------
         soc_eff = float(x_new[0]) - self._cu / q_as
         self._evaluate(soc_eff)
         voc, r0, dvoc, dr = self._voc, self._r0, self._dvoc, self._dr
+        i = i_meas  # the measurement is the voltage under the sample's current
         v_pred = voc - i * g * r0 - float(x_new[1]) - float(x_new[2])
         h = np.zeros(n)
         h[0] = dvoc - i * g * dr
@@ -454,6 +492,8 @@ class ExecutorSocEstimator:
 
     #: ``update`` takes ``current_sigma_a`` (an inferred current's σ).
     supports_current_sigma = True
+    #: ``update`` takes ``mean_current_a`` (the counted mean current over a telemetry gap).
+    supports_mean_current = True
 
     def update(
         self,
@@ -462,9 +502,19 @@ class ExecutorSocEstimator:
         current_a: float,
         *,
         current_sigma_a: float | None = None,
+        mean_current_a: float | None = None,
+        tail_s: float | None = None,
     ) -> SocEstimate:
-        """One sample: interval since the previous one [s], voltage [V], mean current [A]."""
-        return self.filter.update(voltage_v, current_a, dt_s, current_sigma_a=current_sigma_a)
+        """One sample: interval since the previous one [s], voltage [V], current [A] (and,
+        over a gap, the mean current the autopilot counted, see :meth:`SocEstimator.update`)."""
+        return self.filter.update(
+            voltage_v,
+            current_a,
+            dt_s,
+            current_sigma_a=current_sigma_a,
+            mean_current_a=mean_current_a,
+            tail_s=tail_s,
+        )
 
     @property
     def estimate(self) -> SocEstimate:

@@ -24,6 +24,7 @@ from planner.safety.anomaly import (
     IncidentDetector,
     battery_anomaly,
     capacity_from_flight,
+    latch_anomaly,
 )
 from planner.safety.cost import CorrectedCostModel
 from planner.safety.decision import SafetyInputs, SafetyPolicy
@@ -57,6 +58,7 @@ __all__ = [
     "correction_from_state",
     "estimate_sigma",
     "inputs_from_state",
+    "latch_anomaly",
     "peak_cell_c_rate_bound",
     "task_validity",
     "update_correction",

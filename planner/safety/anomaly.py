@@ -5,7 +5,8 @@ tracks a factor ``g`` on the pack's resistances and the capacity as extra states
 (a joint EKF). :func:`battery_anomaly` turns them into a finding when they leave the model by
 more than a threshold *and* by more than ``n_sigma`` of their own uncertainty: "battery behaves
 unlike its model: R 4.0× nominal". The executor makes that a NO-GO until the operator
-acknowledges it.
+acknowledges it; :func:`latch_anomaly` decides which finding is latched and named when several
+are seen (the cause, :data:`CAUSE_ORDER`: a raised R before a low capacity).
 
 **Incident.** :class:`IncidentDetector` reads telemetry in flight and reports, once:
 
@@ -20,7 +21,9 @@ acknowledges it.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = [
     "BatteryAnomaly",
@@ -28,6 +31,7 @@ __all__ = [
     "IncidentDetector",
     "battery_anomaly",
     "capacity_from_flight",
+    "latch_anomaly",
 ]
 
 #: Resistance factor beyond which the battery is "unlike its model" [1] (assumption: ageing
@@ -37,6 +41,16 @@ R_FACTOR_LIMIT = 1.5
 CAPACITY_FRAC_LIMIT = 0.85
 #: Required distance from nominal in the estimate's own σ [1] (assumption: 3σ).
 N_SIGMA = 3.0
+#: An acknowledged anomaly is raised again only if the factor moves this much further
+#: (relative; assumption: 25 %).
+REARM_FRAC = 0.25
+#: Which finding names the cause when several are seen, first first. A raised resistance also
+#: makes the discharge look larger: the part of the sag the estimator has not yet put on R
+#: reads as charge drawn, so the capacity from the rested drop and the estimator's capacity
+#: state fall with it (the fault matrix: after a 2× sag the capacity read 0.2–0.8× nominal
+#: with R at 1.5–2.0×). A capacity fade leaves the resistance at nominal (0.91–0.99× after a
+#: 50 % fade). So R, when seen, is the cause; a low capacity beside it is reported with it.
+CAUSE_ORDER = ("resistance", "capacity")
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +108,71 @@ def battery_anomaly(
                 )
             )
     return out
+
+
+def _rank(kind: Any) -> int:
+    return CAUSE_ORDER.index(kind) if kind in CAUSE_ORDER else len(CAUSE_ORDER)
+
+
+def latch_anomaly(
+    latched: Mapping[str, Any] | None,
+    found: Sequence[BatteryAnomaly],
+    *,
+    rearm_frac: float = REARM_FRAC,
+) -> dict[str, Any] | None:
+    """The anomaly document to latch after a check, or None to keep what is latched.
+
+    ``found``: this check's findings (the first of each kind counts: the caller puts the
+    flight's own capacity before the estimator's). The cause is the finding of the highest
+    :data:`CAUSE_ORDER` rank; the others of this check go into ``also`` and the message.
+
+    * Nothing latched → latch the cause.
+    * Latched and not acknowledged → kept, unless this check names a cause ranked above it
+      (a capacity latched first, then R seen: the latch names R).
+    * Latched and acknowledged → latch the cause again unless it is the acknowledged kind and
+      its factor is within ``rearm_frac`` of the acknowledged factor (then a capacity seen
+      beside that R is the R's, not a new finding).
+
+    Returns ``{"kind", "factor", "sigma", "message", "acknowledged": False, "also": [{"kind",
+    "factor", "sigma"}]}``.
+    """
+    if not found:
+        return None
+    ordered = sorted(found, key=lambda a: _rank(a.kind))
+    cause = ordered[0]
+    also: list[BatteryAnomaly] = []
+    for a in ordered[1:]:
+        if a.kind != cause.kind and all(b.kind != a.kind for b in also):
+            also.append(a)
+    if latched:
+        kind = latched.get("kind")
+        if not latched.get("acknowledged"):
+            if _rank(cause.kind) >= _rank(kind):
+                return None
+        elif kind == cause.kind:
+            ref = float(latched.get("acknowledged_factor") or latched.get("factor") or cause.factor)
+            if abs(cause.factor - ref) <= rearm_frac * ref:
+                return None
+    message = cause.message
+    if also:
+        message += "; " + ", ".join(_also_text(a) for a in also)
+    return {
+        "kind": cause.kind,
+        "factor": cause.factor,
+        "sigma": cause.sigma,
+        "message": message,
+        "acknowledged": False,
+        "also": [{"kind": a.kind, "factor": a.factor, "sigma": a.sigma} for a in also],
+    }
+
+
+def _also_text(a: BatteryAnomaly) -> str:
+    if a.kind == "capacity":
+        return (
+            f"the capacity also reads {a.factor:.2f}× nominal (a sag not yet put on R reads "
+            "as charge drawn)"
+        )
+    return f"{a.kind} also {a.factor:.2f}× nominal"
 
 
 def capacity_from_flight(

@@ -4,6 +4,7 @@ execution with its reason; a sample without current gets one from the planned po
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 from typing import Any
 
@@ -127,3 +128,38 @@ def test_without_current_a_rested_drop_above_the_plan_raises_the_multiplier(
     assert corr.multiplier > 1.5  # the prior (×1 ± 0.10) pulls it below the observed ×2
     learn = [e for e in h.events if e[0] == "learn"]
     assert learn[-1][2]["used"] is True and learn[-1][2]["current_reported"] is False
+
+
+def test_interval_current_takes_the_autopilot_count_over_a_gap_only() -> None:
+    from api.executor.battery import GAP_S, flight_charge, interval_current
+
+    # 90 s gap, 0.250 A·h counted: 10 A mean, whatever the sample's own 0.2 A (on the ground)
+    assert interval_current(90.0, 0.2, 1.250, 1.000) == (pytest.approx(10.0), True)
+    # a normal 1 s step: the sample's current (the count's 1 mAh is 3.6 A at 1 s)
+    assert interval_current(1.0, 7.0, 1.001, 1.000) == (7.0, False)
+    # no count (NaN) or a count that went backwards (a battery reset): the sample's current
+    assert interval_current(90.0, 0.2, math.nan, 1.0) == (0.2, False)
+    assert interval_current(90.0, 0.2, 0.1, 1.0) == (0.2, False)
+    assert GAP_S < 90.0
+    # the flight part of an interval: all before the landing, none after, the gap across it
+    # less its ground part at the sample's current (10 A for 90 s, 20 s of it at 0.2 A)
+    assert flight_charge(0.0, 1.0, 5.0, 7.0, 7.0) == pytest.approx(7.0)
+    assert flight_charge(6.0, 7.0, 5.0, 7.0, 7.0) == 0.0
+    assert flight_charge(10.0, 100.0, 80.0, 10.0, 0.2) == pytest.approx(900.0 - 4.0)
+
+
+def test_a_counted_gap_across_the_landing_counts_the_flight_part(
+    h: Harness, row: SimpleNamespace
+) -> None:
+    h._flight_started(row, 0.9, 0.01, 6.0)
+    sample = SimpleNamespace(time_s=10.0, voltage_v=11.5, current_a=12.0)
+    h._on_battery_sample(sample, 1.0, 12.0)
+    h.link.now_s = lambda: 70.0
+    h._flight_landed()
+    # the first sample after a gap of 90 s (10 → 100 s), landed at 70 s, 0.3 A on the ground,
+    # mean 9 A by the autopilot's count: 9·90 − 0.3·30 = 801 A·s of flight
+    late = SimpleNamespace(time_s=100.0, voltage_v=12.0, current_a=0.3)
+    h._on_battery_sample(late, 90.0, 0.3, 9.0)
+    assert h._flight.charge_as == pytest.approx(12.0 + 801.0)
+    h._on_battery_sample(SimpleNamespace(time_s=101.0, voltage_v=12.0, current_a=0.3), 1.0, 0.3)
+    assert h._flight.charge_as == pytest.approx(12.0 + 801.0)  # after that: ground, not counted

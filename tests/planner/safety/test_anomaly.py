@@ -54,3 +54,33 @@ def test_link_lost_at_low_voltage() -> None:
     ok = IncidentDetector(9.0, link_timeout_s=5.0)
     ok.sample(0.0, armed=True, voltage_v=11.5, altitude_m=20.0)
     assert ok.silence(60.0) is None
+
+
+def test_latch_names_the_cause_r_before_capacity() -> None:
+    from planner.safety import latch_anomaly
+
+    r = battery_anomaly(4.0, 0.2, 5.485, 0.0, 5.485)[0]
+    cap = battery_anomaly(1.0, 0.05, 2.7, 0.2, 5.485)[0]
+    # both in one check (a sag also lowers the capacity the estimator reads): R is named,
+    # the capacity beside it
+    doc = latch_anomaly(None, [cap, r])
+    assert doc is not None and doc["kind"] == "resistance"
+    assert doc["message"].startswith("battery behaves unlike its model: R 4.0× nominal")
+    assert "capacity also reads 0.49× nominal" in doc["message"]
+    assert doc["also"] == [{"kind": "capacity", "factor": cap.factor, "sigma": cap.sigma}]
+    # a capacity latched first, R seen later: the latch names R; the other way round it stays R
+    first = latch_anomaly(None, [cap])
+    assert first is not None and first["kind"] == "capacity" and first["also"] == []
+    up = latch_anomaly(first, [r])
+    assert up is not None and up["kind"] == "resistance"
+    assert latch_anomaly(up, [cap]) is None
+    # a fade alone is named capacity with its ratio
+    assert first["message"].startswith("battery behaves unlike its model: capacity 0.49× nominal")
+    # acknowledged R: the same R (within 25 %) with a capacity beside it is not new; a capacity
+    # alone is, and so is an R moved by more than 25 %
+    acked = {**up, "acknowledged": True, "acknowledged_factor": 4.0}
+    assert latch_anomaly(acked, [r, cap]) is None
+    assert latch_anomaly(acked, [cap])["kind"] == "capacity"  # type: ignore[index]
+    r6 = battery_anomaly(6.0, 0.2, 5.485, 0.0, 5.485)
+    assert latch_anomaly(acked, r6)["factor"] == 6.0  # type: ignore[index]
+    assert latch_anomaly(None, []) is None

@@ -92,3 +92,53 @@ def test_cloned_soc_gives_the_drop_with_the_sigma_of_the_difference() -> None:
     assert np.all(np.abs(drop - true_drop) <= 2.0 * sigma), (drop - true_drop, sigma)
     # the difference is known better than two independent estimates would say
     assert np.all(sigma < np.hypot(start_sigma, b.sigma))
+
+
+def test_batch_filter_equals_the_executor_filter_over_a_counted_gap() -> None:
+    """The same over a 60 s gap stepped with the counted mean current (``mean_current_a``),
+    once with the gap ending 20 s after a landing (``tail_s``): the scalar filter's two-segment
+    predict and the batch's agree to 1e-9 (a filter without a count is stepped as before)."""
+    pack = get_pack("ecker3s1p")
+    rng = np.random.default_rng(7)
+    n, t = 3, 200
+    power = rng.uniform(120.0, 240.0, (n, t))
+    power[:, 130:] = 0.0  # landed at 130 s; the gap 90-150 s ends 20 s after it
+    soc0 = np.array([0.9, 0.7, 0.6])
+    truth = simulate_power(pack, power, 1.0, soc0)
+    v = truth.voltage_v + rng.normal(0.0, 0.015, (n, t))
+    i = truth.current_a + rng.normal(0.0, 0.05, (n, t))
+    v0 = np.asarray(pack.voc_v(soc0))
+    batch = BatchExecutorEkf(pack, v0, np.zeros(n))
+    held = BatchExecutorEkf(pack, v0, np.zeros(n))  # the sample's current over the gap
+    scalars = [for_executor(pack, float(v0[k]), 0.0) for k in range(n)]
+    last = -1.0
+    for col in range(t):
+        if 90 <= col < 150:
+            continue
+        dt = col - last
+        active = np.ones(n, dtype=bool)
+        mean = tail = None
+        if col == 150:  # the autopilot's count over the gap (filters 0 and 1; 1 and 2 with a
+            # tail: filter 2 has the tail but no count, so neither is used, as in the executor)
+            counted = np.array([True, True, False])
+            mean = np.where(counted, truth.current_a[:, 90:151].mean(axis=1), np.nan)
+            tail = np.array([np.nan, 21.0, 21.0])
+        batch.update(np.full(n, dt), v[:, col], i[:, col], active, mean, tail)
+        held.update(np.full(n, dt), v[:, col], i[:, col], active)
+        for k in range(n):
+            kw: dict[str, float] = {}
+            if mean is not None and np.isfinite(mean[k]):
+                kw["mean_current_a"] = float(mean[k])
+                if np.isfinite(tail[k]):
+                    kw["tail_s"] = float(tail[k])
+            scalars[k].update(dt, float(v[k, col]), float(i[k, col]), **kw)
+        last = float(col)
+    est = batch.estimate
+    for k, s in enumerate(scalars):
+        e = s.estimate
+        assert abs(est.soc_eff[k] - e.soc_eff) < 1e-9, k
+        assert abs(est.sigma[k] - e.sigma) < 1e-9, k
+        assert abs(est.capacity_ah[k] - e.capacity_ah) < 1e-9, k
+        assert abs(est.resistance_factor[k] - e.resistance_factor) < 1e-9, k
+    # filter 2 had no count: the same as holding the sample's current
+    assert abs(est.soc_eff[2] - held.estimate.soc_eff[2]) < 1e-12
