@@ -38,21 +38,24 @@ def store_plan(
     plan_id: str,
     request_doc: dict[str, Any],
     document: dict[str, Any],
-    document_bytes: int,
+    document_json: bytes,
     request: Request,
 ) -> None:
     """Store the plan within the limits, or raise the 507/429 ``HTTPException``.
 
-    ``document_bytes`` is the length of the encoded answer (the caller has it already); the
-    request document's JSON is added to it."""
+    ``document_json`` is the encoded answer (the caller has it already): stored as it is,
+    beside the request document encoded here, and their lengths are the plan's size."""
+    request_json = orjson.dumps(request_doc)
     try:
         store.add_plan(
             plan_id,
             request_doc,
             document,
             client=client_of(request),
-            size_bytes=document_bytes + len(orjson.dumps(request_doc)),
+            size_bytes=len(document_json) + len(request_json),
             limits=limits_of(request.app.state.settings),
+            request_json=request_json.decode(),
+            document_json=document_json.decode(),
         )
     except PlanQuotaExceeded as exc:
         raise HTTPException(status_code=exc.status, detail=str(exc)) from None

@@ -17,6 +17,7 @@ revisions produce exactly these tables.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import threading
@@ -26,7 +27,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event, func, insert, select, update
+from sqlalchemy import Connection, Engine, create_engine, event, func, insert, select, update
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
@@ -61,6 +62,26 @@ from api.store_rows import (
 
 logger = logging.getLogger(__name__)
 logger.addHandler(logging.NullHandler())
+
+
+class EncodedJSON:
+    """A JSON column value encoded already (``text``): stored as is, not encoded again.
+
+    The plan's answer is encoded once by orjson for the client; storing those bytes keeps
+    ``GET /v1/plans/{id}`` byte for byte the POST's answer and saves a second encoding with
+    ``json.dumps`` (a 10 kB plan document: 0.4 ms)."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
+def _json_serializer(value: Any) -> str:
+    """The engine's JSON encoder: :class:`EncodedJSON` as is, anything else by ``json``."""
+    if type(value) is EncodedJSON:
+        return value.text
+    return json.dumps(value)
 
 
 def _sqlite_pragmas(synchronous: str) -> Any:
@@ -111,7 +132,7 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
         parsed = make_url(url)
         self.url = url
         self.is_sqlite = parsed.get_backend_name() == "sqlite"
-        kwargs: dict[str, Any] = {}
+        kwargs: dict[str, Any] = {"json_serializer": _json_serializer}
         if self.is_sqlite:
             kwargs["connect_args"] = {"check_same_thread": False, "timeout": 30}
             if parsed.database and parsed.database != ":memory:":
@@ -181,15 +202,12 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
             logger.exception("WAL checkpoint failed")
 
     @contextmanager
-    def _write(self, *, clears_fault: bool = True) -> Iterator[Session]:
-        """One committed write transaction; a failure raises :class:`StoreUnavailable` and
-        marks the store faulty until a write that adds rows succeeds again (an update in
-        place, ``clears_fault=False``, can succeed on a full disk)."""
+    def _writing(self, clears_fault: bool) -> Iterator[None]:
+        """The write lock and the fault bookkeeping around one write transaction."""
         with self._write_lock:
             self._guard()
             try:
-                with self._sessions.begin() as session:
-                    yield session
+                yield
             except (SQLAlchemyError, OSError) as exc:
                 if isinstance(exc, SQLAlchemyError) and not is_operational(exc):
                     raise
@@ -201,6 +219,21 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
             ):
                 logger.warning("store: writes work again")
                 self.fault, self.fault_full = None, False
+
+    @contextmanager
+    def _write(self, *, clears_fault: bool = True) -> Iterator[Session]:
+        """One committed write transaction; a failure raises :class:`StoreUnavailable` and
+        marks the store faulty until a write that adds rows succeeds again (an update in
+        place, ``clears_fault=False``, can succeed on a full disk)."""
+        with self._writing(clears_fault), self._sessions.begin() as session:
+            yield session
+
+    @contextmanager
+    def _write_core(self) -> Iterator[Connection]:
+        """:meth:`_write` on a Core connection, without an ORM session (the plan insert: a
+        session's set-up, flush and close cost more than the insert itself)."""
+        with self._writing(True), self.engine.begin() as conn:
+            yield conn
 
     def close(self) -> None:
         """Stop the checkpointer, fold the WAL into the database file, release connections."""
@@ -218,6 +251,12 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
         with self._sessions() as session:
             return session.execute(select(1)).scalar_one() == 1
 
+    def vehicle_count(self) -> int:
+        """The number of registered vehicles: one Core query, no session (``GET /v1/health``
+        asks it as its database probe). Raises what the database raises."""
+        with self.engine.connect() as conn:
+            return int(conn.execute(_VEHICLE_COUNT).scalar_one())
+
     # -- plans ---------------------------------------------------------------------------------
 
     def add_plan(
@@ -229,8 +268,13 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
         client: str | None = None,
         size_bytes: int | None = None,
         limits: PlanLimits | None = None,
+        request_json: str | None = None,
+        document_json: str | None = None,
     ) -> PlanRecord:
         """Store a new plan; returns after the commit (a Core insert: the hot path).
+
+        ``request_json`` and ``document_json``, when given, are the JSON text of ``request``
+        and ``document`` (the caller has encoded them already): stored as they are.
 
         With ``limits``, older plans are removed first in the same transaction as the retention
         settings say (:mod:`api.store_retention`; ``client`` and ``size_bytes`` feed the
@@ -240,17 +284,21 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
         values = {
             "plan_id": record.plan_id,
             "created_at": record.created_at,
-            "request": record.request,
-            "document": record.document,
+            "request": record.request if request_json is None else EncodedJSON(request_json),
+            "document": record.document if document_json is None else EncodedJSON(document_json),
             "client": client,
             "size_bytes": size_bytes,
         }
-        with self._write() as session:
-            if limits is not None:
-                self._make_room(session, limits, client, size_bytes or 0)
-            # the table, not the mapped class: a Core insert skips the ORM's bulk-insert
-            # machinery (half the cost of this write)
-            session.execute(insert(_PlanRow.__table__), values)
+        made = None
+        try:
+            with self._write_core() as conn:
+                if limits is not None:
+                    made = self._make_room(conn, limits, client, size_bytes or 0)
+                conn.execute(_PLAN_INSERT, values)
+        except BaseException:
+            self._room_reset()  # rolled back: count again at the next insert
+            raise
+        self._room_done(made, client, size_bytes or 0)
         return record
 
     def get_plan(self, plan_id: str) -> PlanRecord | None:
@@ -276,7 +324,9 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
             ).scalar_one()
             if used:
                 return int(used)
+            client, size = row.client, row.size_bytes
             session.delete(row)
+        self._room_forget(client, size)
         return 0
 
     def list_plans(self, *, limit: int = 100, offset: int = 0) -> tuple[list[PlanRecord], int]:
@@ -469,6 +519,11 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
             return [_event(r) for r in rows]
 
 
+#: The plan row's insert, built once (a Core insert on the table skips the ORM's unit of work).
+_PLAN_INSERT = insert(_PlanRow.__table__)
+_VEHICLE_COUNT = select(func.count()).select_from(_VehicleRow)
+
+
 def _check_state(state: str) -> None:
     if state not in EXECUTION_STATES:
         raise ValueError(f"execution state must be one of {EXECUTION_STATES}, got {state!r}")
@@ -486,6 +541,7 @@ def store_from_settings(
 __all__: Sequence[str] = (
     "EXECUTION_STATES",
     "DataDirLock",
+    "EncodedJSON",
     "EventRecord",
     "ExecutionRecord",
     "LeaseRecord",

@@ -1,28 +1,51 @@
 """Retention and quotas of stored plans (issue 14): make room before a plan is stored.
 
-:meth:`PlanRetentionMixin.make_room_for_plan` runs in one write transaction before the insert:
+:meth:`PlanRetentionMixin._make_room` runs in the insert's write transaction:
 
-1. plans older than ``max_age_s`` are removed;
+1. plans older than ``max_age_s`` are removed (looked for at most every
+   :data:`AGE_CHECK_FRACTION` of ``max_age_s``, and at least every :data:`AGE_CHECK_MAX_S`:
+   a plan outlives its age by at most that);
 2. beyond ``max_kept`` plans, the oldest are removed until the new one fits;
 3. a client over ``client_max_bytes`` (its plans' request + document JSON, plus the new one)
    has its own oldest plans removed until the new one fits.
 
 Never a plan an execution refers to (its record needs it). When that is not enough room,
 nothing is removed and :class:`PlanQuotaExceeded` names the limit (the route answers 507 for
-the store-wide count, 429 for a client's bytes). The limits are checked per insert: requests
-stored at the same moment may overshoot by the number in flight.
+the store-wide count, 429 for a client's bytes).
+
+**Cost per plan** (issue 17). The store's plan count and each client's bytes are kept in
+memory (:class:`RoomState`): read once by a query, then counted on every insert and removal
+(and on :meth:`api.store.Store.delete_plan`), so a plan's insert needs no ``COUNT`` or ``SUM``.
+The oldest free plans are fetched :data:`OLDEST_BATCH` at a time; a store at its
+``max_kept`` removes one of them per insert by primary key. A removal that finds its plan gone
+or executed meanwhile removes nothing and takes the next one. Inserts by other instances on
+the same database are not counted: every :data:`RELOAD_EVERY` inserts (and after any failed
+write) the counts are read again, so the overshoot is bounded.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from datetime import timedelta
+from collections import deque
+from dataclasses import dataclass, field
+from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import delete, func, select
-from sqlalchemy.orm import Session
+from sqlalchemy import Connection, bindparam, delete, func, select
 
-from api.store_rows import _aware, _ExecutionRow, _PlanRow, utc_now
+from api.store_rows import _ExecutionRow, _PlanRow, utc_now
+
+#: Oldest free plans fetched per query for the ``max_kept`` removals (assumption: one query
+#: per 256 inserts at the limit is negligible; a batch is a few kB of memory).
+OLDEST_BATCH = 256
+#: Inserts between two re-readings of the count and the client bytes (assumption: bounds the
+#: drift from other instances' inserts to this many plans per instance).
+RELOAD_EVERY = 1000
+#: The age check runs at most every this fraction of ``max_age_s`` (assumption: 1 %) ...
+AGE_CHECK_FRACTION = 0.01
+#: ... and at least every this many seconds [s] (assumption: a 90-day age by a minute).
+AGE_CHECK_MAX_S = 60.0
+#: Clients whose bytes are remembered; beyond, the memory is cleared and read again.
+MAX_CLIENTS = 10_000
 
 
 class PlanQuotaExceeded(Exception):
@@ -43,15 +66,6 @@ class PlanQuotaExceeded(Exception):
 
 
 @dataclass(frozen=True, slots=True)
-class RoomMade:
-    """What :meth:`PlanRetentionMixin._make_room` removed (plan ids, oldest first)."""
-
-    expired: tuple[str, ...] = ()
-    over_count: tuple[str, ...] = ()
-    over_client_bytes: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True, slots=True)
 class PlanLimits:
     """The retention settings (0: no limit)."""
 
@@ -60,37 +74,111 @@ class PlanLimits:
     client_max_bytes: int = 0
 
 
+#: A removed plan: (plan id, client, size [bytes]).
+Removed = tuple[str, str | None, int]
+
+
+@dataclass(frozen=True, slots=True)
+class RoomMade:
+    """What :meth:`PlanRetentionMixin._make_room` removed, oldest first."""
+
+    expired: tuple[Removed, ...] = ()
+    over_count: tuple[Removed, ...] = ()
+    over_client_bytes: tuple[Removed, ...] = ()
+
+    @property
+    def removed(self) -> tuple[Removed, ...]:
+        return self.expired + self.over_count + self.over_client_bytes
+
+
+@dataclass(slots=True)
+class RoomState:
+    """This instance's view of the plans: count, client bytes, the oldest free ones."""
+
+    limits: PlanLimits
+    count: int | None = None
+    client_bytes: dict[str, int] = field(default_factory=dict)
+    oldest: deque[str] = field(default_factory=deque)
+    age_next: datetime = field(default_factory=utc_now)
+    inserts: int = 0
+
+
+def _free() -> Any:
+    """Plans no execution refers to."""
+    return _PlanRow.plan_id.not_in(select(_ExecutionRow.plan_id))
+
+
+_RETURNING = (_PlanRow.plan_id, _PlanRow.client, _PlanRow.size_bytes)
+
+
+def _remove(conn: Connection, *where: Any) -> list[Removed]:
+    """Delete the free plans matching ``where``; what was deleted."""
+    rows = conn.execute(delete(_PlanRow).where(_free(), *where).returning(*_RETURNING))
+    return [(str(p), c, int(s or 0)) for p, c, s in rows]
+
+
+#: One free plan's removal by id, built once (the store at its ``max_kept``: once per insert).
+_REMOVE_ONE = (
+    delete(_PlanRow).where(_PlanRow.plan_id == bindparam("plan_id"), _free()).returning(*_RETURNING)
+)
+
+
+def _remove_ids(conn: Connection, ids: list[str]) -> list[Removed]:
+    """Delete these plans where free; what was deleted."""
+    if len(ids) <= 4:
+        rows = [r for i in ids for r in conn.execute(_REMOVE_ONE, {"plan_id": i})]
+        return [(str(p), c, int(s or 0)) for p, c, s in rows]
+    out: list[Removed] = []
+    for start in range(0, len(ids), 500):
+        out += _remove(conn, _PlanRow.plan_id.in_(ids[start : start + 500]))
+    return out
+
+
 class PlanRetentionMixin:
-    """The store's plan retention (mixed into :class:`api.store.Store`); its
-    :meth:`_make_room` runs inside :meth:`api.store.Store.add_plan`'s transaction."""
+    """The store's plan retention (mixed into :class:`api.store.Store`): :meth:`_make_room`
+    inside :meth:`api.store.Store.add_plan`'s transaction, :meth:`_room_done` after its
+    commit, :meth:`_room_reset` after a failure."""
+
+    _room_state: RoomState | None = None
+
+    def _room(self, limits: PlanLimits) -> RoomState:
+        room = self._room_state
+        if room is None or room.limits != limits or room.inserts >= RELOAD_EVERY:
+            room = RoomState(limits)
+            self._room_state = room
+        return room
+
+    def _room_reset(self) -> None:
+        """Forget the counts (a write failed: read them again at the next insert)."""
+        self._room_state = None
 
     def _make_room(
-        self, session: Session, limits: PlanLimits, client: str | None, size_bytes: int
+        self, conn: Connection, limits: PlanLimits, client: str | None, size_bytes: int
     ) -> RoomMade:
         """Remove what the limits say so that one more plan of ``size_bytes`` fits; oldest
-        first, never a plan an execution refers to.
+        first, never a plan an execution refers to. The counts change in :meth:`_room_done`.
 
         Raises
         ------
         PlanQuotaExceeded
-            It cannot fit without removing an executed plan (the transaction is rolled back:
-            nothing is removed, nothing stored).
+            It cannot fit without removing an executed plan (the caller rolls back: nothing
+            is removed, nothing stored).
         """
         room = self._room(limits)
-        free = _PlanRow.plan_id.not_in(select(_ExecutionRow.plan_id))
         now = utc_now()
-        expired: list[str] = []
-        if limits.max_age_s > 0 and now >= room["age_next"]:
-            age = timedelta(seconds=limits.max_age_s)
-            expired = _oldest(session, free, _PlanRow.created_at < now - age)
-            left = _oldest(session, free, _PlanRow.plan_id.not_in(expired), limit=1, when=True)
-            room["age_next"] = (_aware(left[0]) if left else now) + age  # none expires sooner
-        over_count: list[str] = []
-        if limits.max_kept > 0 and room["count_left"] <= 0:
-            total = _count(session) - len(expired)
+        expired: list[Removed] = []
+        if limits.max_age_s > 0 and now >= room.age_next:
+            expired = _remove(conn, _PlanRow.created_at < now - timedelta(seconds=limits.max_age_s))
+            every = min(AGE_CHECK_MAX_S, AGE_CHECK_FRACTION * limits.max_age_s)
+            room.age_next = now + timedelta(seconds=every)
+        over_count: list[Removed] = []
+        if limits.max_kept > 0:
+            if room.count is None:
+                room.count = _count(conn) + len(expired)  # as before this insert's removals
+            total = room.count - len(expired)
             excess = total + 1 - limits.max_kept
             if excess > 0:
-                over_count = _oldest(session, free, _PlanRow.plan_id.not_in(expired), limit=excess)
+                over_count = _remove_oldest(conn, room, excess)
                 if len(over_count) < excess:
                     raise PlanQuotaExceeded(
                         "plans_max_kept",
@@ -99,95 +187,96 @@ class PlanRetentionMixin:
                         "delete some or raise the limit",
                         507,
                     )
-            room["count_left"] = limits.max_kept - (total - len(over_count) + 1)
-        else:
-            room["count_left"] -= 1
-        over_client: list[str] = []
+        over_client: list[Removed] = []
         if client is not None and limits.client_max_bytes > 0:
-            clients: dict[str, int] = room["client_left"]
-            if clients.get(client, 0) >= size_bytes:
-                clients[client] -= size_bytes
-            else:
-                over_client, held = _client_room(
-                    session, free, client, limits.client_max_bytes, size_bytes, expired + over_count
-                )
-                if len(clients) > 10_000:  # bounded memory: forget, check again
-                    clients.clear()
-                clients[client] = limits.client_max_bytes - held - size_bytes
-        gone = expired + over_count + over_client
-        for start in range(0, len(gone), 500):
-            chunk = gone[start : start + 500]
-            session.execute(delete(_PlanRow).where(_PlanRow.plan_id.in_(chunk)))
+            if client not in room.client_bytes:
+                if len(room.client_bytes) >= MAX_CLIENTS:  # bounded memory: read again
+                    room.client_bytes.clear()
+                # read after this insert's removals: add them back, _room_done takes them off
+                gone = sum(s for _, c, s in expired + over_count if c == client)
+                room.client_bytes[client] = _client_bytes(conn, client) + gone
+            held = room.client_bytes[client]
+            held -= sum(s for _, c, s in expired + over_count if c == client)
+            if held + size_bytes > limits.client_max_bytes:
+                over_client = _client_room(conn, client, limits.client_max_bytes, size_bytes, held)
         return RoomMade(tuple(expired), tuple(over_count), tuple(over_client))
 
-    def _room(self, limits: PlanLimits) -> dict[str, Any]:
-        """What the last checks left: inserts until the count can reach ``max_kept``, when the
-        next free plan expires, each client's bytes to spare. Between them no query is needed
-        (only inserts by this instance can use the room; a removal only adds to it), which
-        keeps a plan's insert cheap. Other instances on the same database are not counted."""
-        room: dict[str, Any] | None = getattr(self, "_room_state", None)
-        if room is None or room["limits"] != limits:
-            room = {"limits": limits, "count_left": 0, "age_next": utc_now(), "client_left": {}}
-            self._room_state = room
-        return room
+    def _room_done(self, made: RoomMade | None, client: str | None, size_bytes: int) -> None:
+        """Count the committed insert of one plan and the removals made for it."""
+        room = self._room_state
+        if room is None:
+            return
+        room.inserts += 1
+        removed = () if made is None else made.removed
+        if room.count is not None:
+            room.count += 1 - len(removed)
+        for _, c, s in removed:
+            if c is not None and c in room.client_bytes:
+                room.client_bytes[c] -= s
+        if client is not None and client in room.client_bytes:
+            room.client_bytes[client] += size_bytes
+
+    def _room_forget(self, client: str | None, size_bytes: int | None) -> None:
+        """A plan was deleted (``DELETE /v1/plans/{id}``): one fewer, its bytes freed."""
+        room = self._room_state
+        if room is None:
+            return
+        if room.count is not None:
+            room.count -= 1
+        if client is not None and client in room.client_bytes:
+            room.client_bytes[client] -= int(size_bytes or 0)
 
 
-def _count(session: Session) -> int:
-    return int(session.execute(select(func.count()).select_from(_PlanRow)).scalar_one())
+def _count(conn: Connection) -> int:
+    return int(conn.execute(select(func.count()).select_from(_PlanRow)).scalar_one())
 
 
-def _oldest(
-    session: Session, *where: Any, limit: int | None = None, when: bool = False
-) -> list[Any]:
-    """Plan ids (or, ``when``, creation times) matching ``where``, oldest first."""
-    column = _PlanRow.created_at if when else _PlanRow.plan_id
-    query = select(column).where(*where).order_by(_PlanRow.created_at, _PlanRow.plan_id)
-    if limit is not None:
-        query = query.limit(limit)
-    return list(session.scalars(query).all())
+def _client_bytes(conn: Connection, client: str) -> int:
+    """The client's stored bytes, from the covering (client, size_bytes) index."""
+    query = select(func.coalesce(func.sum(_PlanRow.size_bytes), 0)).where(_PlanRow.client == client)
+    return int(conn.execute(query).scalar_one())
+
+
+def _remove_oldest(conn: Connection, room: RoomState, n: int) -> list[Removed]:
+    """Remove the ``n`` oldest free plans (fewer if there are not so many)."""
+    out: list[Removed] = []
+    refills = 0
+    while len(out) < n:
+        if not room.oldest:
+            if refills == 2:  # what is left after two fresh batches is executed or absent
+                break
+            refills += 1
+            query = (
+                select(_PlanRow.plan_id)
+                .where(_free())
+                .order_by(_PlanRow.created_at, _PlanRow.plan_id)
+                .limit(max(OLDEST_BATCH, n - len(out)))
+            )
+            room.oldest.extend(conn.scalars(query).all())
+            if not room.oldest:
+                break
+        take = [room.oldest.popleft() for _ in range(min(n - len(out), len(room.oldest)))]
+        out += _remove_ids(conn, take)
+    return out
 
 
 def _client_room(
-    session: Session,
-    free: Any,
-    client: str,
-    max_bytes: int,
-    size_bytes: int,
-    removed: list[str],
-) -> tuple[list[str], int]:
-    """The client's oldest free plans to remove for ``size_bytes`` more, and what it then
-    holds [bytes]."""
-    mine = _PlanRow.client == client
-    # The client's total from the covering (client, size_bytes) index, never the documents.
-    held = int(
-        session.execute(
-            select(func.coalesce(func.sum(_PlanRow.size_bytes), 0)).where(mine)
-        ).scalar_one()
-    )
-    if removed:  # already going for the other limits
-        held -= int(
-            session.execute(
-                select(func.coalesce(func.sum(_PlanRow.size_bytes), 0)).where(
-                    mine, _PlanRow.plan_id.in_(removed)
-                )
-            ).scalar_one()
-        )
+    conn: Connection, client: str, max_bytes: int, size_bytes: int, held: int
+) -> list[Removed]:
+    """Remove the client's oldest free plans so that ``size_bytes`` more fit beside the
+    ``held`` bytes [bytes]."""
     over = held + size_bytes - max_bytes
-    if over <= 0:
-        return [], held
-    kept = _PlanRow.plan_id.not_in(removed)
-    out: list[str] = []
-    rows = session.execute(
+    take: list[str] = []
+    rows = conn.execute(
         select(_PlanRow.plan_id, _PlanRow.size_bytes)
-        .where(mine, kept, free)
+        .where(_PlanRow.client == client, _free())
         .order_by(_PlanRow.created_at, _PlanRow.plan_id)
     )
     for plan_id, size in rows:
         if over <= 0:
             break
-        out.append(plan_id)
+        take.append(plan_id)
         over -= int(size or 0)
-        held -= int(size or 0)
     if over > 0:
         raise PlanQuotaExceeded(
             "plans_max_bytes_per_client",
@@ -196,4 +285,4 @@ def _client_room(
             "referred to by executions or too few; delete some or raise the limit",
             429,
         )
-    return out, held
+    return _remove_ids(conn, take)

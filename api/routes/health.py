@@ -29,21 +29,18 @@ async def health(request: Request, store: StoreDep, fleet: FleetDep) -> Any:
     probe sees it. The periodic integrity check runs in the store's background thread; here
     only the cheap checks run (a query, the file is still the one opened).
 
-    ``async``: two trivial queries on the local database cost less than a thread hop."""
+    ``async``: one count on the local database costs less than a thread hop. The count of
+    registered vehicles is the database probe as well (an answer is a working database)."""
     try:
-        db_ok = store.ping()
+        vehicles, db_ok = store.vehicle_count(), True
     except Exception:  # the database is down: report it, do not fail the probe
-        db_ok = False
+        vehicles, db_ok = 0, False
     file_fault = store.file_fault()
     if file_fault is not None and store.fault != file_fault:
         store.fault, store.fault_full = file_fault, False
     fault = store.fault
     table = request.app.state.table
     table_hash = getattr(table, "content_hash", None)
-    try:
-        vehicles = len(fleet.vehicle_ids())
-    except Exception:
-        vehicles, db_ok = 0, False
     doc = Health(
         status="ok" if db_ok and fault is None and table is not None else "degraded",
         version=planner.__version__,

@@ -125,7 +125,7 @@ def _store_plan(
     document = {"plan_id": plan_id, **result}
     encoded = orjson.dumps(document)
     # Within the retention settings (api/plan_quota.py): 507/429 naming the limit.
-    store_plan(store, plan_id, body.model_dump(mode="json"), document, len(encoded), request)
+    store_plan(store, plan_id, body.model_dump(mode="json"), document, encoded, request)
     # The planner's document is JSON-safe already: answer it as is (no second validation),
     # encoded by orjson (a 6.7 kB Table IX document: 14 µs against 250 µs for json.dumps).
     return Response(
