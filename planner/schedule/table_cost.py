@@ -32,7 +32,14 @@ from planner.schedule.recovery import (
     unavailable_fraction,
     unavailable_fractions,
 )
-from planner.schedule.table_envelope import Curves, Refine, allowed, bracket, lower_envelope
+from planner.schedule.table_envelope import (
+    Curves,
+    Refine,
+    RefineLines,
+    allowed,
+    bracket,
+    lower_envelope,
+)
 from planner.schedule.tasks import Task
 from planner.table import SocTable
 from planner.types import BoolArray, FloatArray, IntArray
@@ -43,6 +50,7 @@ _SCAN_POINTS = 801  # the table's dense speed scan
 _REFINE_POINTS = 201  # and its refinement around the minimum
 _CACHE_SIZE = 128  # prepared tasks per table (≈ 80–150 kB each)
 _REFINE_CACHE = 8192  # refinement windows kept per table (≈ 5 kB each)
+_LINES_CACHE = 4096  # their lines' envelopes for scalar queries (≤ 6.5 kB each)
 #: Task splits kept per table (≈ 0.2 kB each): a fleet search of 5 vehicles × 30 tasks asks
 #: about 4000 distinct (task, speed) pairs, each a delivery-profile computation of ~1 ms.
 _SPLIT_CACHE = 16384
@@ -91,6 +99,7 @@ class TableCostModel:
         # payload that solves the power model; asked by every check_task)
         self._vmax: dict[float, float | Exception] = {}
         self._refine_count = 0  # refinement windows held by the cached curves
+        self._lines_count = 0  # and their envelopes for scalar queries
 
     # ---- protocol ------------------------------------------------------------------------
 
@@ -286,6 +295,7 @@ class TableCostModel:
         if len(self._cache) > _CACHE_SIZE:
             _, old = self._cache.popitem(last=False)
             self._refine_count -= len(old.refines)
+            self._lines_count -= sum(1 for x in old.refine_lines.values() if x is not None)
         return curves
 
     def _prepare(self, w: float, d: float) -> Curves:
@@ -480,12 +490,24 @@ class TableCostModel:
         j = lists[1][bisect.bisect_right(lists[0], t) - 1]
         f_best = (1.0 - t) * float(c.scan_f[kk, j]) + t * float(c.scan_f[kk + 1, j])
         v = float(c.scan_v[j])
+        key = (kk, j)
+        lines = c.refine_lines.get(key)
+        if lines is not None:  # a window asked before: its lines' lower envelope
+            v2, f2 = lines.best(t)
+            return v2 if f2 <= f_best else v
         ref = self._refined(c, kk, j)
         if ref.active:
-            f2 = (1.0 - t) * ref.f0 + t * ref.f1
-            pos = int(np.argmin(f2))
-            if f2[pos] <= f_best:
-                v = float(ref.v[pos])
+            if key in c.refine_lines and self._lines_count < _LINES_CACHE:
+                lines = c.refine_lines[key] = RefineLines.of(ref)
+                self._lines_count += 1
+                v2, f2 = lines.best(t)
+                return v2 if f2 <= f_best else v
+            if key in c.refines:
+                c.refine_lines[key] = None  # seen once
+            f2a = (1.0 - t) * ref.f0 + t * ref.f1
+            p = int(np.argmin(f2a))
+            if f2a[p] <= f_best:
+                v = float(ref.v[p])
         return v
 
     def _inner_speeds(self, c: Curves, k: IntArray, fs: FloatArray) -> FloatArray:

@@ -10,13 +10,24 @@ interval and winner).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import bisect
+import math
+from array import array
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from planner.types import BoolArray, FloatArray, IntArray
 
-__all__ = ["Curves", "Refine", "allowed", "bracket", "lower_envelope"]
+__all__ = [
+    "Curves",
+    "Refine",
+    "RefineLines",
+    "allowed",
+    "bracket",
+    "line_envelope",
+    "lower_envelope",
+]
 
 
 def bracket(axis: FloatArray, x: FloatArray) -> tuple[IntArray, FloatArray]:
@@ -39,6 +50,33 @@ class Refine:
     f0: FloatArray  # (P,) ΔSOC at t = 0
     f1: FloatArray  # (P,) and at t = 1
     active: bool  # False when the window is empty (hi ≤ lo): the scan speed stands
+
+
+@dataclass(frozen=True, slots=True)
+class RefineLines:
+    """A :class:`Refine` window for scalar queries: the lower envelope of its lines on
+    0 < t < 1 (:func:`line_envelope`), so that the refinement's winner at t is a bisection
+    instead of a blend of 201 points. Per envelope segment: its start, and the winning
+    point's speed and two node values (``array('d')``: 8 bytes a number)."""
+
+    env_t: array[float]  # breakpoints, from 0
+    v: array[float]  # the speed of the point lowest from each breakpoint on [m/s]
+    f0: array[float]  # its ΔSOC at t = 0
+    f1: array[float]  # and at t = 1
+
+    @classmethod
+    def of(cls, ref: Refine) -> RefineLines:
+        env_t, env_j = line_envelope(ref.f0, ref.f1)
+        j = np.asarray(env_j, dtype=np.int64)
+        return cls(
+            array("d", env_t), array("d", ref.v[j]), array("d", ref.f0[j]), array("d", ref.f1[j])
+        )
+
+    def best(self, t: float) -> tuple[float, float]:
+        """(speed, ΔSOC) of the lowest point at blend weight ``t`` (the same arithmetic as
+        ``(1 − t)·f0 + t·f1``)."""
+        k = bisect.bisect_right(self.env_t, t) - 1
+        return self.v[k], (1.0 - t) * self.f0[k] + t * self.f1[k]
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +106,10 @@ class Curves:
     envelope_lists: dict[int, tuple[list[float], list[int]]]
     # SOC node → (speed, ΔSOC, cut-off) of a query exactly at that node (it uses that node only)
     at_node: dict[int, tuple[float, float, bool]]
+    # per (SOC interval k, scan winner j): the refinement window for scalar queries, made on
+    # the window's second scalar query (None after the first: a window asked once is answered
+    # by the blend; one asked again, as by repeated plans, by a bisection)
+    refine_lines: dict[tuple[int, int], RefineLines | None] = field(default_factory=dict)
 
 
 def allowed(bad: BoolArray) -> BoolArray:
@@ -105,3 +147,58 @@ def lower_envelope(a: FloatArray, b: FloatArray, ok: BoolArray) -> tuple[FloatAr
         ts.append(t_next)
         t_cur = t_next
     return np.asarray(ts, dtype=np.float64), np.asarray(js, dtype=np.int64)
+
+
+def line_envelope(f0: FloatArray, f1: FloatArray) -> tuple[list[float], list[int]]:
+    """Lower envelope on 0 < t < 1 of the lines ``(1 − t)·f0[i] + t·f1[i]`` (finite ones).
+
+    Returns breakpoints ``[0, t1, …]`` (increasing, below 1) and the index lowest just after
+    each: for ``t`` between two breakpoints the envelope's index is the argmin over ``i`` of
+    the lines at ``t`` (of exactly equal lines, the lowest index, as ``numpy.argmin``). Only
+    where two lines cross within rounding of a breakpoint can an argmin evaluated in floating
+    point pick the other of the two (their values then agree to about 1e-16).
+
+    The lines sorted by slope, steepest first (of equal slopes only the lowest, lowest index
+    first, can win); when their successive crossings increase, every one is on the envelope
+    (a refinement window's lines nearly always are: the best point moves steadily along the
+    window as t grows) and the crossings are the breakpoints, else the convex-hull sweep.
+    """
+    a = np.asarray(f0, dtype=np.float64)
+    b = np.asarray(f1, dtype=np.float64) - a
+    idx = np.flatnonzero(np.isfinite(a) & np.isfinite(b))
+    if idx.size == 0:
+        return [0.0], []
+    order = idx[np.lexsort((idx, a[idx], -b[idx]))]
+    keep = np.ones(order.size, dtype=bool)
+    keep[1:] = b[order[1:]] != b[order[:-1]]  # equal slope: the first (lowest) one only
+    hull = order[keep]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = (a[hull[1:]] - a[hull[:-1]]) / (b[hull[:-1]] - b[hull[1:]])
+    if cross.size and not bool(np.all(cross[1:] > cross[:-1])):
+        hull, cross = _hull_sweep(a.tolist(), b.tolist(), hull.tolist())
+    starts = np.concatenate([[-np.inf], cross])
+    k0 = int(np.searchsorted(starts, 0.0, side="right")) - 1  # last start ≤ 0
+    k1 = int(np.searchsorted(starts, 1.0, side="left"))  # first start ≥ 1
+    ts = [0.0, *starts[k0 + 1 : k1].tolist()]
+    return ts, [int(j) for j in hull[k0:k1]]
+
+
+def _hull_sweep(a: list[float], b: list[float], order: list[int]) -> tuple[IntArray, FloatArray]:
+    """The lower hull of lines ``a + b·t`` given by slope, steepest first (equal slopes
+    removed): (hull lines, the crossing of each with its predecessor)."""
+    hull: list[int] = []
+    starts: list[float] = []  # t from which hull[k] is the lowest
+    for i in order:
+        start = -math.inf
+        while hull:
+            j = hull[-1]
+            start = (a[i] - a[j]) / (b[j] - b[i])  # i is below j for t > start (b[j] > b[i])
+            if start <= starts[-1]:
+                hull.pop()  # i is below j from before j's own start: j never wins
+                starts.pop()
+                start = -math.inf
+                continue
+            break
+        hull.append(i)
+        starts.append(start)
+    return np.asarray(hull, dtype=np.int64), np.asarray(starts[1:], dtype=np.float64)

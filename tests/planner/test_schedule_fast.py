@@ -12,6 +12,8 @@ points could pick the neighbouring point, which moves a ΔSOC by far less than t
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import random
 from typing import Any
 
@@ -22,6 +24,7 @@ from planner.schedule import Task, as_cost_model, hlf_order, plan
 from planner.schedule import order as order_module
 from planner.schedule.order import fixed_order_feasible, fixed_order_values
 from planner.schedule.table_cost import TableCostModel
+from planner.schedule.table_envelope import line_envelope
 from planner.table import DeltaSocTable
 
 TOL = 1e-12
@@ -135,3 +138,46 @@ def test_plans_identical_to_the_direct_computation(
             m.setattr(order_module, "fixed_order_feasible", _every_subset_feasible)
             b = plan(tasks, direct, policy=policy, initial_soc=soc0, reserve_soc=reserve)
         _compare(a.to_dict(), b.to_dict(), f"case {case}")
+
+
+def test_line_envelope_is_the_argmin_of_the_lines() -> None:
+    # Random lines (most not on the envelope: the convex-hull sweep), lines that all are (the
+    # refinement windows' usual case: the vectorised path), equal lines and inf entries;
+    # against numpy's argmin at 400 random t each (the lowest index among exact ties).
+    rng = np.random.default_rng(11)
+    cases = [(rng.normal(size=50), rng.normal(size=50)) for _ in range(30)]
+    v = np.linspace(10.0, 11.0, 201)
+    cases += [((v - 10.2) ** 2, (v - 10.9) ** 2 + 0.01 * k) for k in range(5)]
+    f0, f1 = rng.normal(size=40), rng.normal(size=40)
+    f0[[3, 9]], f1[[3, 9]] = f0[1], f1[1]  # three equal lines: the lowest index wins
+    f0[5], f1[7] = np.inf, np.inf  # out of the competition
+    cases.append((f0, f1))
+    for f0, f1 in cases:
+        ts, js = line_envelope(f0, f1)
+        assert ts[0] == 0.0 and all(a < b < 1.0 for a, b in itertools.pairwise(ts))
+        for t in rng.uniform(0.0, 1.0, 400):
+            want = int(np.argmin((1.0 - t) * f0 + t * f1))
+            got = js[bisect.bisect_right(ts, t) - 1]
+            assert (
+                got == want
+                or (1.0 - t) * f0[got] + t * f1[got] == (1.0 - t) * f0[want] + t * f1[want]
+            ), (t, got, want)
+
+
+def test_repeated_scalar_queries_match_point_by_point(default_table: DeltaSocTable) -> None:
+    # A refinement window asked the first time is answered by the blend of its 201 points,
+    # from the second time on by its lines' envelope (RefineLines): three passes over the
+    # same queries give the point-by-point answer exactly (speed, ΔSOC, cut-off).
+    fast, direct = TableCostModel(default_table), DirectCost(default_table)
+    rng = random.Random(23)
+    tasks = [(rng.uniform(0.1, 0.4), rng.uniform(100, 1000)) for _ in range(60)]  # cached
+    queries = [(w, d, rng.uniform(0.1, 1.0)) for w, d in tasks for _ in range(5)]
+    for _ in range(3):
+        for w, d, s in queries:
+            a, b = fast.best_speed(w, d, s), direct.best_speed(w, d, s)
+            assert (a.speed_mps, a.delta_soc, a.hits_cutoff) == (
+                b.speed_mps,
+                b.delta_soc,
+                b.hits_cutoff,
+            ), (w, d, s)
+    assert fast._lines_count > 0  # the envelopes were in use
