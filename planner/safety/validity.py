@@ -15,6 +15,8 @@ deliver at all (``P > E²/4R``) is reported as out of range.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
@@ -69,6 +71,28 @@ def peak_cell_c_rate_bound(
     return float(c[0]), bool(ok[0])
 
 
+#: Validities remembered per model, by their exact inputs (a pure function of them): a plan's
+#: sortie rows repeat rows of its main chain and single-task checks, and a re-plan of the same
+#: tasks from the same SOC asks the same rows again. Models kept, entries per model.
+_MEMO_MODELS = 4
+_MEMO_SIZE = 4096
+_MEMO: OrderedDict[int, tuple[Any, OrderedDict[tuple[float, ...], Validity]]] = OrderedDict()
+_MEMO_LOCK = threading.Lock()
+
+
+def _memo_for(model: Any) -> OrderedDict[tuple[float, ...], Validity]:
+    with _MEMO_LOCK:
+        hit = _MEMO.get(id(model))
+        if hit is not None and hit[0] is model:
+            _MEMO.move_to_end(id(model))
+            return hit[1]
+        memo: OrderedDict[tuple[float, ...], Validity] = OrderedDict()
+        _MEMO[id(model)] = (model, memo)
+        while len(_MEMO) > _MEMO_MODELS:
+            _MEMO.popitem(last=False)
+        return memo
+
+
 def task_validities(
     model: Any,
     payload_kg: Sequence[float],
@@ -78,12 +102,47 @@ def task_validities(
     power_multiplier: float = 1.0,
 ) -> list[Validity]:
     """:class:`~planner.battery.envelope.Validity` of N deliveries (module docstring), one
-    vectorised bound for all. A calibrated airframe's own envelope
+    vectorised bound for all the rows not computed before (remembered per model by their
+    exact inputs). A calibrated airframe's own envelope
     (:class:`planner.drone.validity.AirframeValidity`: the payloads, speeds and, when it has
     one, the distances its logs covered) is checked first and its reason wins."""
     n = len(payload_kg)
     if n == 0:
         return []
+    memo = _memo_for(model)
+    keys = [
+        (float(w), float(d), float(v), float(s), float(power_multiplier))
+        for w, d, v, s in zip(payload_kg, distance_m, speed_mps, soc_low, strict=True)
+    ]
+    with _MEMO_LOCK:
+        found: list[Validity | None] = [memo.get(k) for k in keys]
+    todo = [i for i in range(n) if found[i] is None]
+    if todo:
+        fresh = _validities(
+            model,
+            [keys[i][0] for i in todo],
+            [keys[i][1] for i in todo],
+            [keys[i][2] for i in todo],
+            [keys[i][3] for i in todo],
+            power_multiplier,
+        )
+        with _MEMO_LOCK:
+            for i, v in zip(todo, fresh, strict=True):
+                found[i] = memo[keys[i]] = v
+            while len(memo) > _MEMO_SIZE:
+                memo.popitem(last=False)
+    return [v for v in found if v is not None]
+
+
+def _validities(
+    model: Any,
+    payload_kg: Sequence[float],
+    distance_m: Sequence[float],
+    speed_mps: Sequence[float],
+    soc_low: Sequence[float],
+    power_multiplier: float,
+) -> list[Validity]:
+    n = len(payload_kg)
     cell = model.pack.cell
     c_max = None if cell.envelope is None else cell.envelope.c_rate_max
     c_rate, ok = peak_cell_c_rate_bounds(

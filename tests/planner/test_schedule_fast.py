@@ -181,3 +181,36 @@ def test_repeated_scalar_queries_match_point_by_point(default_table: DeltaSocTab
                 b.hits_cutoff,
             ), (w, d, s)
     assert fast._lines_count > 0  # the envelopes were in use
+
+
+@pytest.mark.parametrize("seed", range(1, 6))
+def test_plans_on_the_safety_rule_identical_to_the_direct_computation(
+    default_table: DeltaSocTable, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The service's path (POST /v1/plans): the executor's rule (k·σ, the validity envelope,
+    # a consumption multiplier) on 5 seeds x 10 random plans, against the reference path
+    # (point-by-point queries, every subset evaluated, every validity computed afresh).
+    from planner.safety import ConsumptionCorrection, SafetyInputs
+    from planner.safety import decision as decision_module
+    from planner.safety import validity as validity_module
+
+    fast, direct = TableCostModel(default_table), DirectCost(default_table)
+    rng = random.Random(100 + seed)
+    for case in range(10):
+        n = rng.randint(1, 9)
+        tasks = _random_set(rng, n)
+        policy = rng.choice(["hlf", "given", "optimal"] if n <= 7 else ["hlf", "given"])
+        soc0 = rng.choice([1.0, 0.47, round(rng.uniform(0.15, 1.0), 3)])
+        reserve = rng.choice([0.1, 0.15, 0.2])
+        mult = rng.choice([1.0, 1.0, 1.12])
+        safety = SafetyInputs(
+            sigma_soc=rng.choice([0.0, 0.019]),
+            correction=ConsumptionCorrection(mult, 0.05 if mult != 1.0 else 0.1, int(mult != 1)),
+        )
+        kw: dict[str, Any] = {"policy": policy, "initial_soc": soc0, "reserve_soc": reserve}
+        a = plan(tasks, fast, safety=safety, **kw)
+        with monkeypatch.context() as m:
+            m.setattr(order_module, "fixed_order_feasible", _every_subset_feasible)
+            m.setattr(decision_module, "task_validities", validity_module._validities)
+            b = plan(tasks, direct, safety=safety, **kw)
+        _compare(a.to_dict(), b.to_dict(), f"case {case}")

@@ -58,3 +58,24 @@ def test_a_cell_without_a_range_is_not_in_range() -> None:
     v = check_current(None, "chen2006", [1.0, 2.0], 1.0, 0.85)
     assert not v.in_range and v.fitted_c_rate_max is None
     assert v.peak_cell_c_rate == pytest.approx(2.0 / 0.85)
+
+
+def test_remembered_validities_equal_a_fresh_computation() -> None:
+    # task_validities remembers rows per model by their exact inputs: a mix of new and
+    # repeated rows, in two calls and with another consumption multiplier, gives what the
+    # vectorised bound computes for the same rows from scratch.
+    from planner.safety import validity as mod
+
+    model = DroneModel.default()
+    rng = np.random.default_rng(4)
+    rows = [
+        (float(rng.uniform(0.1, 0.4)), float(rng.uniform(100, 1000)), float(rng.uniform(3, 9)),
+         float(rng.uniform(0.05, 0.9)))
+        for _ in range(12)
+    ]  # fmt: skip
+    for mult, picks in ((1.0, [0, 1, 2, 3, 4, 5]), (1.0, [3, 6, 0, 7, 7, 11]), (1.3, [0, 1])):
+        sel = [rows[i] for i in picks]
+        cols = [list(c) for c in zip(*sel, strict=True)]
+        got = mod.task_validities(model, *cols, mult)
+        want = mod._validities(model, *cols, mult)
+        assert got == want
