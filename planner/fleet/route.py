@@ -17,20 +17,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from planner.drone.profile import DeliveryMission
 from planner.errors import ParameterError
 from planner.schedule.cost import CostModel
 from planner.schedule.plan import decide
-from planner.schedule.recovery import Carry
+from planner.schedule.recovery import Carry, relaxation_time_s
+from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task, TaskId
 
 __all__ = [
     "DEFAULT_SWAP_TIME_S",
     "FleetVehicle",
     "Leg",
+    "Position",
     "Route",
+    "Stepper",
     "evaluate_route",
     "task_flight_time_s",
 ]
@@ -42,6 +46,22 @@ DEFAULT_SWAP_TIME_S = 120.0
 def task_flight_time_s(mission: DeliveryMission, distance_m: float, speed_mps: float) -> float:
     """Flight time of one delivery at cruise ``speed_mps`` (see the module docstring). [s]"""
     return 4.0 * mission.vertical_time_s + 2.0 * distance_m / speed_mps + mission.dwell_s
+
+
+def _credit_free(cost: CostModel) -> bool:
+    """True when no task of a route can be credited carried unavailable charge.
+
+    A route flies its tasks back to back (no ground time) from its first battery state or a
+    fresh battery. The first task of either starts with no charge carried; every later one
+    starts right after a landing, when :meth:`Carry.fly` credits the carried charge's recovery
+    only in proportion to how far the pack has relaxed (``Carry.rest(0)``): nothing when the
+    pack has an RC relaxation time. So with a table model whose pack has one (or a model that
+    does not split its ΔSOC at all) the carried charge never changes a number of the route:
+    each task ends at its start SOC minus its ΔSOC.
+    """
+    if getattr(cost, "unavailable_split", None) is None:
+        return True
+    return isinstance(cost, TableCostModel) and relaxation_time_s(cost.table.model) > 0.0
 
 
 @dataclass(frozen=True)
@@ -61,6 +81,9 @@ class FleetVehicle:
         GO only with at least this SOC left after a task. [1]
     swap_time_s : float
         Ground time of one battery swap. [s]
+    credit_free : bool
+        Derived: the carried unavailable charge can change no number of a route of this
+        vehicle (:func:`_credit_free`), so the route model does not compute it.
     """
 
     id: str
@@ -69,8 +92,10 @@ class FleetVehicle:
     initial_soc: float
     reserve_soc: float = 0.1
     swap_time_s: float = DEFAULT_SWAP_TIME_S
+    credit_free: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "credit_free", _credit_free(self.cost))
         for name in ("initial_soc", "reserve_soc"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v <= 1.0):
@@ -134,20 +159,21 @@ class Route:
 
 
 _Step = tuple[bool, float, float, float, Carry] | None
-_Memo = dict[tuple[TaskId, Carry], _Step]
 
 
-def _go(vehicle: FleetVehicle, task: Task, carried: Carry) -> _Step:
+def _go(vehicle: FleetVehicle, task: Task, carried: Carry, full: bool = False) -> _Step:
     """(GO, speed, end SOC, margin, carry after) of ``task`` from ``carried``; None without a
     prediction. The same step as :func:`planner.schedule.plan.chain`: the unavailable charge of
-    the tasks before is carried and recovers (when the model splits its ΔSOC)."""
+    the tasks before is carried and recovers (when the model splits its ΔSOC). On a
+    :attr:`FleetVehicle.credit_free` vehicle the carried charge is left out (unless ``full``):
+    it could change none of the numbers (a test compares both)."""
     cost = vehicle.cost
     low, high = cost.soc_range
     soc = carried.soc_eff
     if soc < low - 1e-12:
         return None
     c = cost.best_speed(task.payload_kg, task.distance_m, min(soc, high))
-    split = getattr(cost, "unavailable_split", None)
+    split = None if vehicle.credit_free and not full else getattr(cost, "unavailable_split", None)
     if split is not None:
         after, _ = carried.fly(
             float(c.delta_soc), split(task.payload_kg, task.distance_m, float(c.speed_mps))
@@ -159,8 +185,78 @@ def _go(vehicle: FleetVehicle, task: Task, carried: Carry) -> _Step:
     return d.go, float(c.speed_mps), end, float(d.margin_soc or 0.0), after
 
 
+#: A route's state between two tasks: (the battery state the next task starts from, sortie,
+#: swaps so far, time so far [s], battery fresh and unused). :meth:`Stepper.advance` maps one
+#: to the next.
+Position = tuple[Carry, int, int, float, bool]
+
+# One step's outcome from a (task, battery state, fresh): None when the task is NO-GO even
+# from a fresh battery, else (swapped first, next task's battery state, speed, SOC start,
+# SOC end, margin, flight time).
+_Outcome = tuple[bool, Carry, float, float, float, float, float] | None
+
+
+class Stepper:
+    """One vehicle's task steps, remembered per (task, battery state): the searches evaluate
+    many orders sharing a prefix, and the answer of a step depends on nothing else."""
+
+    __slots__ = ("free", "full", "memo", "vehicle")
+
+    def __init__(
+        self, vehicle: FleetVehicle, memo: dict[Any, Any] | None = None, *, full: bool = False
+    ) -> None:
+        self.vehicle = vehicle
+        self.memo: dict[Any, Any] = {} if memo is None else memo
+        self.full = full  # compute the carried charge even when it cannot matter (tests)
+        # without the carried charge a battery state is its effective SOC alone
+        self.free = vehicle.credit_free and not full
+
+    def start(self) -> Position:
+        """The state before the first task."""
+        v = self.vehicle
+        return (Carry(v.initial_soc), 1, 0, 0.0, v.initial_soc >= 1.0)
+
+    def _outcome(self, task: Task, state: Carry, fresh: bool) -> _Outcome:
+        vehicle = self.vehicle
+        swapped = False
+        got = _go(vehicle, task, state, self.full)
+        if got is None or not got[0]:
+            if fresh:
+                return None
+            state, swapped = Carry(1.0), True
+            key = (task.id, "fresh")  # the same answer for every route: remembered apart
+            if key not in self.memo:
+                self.memo[key] = _go(vehicle, task, state, self.full)
+            got = self.memo[key]
+            if got is None or not got[0]:
+                return None
+        _, speed, end, margin, after = got
+        flight = task_flight_time_s(vehicle.mission, task.distance_m, speed)
+        # the next task starts right after the landing (no ground time)
+        return swapped, after.rest(0.0), speed, state.soc_eff, end, margin, flight
+
+    def advance(self, pos: Position, task: Task) -> tuple[Position, Leg] | int:
+        """Fly ``task`` from ``pos``: the next state and the leg, or (the task is NO-GO even
+        from a fresh battery) the swaps counted when it failed."""
+        state, sortie, swaps, time_s, fresh = pos
+        key = (task.id, state.soc_eff if self.free else state, fresh)
+        memo = self.memo
+        if key in memo:
+            got = memo[key]
+        else:
+            got = memo[key] = self._outcome(task, state, fresh)
+        if got is None:
+            return swaps if fresh else swaps + 1
+        swapped, after, speed, soc_start, end, margin, flight = got
+        if swapped:
+            sortie, swaps = sortie + 1, swaps + 1
+            time_s += self.vehicle.swap_time_s
+        leg = Leg(task, sortie, speed, soc_start, end, margin, flight)
+        return (after, sortie, swaps, time_s + flight, False), leg
+
+
 def evaluate_route(
-    vehicle: FleetVehicle, tasks: Sequence[Task], memo: _Memo | None = None
+    vehicle: FleetVehicle, tasks: Sequence[Task], memo: dict[Any, Any] | None = None
 ) -> Route:
     """Fly ``tasks`` in order on ``vehicle``, swapping batteries where needed.
 
@@ -170,34 +266,13 @@ def evaluate_route(
     remembers each (task, battery state) answer: the searches evaluate many orders sharing a
     prefix.
     """
-
-    def go(task: Task, carried: Carry) -> _Step:
-        if memo is None:
-            return _go(vehicle, task, carried)
-        key = (task.id, carried)
-        if key not in memo:
-            memo[key] = _go(vehicle, task, carried)
-        return memo[key]
-
-    carried = Carry(vehicle.initial_soc)
-    sortie, swaps, time_s = 1, 0, 0.0
-    fresh = vehicle.initial_soc >= 1.0
+    step = Stepper(vehicle, memo)
+    pos = step.start()
     legs: list[Leg] = []
     for task in tasks:
-        state = carried if not legs or legs[-1].sortie != sortie else carried.rest(0.0)
-        got = go(task, state)
-        if got is None or not got[0]:
-            if fresh:
-                return Route(vehicle.id, tuple(legs), False, math.inf, swaps, task.id)
-            state, fresh = Carry(1.0), True
-            sortie, swaps = sortie + 1, swaps + 1
-            time_s += vehicle.swap_time_s
-            got = go(task, state)
-            if got is None or not got[0]:
-                return Route(vehicle.id, tuple(legs), False, math.inf, swaps, task.id)
-        _, speed, end, margin, carried = got
-        flight = task_flight_time_s(vehicle.mission, task.distance_m, speed)
-        legs.append(Leg(task, sortie, speed, state.soc_eff, end, margin, flight))
-        time_s += flight
-        fresh = False
-    return Route(vehicle.id, tuple(legs), True, time_s, swaps)
+        got = step.advance(pos, task)
+        if isinstance(got, int):
+            return Route(vehicle.id, tuple(legs), False, math.inf, got, task.id)
+        pos, leg = got
+        legs.append(leg)
+    return Route(vehicle.id, tuple(legs), True, pos[3], pos[2])

@@ -9,18 +9,23 @@ Construction: tasks heaviest-longest first (the single-vehicle HLF order), each 
 vehicle whose objective after the append is best. Improvement: first-improvement local search
 over two neighbourhoods until no move improves or ``max_rounds`` is reached: *relocate* one task
 to any position of any vehicle's route (its own included), and *exchange* two tasks of different
-vehicles in place. Every candidate is evaluated exactly with :func:`evaluate_route` (battery-
-aware GO with reserve, swaps where needed), so a result is always feasible. It is a heuristic:
-:mod:`planner.fleet.exact` gives the optimum on small instances to measure the gap.
+vehicles in place. Every candidate is evaluated exactly with the battery-aware route model
+(GO with reserve, swaps where needed; :mod:`planner.fleet.incremental` flies only the part of a
+route a move changes, with the same floats as :func:`planner.fleet.route.evaluate_route`), so a
+result is always feasible. Lower bounds of the changed routes' times and swaps
+(:mod:`planner.fleet.bounds`) reject a move before or while it is flown when they prove it no
+improvement; the search therefore takes the same moves as one flying every candidate in full.
+It is a heuristic: :mod:`planner.fleet.exact` gives the optimum on small instances to measure
+the gap.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
-from typing import Any
+from collections.abc import Callable, Iterator, Sequence
 
-from planner.fleet.route import FleetVehicle, Route, evaluate_route
+from planner.fleet.incremental import Solution
+from planner.fleet.route import FleetVehicle, Position, Route
 from planner.schedule.tasks import Task
 
 __all__ = ["OBJECTIVES", "objective_key", "search"]
@@ -50,77 +55,217 @@ def _better(a: Key, b: Key) -> bool:
     return False
 
 
-class _Routes:
-    """:func:`evaluate_route` remembered per (vehicle, task order) during one search (the
-    neighbourhoods re-visit the same sequences of the vehicles a move did not touch)."""
-
-    def __init__(self, vehicles: Sequence[FleetVehicle]) -> None:
-        self.vehicles = vehicles
-        self.memo: dict[tuple[int, tuple[object, ...]], Route] = {}
-        self.steps: list[dict[Any, Any]] = [{} for _ in vehicles]
-
-    def __call__(self, i: int, order: Sequence[Task]) -> Route:
-        key = (i, tuple(t.id for t in order))
-        hit = self.memo.get(key)
-        if hit is None:
-            hit = evaluate_route(self.vehicles[i], order, self.steps[i])
-            self.memo[key] = hit
-        return hit
+_Check = Callable[[float, float, float], bool]
 
 
-def _construct(
-    vehicles: Sequence[FleetVehicle], tasks: Sequence[Task], objective: str, route: _Routes
-) -> list[list[Task]]:
-    orders: list[list[Task]] = [[] for _ in vehicles]
-    routes = [route(i, []) for i in range(len(vehicles))]
-    for task in sorted(tasks, key=lambda t: (-t.payload_kg, -t.distance_m)):
-        best: tuple[Key, int, Route] | None = None
-        for i in range(len(vehicles)):
-            cand = route(i, [*orders[i], task])
-            trial = [*routes[:i], cand, *routes[i + 1 :]]
+def _hopeless(objective: str, key: Key) -> _Check:
+    """``check(span, swaps, total)``: True when every key at least (span, swaps, total),
+    component by component, is no improvement on ``key``.
+
+    :func:`_better` is monotone (a key component-wise at least a key that is no better is no
+    better either), so a move whose routes' lower bounds give such a key can be rejected. The
+    time bounds are lowered by a relative 1e-10 first: they are summed in another order than
+    :func:`objective_key` sums the routes, and rounding must never lift them above the key.
+    """
+    y = key
+    lo = [v - 1e-9 * max(1.0, abs(v)) for v in y]
+    hi = [v + 1e-9 * max(1.0, abs(v)) for v in y]
+
+    def check(span: float, swaps: float, total: float) -> bool:
+        span -= 1e-10 * max(1.0, abs(span))
+        total -= 1e-10 * max(1.0, abs(total))
+        first, second = (span, swaps) if objective == "makespan" else (swaps, span)
+        if first < lo[0]:
+            return False
+        if first > hi[0]:
+            return True
+        if second < lo[1]:
+            return False
+        if second > hi[1]:
+            return True
+        return not total < lo[2]
+
+    return check
+
+
+#: One changed vehicle of a move: (vehicle, length of the current order's prefix it keeps, the
+#: tasks after it, lower bound of the new route's time [s], of its swaps).
+_Part = tuple[int, int, list[int], float, int]
+
+
+class _Search:
+    """One local search's state: the current solution and its key, the count of distinct
+    candidate routes asked for (the work bound ``max_evaluations``), and per round the figures
+    the bounds of a move are checked with."""
+
+    def __init__(
+        self,
+        vehicles: Sequence[FleetVehicle],
+        tasks: Sequence[Task],
+        objective: str,
+        prune: bool,
+    ) -> None:
+        self.sol = Solution(vehicles, tasks)
+        self.objective = objective
+        self.prune = prune
+        self.seen: set[tuple[int, tuple[int, ...]]] = set()
+        self.key: Key = objective_key(self.sol.routes, objective)
+        self.check: _Check = _hopeless(objective, self.key)
+
+    def _fixed(self) -> None:
+        """Per round: span, swaps and total time of the routes a move on vehicle a (and b)
+        leaves as they are."""
+        routes = self.sol.routes
+        m = len(routes)
+        times = [r.time_s for r in routes]
+        self.times, self.swaps = times, [r.swaps for r in routes]
+        self.total_s, self.total_swaps = sum(times), sum(self.swaps)
+        self.span_without = [
+            [max((times[i] for i in range(m) if i not in (a, b)), default=0.0) for b in range(m)]
+            for a in range(m)
+        ]
+        self.check = _hopeless(self.objective, self.key)
+
+    def hopeless(self, a: int, b: int, lbs: Sequence[tuple[float, int]]) -> bool:
+        """The lower bounds ``lbs`` (time [s], swaps) of the new routes of a move on vehicles
+        ``a`` and ``b`` (``a`` twice for a move within one route) already prove it no
+        improvement."""
+        span = self.span_without[a][b]
+        swaps = self.total_swaps - self.swaps[a] - (self.swaps[b] if b != a else 0)
+        total = self.total_s - self.times[a] - (self.times[b] if b != a else 0.0)
+        for time_lb, swaps_lb in lbs:
+            span = max(span, time_lb)
+            swaps += swaps_lb
+            total += time_lb
+        return self.check(span, swaps, total)
+
+    def try_move(self, parts: list[_Part]) -> bool:
+        """Fly the move's changed routes and make it current when it improves the objective.
+        With ``prune`` the bounds reject it before or while its routes are flown when they
+        prove it no improvement."""
+        sol = self.sol
+        a, b = parts[0][0], parts[-1][0]
+        lbs = [(part[3], part[4]) for part in parts]
+        if self.prune and self.hopeless(a, b, lbs):
+            return False
+        got: dict[int, tuple[Route, list[Position]]] = {}
+        for q in sorted(range(len(parts)), key=lambda q: -parts[q][3]):
+            v, p, rest, _, _ = parts[q]
+
+            def bound(time_lb: float, swaps_lb: int, q: int = q) -> bool:
+                lbs[q] = (time_lb, swaps_lb)
+                return self.hopeless(a, b, lbs)
+
+            res = sol.fly(v, p, rest, bound if self.prune else None)
+            if res is None or not res[0].feasible:
+                return False
+            got[v] = res
+            lbs[q] = (res[0].time_s, res[0].swaps)
+        trial = list(sol.routes)
+        for v, (route, _) in got.items():
+            trial[v] = route
+        k = objective_key(trial, self.objective)
+        if not _better(k, self.key):
+            return False
+        for v, p, rest, _, _ in parts:
+            route, states = got[v]
+            sol.set(v, [*sol.orders[v][:p], *rest], route, states)
+        self.key = k
+        return True
+
+    def round(self) -> bool:
+        """Try the moves in the neighbourhood's order (:func:`_relocations`, then
+        :func:`_exchanges`) and take the first that improves; False at a local optimum."""
+        self._fixed()
+        return any(self.try_move(parts) for parts in _moves(self))
+
+
+def _construct(state: _Search) -> None:
+    """Heaviest-longest first, each task appended where the objective is best."""
+    sol, objective = state.sol, state.objective
+    m = len(sol.vehicles)
+    for v in range(m):
+        state.seen.add((v, ()))
+    ranked = sorted(
+        range(len(sol.tasks)), key=lambda t: (-sol.tasks[t].payload_kg, -sol.tasks[t].distance_m)
+    )
+    for t in ranked:
+        best: tuple[Key, int, tuple[Route, list[Position]]] | None = None
+        for v in range(m):
+            n = len(sol.orders[v])
+            state.seen.add((v, (*sol.orders[v], t)))
+            res = sol.fly(v, n, [t])
+            assert res is not None
+            trial = [*sol.routes[:v], res[0], *sol.routes[v + 1 :]]
             key = objective_key(trial, objective)
             if best is None or _better(key, best[0]):
-                best = (key, i, cand)
+                best = (key, v, res)
         assert best is not None
-        _, i, cand = best
-        orders[i].append(task)
-        routes[i] = cand
-    return orders
+        _, v, (route, states) = best
+        sol.set(v, [*sol.orders[v], t], route, states)
+    state.key = objective_key(sol.routes, objective)
 
 
-Change = dict[int, list[Task]]  # vehicle index → its new task order
-
-
-def _relocations(orders: Sequence[Sequence[Task]]) -> Iterator[Change]:
+def _relocations(state: _Search) -> Iterator[list[_Part]]:
     """Every *relocate* move: one task to any position of any vehicle's route (its own
     included, its current position excepted)."""
-    for a, order_a in enumerate(orders):
-        for pos, task in enumerate(order_a):
+    sol, seen = state.sol, state.seen
+    for a in range(len(sol.orders)):
+        order_a = sol.orders[a]
+        for pos in range(len(order_a)):
+            t = order_a[pos]
             rest_a = [*order_a[:pos], *order_a[pos + 1 :]]
-            for b in range(len(orders)):
-                base = rest_a if b == a else list(orders[b])
-                for ins in range(len(base) + 1):
-                    if b == a and ins == pos:
-                        continue
-                    new_b = [*base[:ins], task, *base[ins:]]
-                    yield {b: new_b} if b == a else {a: rest_a, b: new_b}
+            key_a = (a, tuple(rest_a))
+            st_a, suf_a = sol.states[a], sol.suffix[a]
+            for b in range(len(sol.orders)):
+                if b == a:
+                    for ins in range(len(rest_a) + 1):
+                        if ins == pos:
+                            continue
+                        new = [*rest_a[:ins], t, *rest_a[ins:]]
+                        seen.add((a, tuple(new)))
+                        p = min(pos, ins)
+                        yield [(a, p, new[p:], st_a[p][3] + suf_a[p], st_a[p][2])]
+                    continue
+                order_b, st_b, suf_b = sol.orders[b], sol.states[b], sol.suffix[b]
+                floor_t = sol.floors[b][t]
+                part_a = (a, pos, order_a[pos + 1 :], st_a[pos][3] + suf_a[pos + 1], st_a[pos][2])
+                seen.add(key_a)
+                for ins in range(len(order_b) + 1):
+                    seen.add((b, (*order_b[:ins], t, *order_b[ins:])))
+                    yield [
+                        part_a,
+                        (b, ins, [t, *order_b[ins:]], st_b[ins][3] + floor_t + suf_b[ins],
+                         st_b[ins][2]),
+                    ]  # fmt: skip
 
 
-def _exchanges(orders: Sequence[Sequence[Task]]) -> Iterator[Change]:
+def _exchanges(state: _Search) -> Iterator[list[_Part]]:
     """Every *exchange* move: two tasks of different vehicles swap places."""
-    for a in range(len(orders)):
-        for b in range(a + 1, len(orders)):
-            for i in range(len(orders[a])):
-                for j in range(len(orders[b])):
-                    new_a, new_b = list(orders[a]), list(orders[b])
-                    new_a[i], new_b[j] = orders[b][j], orders[a][i]
-                    yield {a: new_a, b: new_b}
+    sol, seen = state.sol, state.seen
+    m = len(sol.orders)
+    for a in range(m):
+        for b in range(a + 1, m):
+            order_a, order_b = sol.orders[a], sol.orders[b]
+            st_a, st_b, suf_a, suf_b = sol.states[a], sol.states[b], sol.suffix[a], sol.suffix[b]
+            fl_a, fl_b = sol.floors[a], sol.floors[b]
+            for i in range(len(order_a)):
+                for j in range(len(order_b)):
+                    ta, tb = order_a[i], order_b[j]
+                    seen.add((a, (*order_a[:i], tb, *order_a[i + 1 :])))
+                    seen.add((b, (*order_b[:j], ta, *order_b[j + 1 :])))
+                    yield [
+                        (a, i, [tb, *order_a[i + 1 :]], st_a[i][3] + fl_a[tb] + suf_a[i + 1],
+                         st_a[i][2]),
+                        (b, j, [ta, *order_b[j + 1 :]], st_b[j][3] + fl_b[ta] + suf_b[j + 1],
+                         st_b[j][2]),
+                    ]  # fmt: skip
 
 
-def _moves(orders: Sequence[Sequence[Task]]) -> Iterator[Change]:
+def _moves(state: _Search) -> Iterator[list[_Part]]:
     """The neighbourhood in the order the search tries it: relocations, then exchanges."""
-    yield from _relocations(orders)
-    yield from _exchanges(orders)
+    yield from _relocations(state)
+    yield from _exchanges(state)
 
 
 def search(
@@ -130,37 +275,32 @@ def search(
     *,
     max_rounds: int = 50,
     max_evaluations: int = 20_000,
+    prune: bool = True,
 ) -> tuple[list[Route], int]:
     """Assign ``tasks`` (every one servable by some vehicle) and order each vehicle's share.
 
-    Each round takes the first move of :func:`_moves` that improves the objective (only the
-    routes a move changes are evaluated); the search stops when no move improves, after
-    ``max_rounds`` improving moves, or once it has evaluated ``max_evaluations`` distinct
-    routes (a bound on the work of a request, independent of the machine, so a result is
-    reproducible); the routes are then the best found so far.
+    Each round takes the first move of the neighbourhood that improves the objective; the
+    search stops when no move improves, after ``max_rounds`` improving moves, or once
+    ``max_evaluations`` distinct candidate routes have been asked for (a bound on the work of a
+    request, independent of the machine, so a result is reproducible); the routes are then the
+    best found so far.
+
+    ``prune`` (default) rejects a move without flying all of it when lower bounds of its
+    routes' times and swaps (:mod:`planner.fleet.bounds`) prove it no improvement; such a move
+    would have been rejected anyway, so the search takes the same moves and returns the same
+    routes as with ``prune=False``, which flies every candidate in full (the reference the
+    tests compare with).
 
     Returns the routes (one per vehicle, in ``vehicles`` order) and the number of improving
     moves made.
     """
-    route = _Routes(vehicles)
-    orders = _construct(vehicles, tasks, objective, route)
-    routes = [route(i, o) for i, o in enumerate(orders)]
-    key = objective_key(routes, objective)
+    state = _Search(vehicles, tasks, objective, prune)
+    _construct(state)
     moves = 0
     for _ in range(max_rounds):
-        if len(route.memo) >= max_evaluations:
+        if len(state.seen) >= max_evaluations:
             break
-        for change in _moves(orders):
-            trial = list(routes)
-            for i, order in change.items():
-                trial[i] = route(i, order)
-            k = objective_key(trial, objective)
-            if _better(k, key):
-                orders = list(orders)
-                for i, order in change.items():
-                    orders[i] = order
-                routes, key, moves = trial, k, moves + 1
-                break
-        else:
+        if not state.round():
             break  # a local optimum: no move improves
-    return routes, moves
+        moves += 1
+    return list(state.sol.routes), moves

@@ -247,6 +247,47 @@ class TableCostModel:
         """A lower bound of the task's best battery-aware ΔSOC from any SOC (quick rejects). [1]"""
         return self._curves(payload_kg, distance_m).delta_floor
 
+    def speed_cap_mps(
+        self, payload_kg: float, distance_m: float, reserve_soc: float, guard_soc: float
+    ) -> float:
+        """An upper bound of every best speed :meth:`best_speed` returns for the task from a
+        start SOC at which it can be GO with ``reserve_soc`` (the fleet search's lower bound of
+        a task's flight time, :mod:`planner.fleet.bounds`). [m/s]
+
+        Every best speed is the scan's winner or a point of the refinement window around it
+        (at most one scan step above it, never above the payload's maximum speed); from a SOC
+        inside interval k the winner is a line of that interval's lower envelope, at a node
+        that node's own winner. A SOC interval (or node) counts when a start SOC in it can end
+        at or above the reserve without cut-off: its top SOC minus the lowest ΔSOC of the
+        speeds that do not reach cut-off there (scan speeds and speed nodes, less the 1e-6 the
+        refinement may gain) is at least ``reserve_soc − guard_soc``. The bound is the largest
+        winner of the intervals that count, plus one scan step (the maximum speed when none
+        counts). ``tests/planner/test_fleet.py`` checks it against :meth:`best_speed`.
+        """
+        c = self._curves(payload_kg, distance_m)
+        gs, gv = self._gs_list, self._gv
+        need = float(reserve_soc) - float(guard_soc)
+        f_node = c.u / gv[None, :]  # (K, V) ΔSOC at the speed nodes
+
+        def floor(rows: slice, bad: BoolArray, cut: BoolArray) -> float:
+            f = np.where(bad[None, :], np.inf, c.scan_f[rows]).min()
+            g = np.where(cut[None, :], np.inf, f_node[rows]).min()
+            return float(min(f, g)) - 1e-6
+
+        winners: list[int] = []
+        for k in range(len(gs)):
+            if gs[k] - floor(slice(k, k + 1), c.scan_bad[k], c.cut[k]) >= need:
+                winners.append(int(c.node_best[k]))
+        for kk in range(len(gs) - 1):
+            bad = c.scan_bad[kk] | c.scan_bad[kk + 1]
+            cut = c.cut[kk] | c.cut[kk + 1]
+            if gs[kk + 1] - floor(slice(kk, kk + 2), bad, cut) >= need:
+                winners.extend(int(j) for j in self._scan_envelope(c, kk)[1])
+        if not winners:
+            return c.v_max
+        step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
+        return min(c.v_max, max(float(c.scan_v[j]) for j in winners) + step)
+
     def best_end_soc(
         self, payload_kg: float, distance_m: float, soc: FloatArray
     ) -> tuple[FloatArray, BoolArray]:
