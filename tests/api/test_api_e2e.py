@@ -19,77 +19,41 @@ margin is only +0.004 (a NO-GO there would let the smaller task 1 fly after it).
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
+from support.service import ServiceProcess
 
 from planner.schedule import Task, plan
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
-ROOT = Path(__file__).resolve().parents[2]
 START_SOC = 0.47
 TABLE_IX = [("1", 0.3, 100.0), ("2", 0.1, 200.0), ("3", 0.4, 300.0),
             ("4", 0.3, 400.0), ("5", 0.4, 600.0), ("6", 0.2, 900.0)]  # fmt: skip
 
 
-class Server:
-    """``python -m api serve`` (the ``socplan`` entry point) as a child process."""
-
-    def __init__(self, data_dir: Path, table_file: Path) -> None:
-        env = {k: v for k, v in os.environ.items() if not k.startswith("SOCPLAN_")}
-        env |= {"PYTHONPATH": str(ROOT), "SOCPLAN_TABLE_PATH": str(table_file)}
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "api", "serve", "--port", "0", "--data-dir", str(data_dir),
-             "--sim", "--sim-soc", str(START_SOC), "--log-level", "warning"],
-            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        )  # fmt: skip
-        self.url, self.token = "", ""
-        assert self.proc.stdout is not None
-        deadline = time.monotonic() + 60
-        for line in self.proc.stdout:
-            if line.startswith("socplan: serving on "):
-                self.url = line.split()[3]
-            elif line.startswith("socplan: token "):
-                self.token = line.split()[2]
-            elif line.startswith("socplan: simulated vehicle"):
-                break
-            assert time.monotonic() < deadline, "server start-up took over 60 s"
-        assert self.url and self.token, "the server did not print its URL and token"
-        self.http = httpx.Client(base_url=self.url, timeout=10.0)
-        while True:
-            try:
-                if self.http.get("/v1/health").status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert self.proc.poll() is None and time.monotonic() < deadline, "not healthy"
-            time.sleep(0.05)
-
-    def kill(self) -> None:
-        self.http.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGKILL)
-        self.proc.wait(timeout=10)
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
+def _server(data_dir: Path, table_file: Path) -> ServiceProcess:
+    """``socplan serve --sim --sim-soc 0.47`` with the token it generates itself, started once
+    it has registered its simulated vehicle."""
+    return ServiceProcess(
+        data_dir, table_file, None, wait_s=60.0,
+        args=("--sim", "--sim-soc", str(START_SOC)), ready="socplan: simulated vehicle",
+    )  # fmt: skip
 
 
 @pytest.fixture
-def start_server(tmp_path: Path, default_table_file: Path) -> Iterator[Callable[[], Server]]:
+def start_server(
+    tmp_path: Path, default_table_file: Path
+) -> Iterator[Callable[[], ServiceProcess]]:
     """Start a server on the same data directory; every one started is killed at the end."""
-    started: list[Server] = []
+    started: list[ServiceProcess] = []
 
-    def start() -> Server:
-        started.append(Server(tmp_path / "data", default_table_file))
+    def start() -> ServiceProcess:
+        started.append(_server(tmp_path / "data", default_table_file))
         return started[-1]
 
     yield start
@@ -98,7 +62,7 @@ def start_server(tmp_path: Path, default_table_file: Path) -> Iterator[Callable[
 
 
 def test_table_ix_flown_on_the_simulator_survives_sigkill(
-    start_server: Callable[[], Server], default_table: Any
+    start_server: Callable[[], ServiceProcess], default_table: Any
 ) -> None:
     server = start_server()
     body = {
@@ -106,17 +70,16 @@ def test_table_ix_flown_on_the_simulator_survives_sigkill(
         "policy": "hlf",
         "reserve_soc": 0.1,
     }
-    r = server.http.post("/v1/plans", json=body)
+    r = server.anonymous.post("/v1/plans", json=body)
     assert r.status_code == 201, r.text
     plan_doc = r.json()
     plan_id = plan_doc["plan_id"]
-    assert server.http.get(f"/v1/plans/{plan_id}").json() == plan_doc
+    assert server.anonymous.get(f"/v1/plans/{plan_id}").json() == plan_doc
 
     # Without the token nothing starts.
     execute = f"/v1/plans/{plan_id}/execute"
-    assert server.http.post(execute, json={"vehicle_id": "sim-1"}).status_code == 401
-    auth = {"Authorization": f"Bearer {server.token}"}
-    r = server.http.post(execute, json={"vehicle_id": "sim-1"}, headers=auth)
+    assert server.anonymous.post(execute, json={"vehicle_id": "sim-1"}).status_code == 401
+    r = server.http.post(execute, json={"vehicle_id": "sim-1"})  # with the printed token
     assert r.status_code == 202, r.text
     execution_id = r.json()["execution_id"]
 
@@ -126,13 +89,13 @@ def test_table_ix_flown_on_the_simulator_survives_sigkill(
     deadline = time.monotonic() + 90
     while state == "running":
         assert time.monotonic() < deadline, f"still running after 90 s: {events[-1:]}"
-        doc = server.http.get(
+        doc = server.anonymous.get(
             f"/v1/executions/{execution_id}", params={"after_seq": len(events) - 1}
         ).json()
         events += doc["events"]
         state = doc["state"]
         time.sleep(0.1)
-    events += server.http.get(
+    events += server.anonymous.get(
         f"/v1/executions/{execution_id}", params={"after_seq": len(events) - 1}
     ).json()["events"]
     assert state == "done", events[-3:]
@@ -164,7 +127,7 @@ def test_table_ix_flown_on_the_simulator_survives_sigkill(
         skipped = {str(t) for t in done["data"]["skipped"]}
         assert skipped == {str(t) for t in expected.order} - set(flown)
     # ... before the battery is in danger, and never at cut-off (the simulator's truth).
-    truth = server.http.get("/v1/vehicles/sim-1/truth").json()
+    truth = server.anonymous.get("/v1/vehicles/sim-1/truth").json()
     assert truth["hit_cutoff"] is False
     pack = default_table.model.pack
     assert truth["min_voltage_v"] > pack.v_cutoff_v
@@ -172,10 +135,10 @@ def test_table_ix_flown_on_the_simulator_survives_sigkill(
     assert truth["min_soc_eff"] >= 0.1 - 0.06
 
     # SIGKILL, start again: the plan, the execution and every event are still there.
-    execution = server.http.get(f"/v1/executions/{execution_id}").json()
+    execution = server.anonymous.get(f"/v1/executions/{execution_id}").json()
     server.kill()
     again = start_server()
-    assert again.http.get(f"/v1/plans/{plan_id}").json() == plan_doc
-    after = again.http.get(f"/v1/executions/{execution_id}").json()
+    assert again.anonymous.get(f"/v1/plans/{plan_id}").json() == plan_doc
+    after = again.anonymous.get(f"/v1/executions/{execution_id}").json()
     assert after == execution
     assert after["events"] == events
