@@ -8,8 +8,11 @@ Usage: ``python benchmarks/bench_table.py [--repeat N] [--sample N] [--grid pape
 10 SOCs = 17 600 cells over the same ranges; target ≤ 1 s); ``--delivery`` also times the
 envelope grid of the ``m300`` delivery preset (17 600 cells, 0–2.7 kg, 0–25 km; figure only).
 
-* batched: :func:`planner.table.build_table` (all profiles × start SOCs through
-  ``planner.battery.simulate_power`` in a few length-grouped batches); best of ``--repeat``.
+* batched: :func:`planner.table.build_table` (all profiles × start SOCs in the battery
+  engine's end-state loop); best of ``--repeat``.
+* before: ``build_table(..., engine="general")``, the previous build (one battery-engine row
+  per cell through the general step loop, in length-grouped batches), timed in the same run,
+  alternating with the batched build; it must give the same content hash.
 * cell by cell: the same tasks, one ``simulate_power`` call per (payload, distance, speed,
   SOC) cell with its own unpadded profile — the obvious way to implement Algorithm 1. It is
   timed on a random sample of ``--sample`` cells and **extrapolated** to 4400 cells (the
@@ -53,12 +56,20 @@ def main() -> int:
         )
         target_ms = 1000.0
     build_table(model, axes)  # warm-up (imports, caches)
-    times, cpu = [], []
+    times, cpu, ref_times, ref_cpu = [], [], [], []
     for _ in range(max(1, args.repeat)):
+        # alternate the two builds so that a change in the machine's load hits both
         t0, c0 = time.perf_counter(), time.process_time()
         table = build_table(model, axes)
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
+        reference = build_table(model, axes, engine="general")
+        ref_times.append(time.perf_counter() - t0)
+        ref_cpu.append(time.process_time() - c0)
+    if reference.content_hash != table.content_hash:
+        print("the end-state build differs from the general build", file=sys.stderr)
+        return 1
     batched = min(times)
     batched_cpu = min(cpu)
 
@@ -125,6 +136,13 @@ def main() -> int:
         f"batched build_table CPU time (this process): best {batched_cpu * 1e3:.1f} ms "
         f"(median {np.median(cpu) * 1e3:.1f} ms) — on a shared machine the wall time above "
         "includes waiting for a core"
+    )
+    print(
+        f"before (engine='general': one row per cell, the general step loop; same table, "
+        f"same content hash): best {min(ref_times) * 1e3:.1f} ms wall (median "
+        f"{np.median(ref_times) * 1e3:.1f} ms), CPU best {min(ref_cpu) * 1e3:.1f} ms; "
+        f"ratio before/after: wall {min(ref_times) / batched:.2f}x, CPU "
+        f"{min(ref_cpu) / batched_cpu:.2f}x"
     )
     print(
         f"cell by cell: {len(cells)} sampled cells in {sample_s * 1e3:.1f} ms "

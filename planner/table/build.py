@@ -3,54 +3,39 @@ and direct checks (:func:`simulate_tasks`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from planner.battery import classic_delta_soc, simulate_power
+from planner.battery.simulate import DEFAULT_GRID_POINTS
+from planner.battery.simulate.grid import run_ends
 from planner.drone.profile import sample_segments, segment_table
 from planner.errors import ParameterError
-from planner.table._common import ROW_OVERHEAD, Progress
+from planner.table._common import Progress
+from planner.table.build_rows import TaskRuns, simulate_rows
 from planner.table.delta_soc import DeltaSocTable
 from planner.table.model import DroneModel, TableAxes
-from planner.types import ArrayLike, BoolArray, FloatArray
+from planner.types import ArrayLike, BoolArray, FloatArray, IntArray
+
+#: Largest power matrix one end-state batch takes (profiles × steps × 8 bytes); longer grids
+#: run in several batches of profiles of similar length. Only speed and memory depend on it.
+BATCH_BYTES = 256 * 2**20
 
 
-@dataclass(frozen=True, slots=True)
-class _TaskRuns:
-    delta_soc: FloatArray  # (N,), support values (also beyond ω_max)
-    classic_delta_soc: FloatArray  # (N,)
-    feasible: BoolArray  # (N,)
-    hit_cutoff: BoolArray  # (N,)
-
-
-def _plan_chunks(lengths: np.ndarray, rows_per_profile: int) -> list[np.ndarray]:
-    """Group profiles (sorted by length) so that Σ T_chunk·(overhead + rows) is minimal.
-
-    Profiles of equal length always share a chunk (it adds no padding), so the exact
-    O(k²) dynamic programme runs over the k distinct lengths, not over every profile."""
+def _batches(lengths: IntArray) -> list[IntArray]:
+    """Profiles sorted by length, cut into batches whose power matrix fits BATCH_BYTES."""
     order = np.argsort(lengths, kind="stable")
-    sorted_len = lengths[order].astype(np.float64)
-    values, counts = np.unique(sorted_len, return_counts=True)
-    ends = np.cumsum(counts)  # profiles up to and including distinct length j
-    starts_n = np.concatenate([[0], ends[:-1]])
-    k = values.shape[0]
-    best = np.zeros(k + 1)
-    prev = np.zeros(k + 1, dtype=np.int64)
-    for j in range(1, k + 1):
-        first = np.arange(j)
-        rows = ends[j - 1] - starts_n[first]
-        cost = best[first] + values[j - 1] * (ROW_OVERHEAD + rows_per_profile * rows)
-        m = int(np.argmin(cost))
-        best[j] = cost[m]
-        prev[j] = m
-    chunks = []
-    j = k
-    while j > 0:
-        i = int(prev[j])
-        chunks.append(order[starts_n[i] : ends[j - 1]])
-        j = i
-    return chunks[::-1]
+    sorted_len = np.maximum(lengths[order], 1)
+    out, start = [], 0
+    while start < order.shape[0]:
+        # lengths ascend: a batch's matrix is (its profiles) × (its last profile's length)
+        count = np.arange(1, order.shape[0] - start + 1)
+        fits = int(np.count_nonzero(count * sorted_len[start:] * 8 <= BATCH_BYTES))
+        stop = start + max(1, fits)
+        out.append(order[start:stop])
+        start = stop
+    return out
 
 
 def _simulate_grid(
@@ -60,8 +45,11 @@ def _simulate_grid(
     speed_mps: FloatArray,
     soc: FloatArray,
     progress: Progress | None = None,
-) -> _TaskRuns:
-    """Simulate M profiles × S start SOCs; returns arrays of shape (M·S,), SOC fastest."""
+) -> TaskRuns:
+    """Simulate M profiles × S start SOCs; returns arrays of shape (M·S,), SOC fastest.
+
+    The S start SOCs of a profile share its power row (:func:`planner.battery.simulate.grid.
+    run_ends`); a profile's runs stop at its own length."""
     durations, powers, _, feasible = segment_table(
         model.airframe, payload_kg, distance_m, speed_mps, model.mission, beyond_limit=True
     )
@@ -73,26 +61,26 @@ def _simulate_grid(
     total, done = m * n_soc, 0
     if progress is not None:
         progress(0, total)
-    for chunk in _plan_chunks(lengths, n_soc):
-        t_chunk = int(lengths[chunk].max())
-        rows = np.repeat(power[chunk, :t_chunk], n_soc, axis=0)
-        own = np.repeat(lengths[chunk], n_soc)
-        res = simulate_power(
+    for batch in _batches(lengths):
+        t_batch = int(max(1, lengths[batch].max()))
+        start = np.repeat(np.asarray(soc, dtype=np.float64)[:, np.newaxis], batch.shape[0], 1)
+        zero = np.zeros_like(start)
+        ends = run_ends(
             model.pack,
-            rows,
+            power[batch, :t_batch],
             model.dt_s,
-            np.tile(soc, chunk.shape[0]),
+            (start, zero, zero, zero),
+            lengths[batch],
+            by_power=True,
             rate_capacity=model.rate_capacity,
-            frequency_loss=model.frequency_loss,
-            lengths=own,
-            traces=False,
+            grid_points=DEFAULT_GRID_POINTS,
         )
-        delta[chunk] = res.delta_soc.reshape(-1, n_soc)
-        hit[chunk] = res.hit_cutoff.reshape(-1, n_soc)
-        done += rows.shape[0]
+        delta[batch] = (ends.soc_eff0 - ends.soc_eff).T
+        hit[batch] = ends.hit_cutoff.T
+        done += batch.shape[0] * n_soc
         if progress is not None:
             progress(done, total)
-    return _TaskRuns(
+    return TaskRuns(
         delta_soc=delta.ravel(),
         classic_delta_soc=np.repeat(classic, n_soc),
         feasible=np.repeat(feasible, n_soc),
@@ -164,13 +152,20 @@ def simulate_tasks(
 
 
 def build_table(
-    model: DroneModel, axes: TableAxes | None = None, progress: Progress | None = None
+    model: DroneModel,
+    axes: TableAxes | None = None,
+    progress: Progress | None = None,
+    *,
+    engine: Literal["auto", "general"] = "auto",
 ) -> DeltaSocTable:
     """Build the ΔSOC table (Algorithm 1): every profile × every start SOC.
 
-    All (payload, distance, speed) profiles and start SOCs run through
-    :func:`planner.battery.simulate_power` in a few batches grouped by profile length (each
-    row is frozen after its own end, so padding costs no ΔSOC).
+    All (payload, distance, speed) profiles × start SOCs run at once through the battery
+    engine's end-state loop (:func:`planner.battery.simulate.grid.run_ends`: the start SOCs of
+    a profile share its power row; each run is frozen after its own end, so padding costs no
+    ΔSOC). ``engine="general"``, and any pack whose cell has a load-frequency table, use one
+    :func:`planner.battery.simulate_power` row per cell instead (the reference; the same
+    numbers to the last bit).
 
     Parameters
     ----------
@@ -179,6 +174,8 @@ def build_table(
         Default :meth:`TableAxes.paper` (4400 cells).
     progress : callable, optional
         Called as ``progress(done_runs, total_runs)`` after each batch.
+    engine : "auto" or "general"
+        See above.
 
     Returns
     -------
@@ -191,9 +188,13 @@ def build_table(
         raise ParameterError(f"axes must be a TableAxes, got {type(axes).__name__}")
     nw, nd, nv, ns = axes.shape
     w, d, v = np.meshgrid(axes.payload_kg, axes.distance_m, axes.speed_mps, indexing="ij")
-    runs = _simulate_grid(
-        model, w.ravel(), d.ravel(), v.ravel(), np.asarray(axes.soc), progress=progress
+    if engine not in ("auto", "general"):
+        raise ParameterError(f"engine must be 'auto' or 'general', got {engine!r}")
+    general = engine == "general" or (
+        model.frequency_loss and model.pack.cell.frequency_loss is not None
     )
+    simulate = simulate_rows if general else _simulate_grid
+    runs = simulate(model, w.ravel(), d.ravel(), v.ravel(), np.asarray(axes.soc), progress=progress)
     shape = (nw, nd, nv, ns)
     support = runs.delta_soc.reshape(shape)
     support_classic = runs.classic_delta_soc.reshape(shape)
