@@ -10,15 +10,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from planner.schedule import go_no_go
+from tests.api.conftest import TABLE_IX_TASKS
 
-TABLE_IX_TASKS: list[dict[str, Any]] = [
-    {"id": "1", "payload_kg": 0.3, "distance_m": 100},
-    {"id": "2", "payload_kg": 0.1, "distance_m": 200},
-    {"id": "3", "payload_kg": 0.4, "distance_m": 300},
-    {"id": "4", "payload_kg": 0.3, "distance_m": 400},
-    {"id": "5", "payload_kg": 0.4, "distance_m": 600},
-    {"id": "6", "payload_kg": 0.2, "distance_m": 900},
-]
 TWELVE = [{**t, "id": f"{t['id']}{k}"} for k in "ab" for t in TABLE_IX_TASKS]
 
 VEHICLES = [

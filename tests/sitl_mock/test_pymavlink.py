@@ -36,24 +36,24 @@ def _vehicle(autopilot: str, **kw: object) -> SimVehicle:
     return SimVehicle(cfg).start()
 
 
-@pytest.fixture
-def ap() -> Iterator[tuple[SimVehicle, Client]]:
-    veh = _vehicle("ardupilot", payload_kg=0.1)
+def _connected(autopilot: str) -> Iterator[tuple[SimVehicle, Client]]:
+    """A vehicle with 0.1 kg on board and a client that has heard its heartbeat."""
+    veh = _vehicle(autopilot, payload_kg=0.1)
     cli = Client(veh.client_url)
     cli.heartbeat()
     yield veh, cli
     cli.close()
     veh.stop()
+
+
+@pytest.fixture
+def ap() -> Iterator[tuple[SimVehicle, Client]]:
+    yield from _connected("ardupilot")
 
 
 @pytest.fixture
 def px4() -> Iterator[tuple[SimVehicle, Client]]:
-    veh = _vehicle("px4", payload_kg=0.1)
-    cli = Client(veh.client_url)
-    cli.heartbeat()
-    yield veh, cli
-    cli.close()
-    veh.stop()
+    yield from _connected("px4")
 
 
 def _two_stop(autopilot: str) -> list[Item]:
