@@ -23,6 +23,7 @@ TOPICS: tuple[str, ...] = (
     "api.cli.calibrate",
     "api.cli.plan",
     "api.cli.battery",
+    "api.cli.simulate",
     "api.cli.car",
     "api.cli.sim",
     "api.cli.serve",
