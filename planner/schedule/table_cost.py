@@ -19,6 +19,7 @@ uses the SOC-independent value.)
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from collections import OrderedDict
 
@@ -538,11 +539,11 @@ class TableCostModel:
             return v2 if f2 <= f_best else v
         ref = self._refined(c, kk, j)
         if ref.active:
-            if key in c.refine_lines and self._lines_count < _LINES_CACHE:
-                lines = c.refine_lines[key] = RefineLines.of(ref)
-                self._lines_count += 1
-                v2, f2 = lines.best(t)
-                return v2 if f2 <= f_best else v
+            if key in c.refine_lines:
+                lines = self._lines(c, kk, j, ref)
+                if lines is not None:
+                    v2, f2 = lines.best(t)
+                    return v2 if f2 <= f_best else v
             if key in c.refines:
                 c.refine_lines[key] = None  # seen once
             f2a = (1.0 - t) * ref.f0 + t * ref.f1
@@ -551,11 +552,20 @@ class TableCostModel:
                 v = float(ref.v[p])
         return v
 
+    def _lines(self, c: Curves, kk: int, j: int, ref: Refine) -> RefineLines | None:
+        """The envelope of an active refinement window, made now (within :data:`_LINES_CACHE`)."""
+        if self._lines_count >= _LINES_CACHE:
+            return None
+        lines = c.refine_lines[(kk, j)] = RefineLines.of(ref)
+        self._lines_count += 1
+        return lines
+
     def _inner_speeds(self, c: Curves, k: IntArray, fs: FloatArray) -> FloatArray:
         """:meth:`_inner_speed` for many start SOCs at once (``k`` their SOC intervals, ``fs``
-        their blend weights, all strictly inside): the envelope look-ups per interval, then one
-        (M, 201) blend of the prepared refinement rows. The same arithmetic element by element,
-        so the same speeds. [m/s]"""
+        their blend weights, all strictly inside): the scan's envelope look-ups per interval,
+        then per refinement window in use a look-up of all its queries in its lines' envelope
+        (:class:`RefineLines`). The same arithmetic element by element, so the same speeds.
+        [m/s]"""
         j = np.empty(k.shape[0], dtype=np.int64)
         for kk in np.unique(k).tolist():
             sel = np.flatnonzero(k == kk)
@@ -563,19 +573,31 @@ class TableCostModel:
             j[sel] = js[np.searchsorted(ts, fs[sel], side="right") - 1]
         f_best = (1.0 - fs) * c.scan_f[k, j] + fs * c.scan_f[k + 1, j]
         v = np.array(c.scan_v[j], dtype=np.float64)
-        refs = [self._refined(c, a, b) for a, b in zip(k.tolist(), j.tolist(), strict=True)]
-        rows = [r for r, ref in enumerate(refs) if ref.active]
-        if rows:
-            t = fs[rows][:, None]
-            f0 = np.stack([refs[r].f0 for r in rows])
-            f1 = np.stack([refs[r].f1 for r in rows])
-            f2 = (1.0 - t) * f0 + t * f1
-            pos = np.argmin(f2, axis=1)
-            at = np.arange(len(rows))
-            take = f2[at, pos] <= f_best[rows]
-            rv = np.stack([refs[r].v for r in rows])[at, pos]
-            idx = np.asarray(rows, dtype=np.int64)
-            v[idx[take]] = rv[take]
+        pair = k * _SCAN_POINTS + j
+        order = np.argsort(pair, kind="stable")
+        ps = pair[order]
+        cuts = [0, *(np.flatnonzero(ps[1:] != ps[:-1]) + 1).tolist(), ps.shape[0]]
+        for a, b in itertools.pairwise(cuts):
+            kk, jj = divmod(int(ps[a]), _SCAN_POINTS)
+            rows = order[a:b]
+            t = fs[rows]
+            lines = c.refine_lines.get((kk, jj))
+            if lines is None:
+                ref = self._refined(c, kk, jj)
+                if not ref.active:
+                    continue
+                lines = self._lines(c, kk, jj, ref)
+                if lines is None:  # beyond the cache: the blend of the window's points
+                    f2 = (1.0 - t[:, None]) * ref.f0 + t[:, None] * ref.f1
+                    pos = np.argmin(f2, axis=1)
+                    f2p = f2[np.arange(rows.shape[0]), pos]
+                    take = f2p <= f_best[rows]
+                    v[rows[take]] = ref.v[pos[take]]
+                    continue
+            seg = np.searchsorted(lines.env_t_np, t, side="right") - 1
+            f2p = (1.0 - t) * lines.f0_np[seg] + t * lines.f1_np[seg]
+            take = f2p <= f_best[rows]
+            v[rows[take]] = lines.v_np[seg[take]]
         return v
 
     def _scan_envelope(self, c: Curves, kk: int) -> tuple[FloatArray, IntArray]:

@@ -72,6 +72,22 @@ class RefineLines:
             array("d", env_t), array("d", ref.v[j]), array("d", ref.f0[j]), array("d", ref.f1[j])
         )
 
+    @property
+    def env_t_np(self) -> FloatArray:
+        return np.frombuffer(self.env_t, dtype=np.float64)
+
+    @property
+    def v_np(self) -> FloatArray:
+        return np.frombuffer(self.v, dtype=np.float64)
+
+    @property
+    def f0_np(self) -> FloatArray:
+        return np.frombuffer(self.f0, dtype=np.float64)
+
+    @property
+    def f1_np(self) -> FloatArray:
+        return np.frombuffer(self.f1, dtype=np.float64)
+
     def best(self, t: float) -> tuple[float, float]:
         """(speed, ΔSOC) of the lowest point at blend weight ``t`` (the same arithmetic as
         ``(1 − t)·f0 + t·f1``)."""

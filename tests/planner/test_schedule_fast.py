@@ -214,3 +214,18 @@ def test_plans_on_the_safety_rule_identical_to_the_direct_computation(
             m.setattr(decision_module, "task_validities", validity_module._validities)
             b = plan(tasks, direct, safety=safety, **kw)
         _compare(a.to_dict(), b.to_dict(), f"case {case}")
+
+
+def test_vectorised_queries_match_point_by_point_exactly(default_table: DeltaSocTable) -> None:
+    # The vectorised query (the optimal policy's subset DP) looks each refinement window's
+    # queries up in its lines' envelope: speeds, ΔSOC and cut-off flags equal to the blend of
+    # all 201 points, twice over (the envelopes made, then reused).
+    fast = TableCostModel(default_table)
+    rng = np.random.default_rng(29)
+    for _ in range(12):
+        c = fast._curves(float(rng.uniform(0.1, 0.4)), float(rng.uniform(100, 1000)))
+        socs = rng.uniform(0.1, 1.0, 300)
+        for _ in range(2):
+            got, want = fast._best(c, socs), fast._best_direct(c, socs)
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)
