@@ -214,7 +214,7 @@ class BatteryMixin:
         self, s: Any, dt_s: float, current_a: float, consumed_ah: float
     ) -> tuple[float, bool]:
         """The mean current over the interval before ``s`` (:func:`interval_current`); a gap
-        is said once in an ``estimate`` event, with what stood in for the missing samples."""
+        is said in a ``telemetry_gap`` event, with what stood in for the missing samples."""
         prev = getattr(self, "_est_consumed_ah", math.nan)
         if s.current_a is None:  # no current reported: no count either (PX4 SIH)
             return current_a, False
@@ -238,7 +238,7 @@ class BatteryMixin:
                 ):
                     f.uncounted_gap_s += dt_s  # the gap was (partly) in flight
             self._emit(
-                "estimate",
+                "telemetry_gap",
                 f"battery telemetry gap of {dt_s:.1f} s; {how}",
                 gap_s=dt_s,
                 gap_counted=counted,

@@ -163,3 +163,42 @@ def test_a_counted_gap_across_the_landing_counts_the_flight_part(
     assert h._flight.charge_as == pytest.approx(12.0 + 801.0)
     h._on_battery_sample(SimpleNamespace(time_s=101.0, voltage_v=12.0, current_a=0.3), 1.0, 0.3)
     assert h._flight.charge_as == pytest.approx(12.0 + 801.0)  # after that: ground, not counted
+
+
+def test_feed_steps_a_gap_with_the_autopilot_count_and_says_so(
+    h: Harness, row: SimpleNamespace
+) -> None:
+    from api.executor.battery import BatteryMixin
+    from api.link.telemetry import BatterySample
+
+    class Fed(BatteryMixin, Harness):
+        pass
+
+    fed = Fed()
+    fed.estimator_factory = None
+    fed._estimator, fed._est_t = None, None
+    samples = [BatterySample(float(t), 11.4, 12.0, 12.0 * t / 3600.0, None) for t in range(0, 11)]
+    # 90 s without battery telemetry; the autopilot counted 12 A throughout; the first sample
+    # after the gap reads 2 A
+    samples.append(BatterySample(100.0, 11.6, 2.0, 12.0 * 100.0 / 3600.0, None))
+    fed.link = SimpleNamespace(
+        now_s=lambda: 0.0,
+        snapshot=lambda: SimpleNamespace(armed=True),
+        battery_samples=lambda after: [s for s in samples[: seen[0]] if s.time_s > after],
+    )
+    seen = [1]
+    fed._feed_estimator()  # the first sample starts the estimator
+    seen[0] = len(samples)
+    fed._flight_started(row, 0.9, 0.01, 6.0)
+    calls: list[dict[str, Any]] = []
+    real = fed._estimator.update
+    fed._estimator.update = lambda dt, v, i, **kw: (
+        calls.append({"dt": dt, **kw}) or real(dt, v, i, **kw)
+    )
+    fed._feed_estimator()
+    gap = [e for e in fed.events if e[0] == "telemetry_gap"]
+    assert len(gap) == 1 and "counted 300 mAh" in gap[0][1], gap
+    assert calls[-1]["dt"] == 90.0 and calls[-1]["mean_current_a"] == pytest.approx(12.0)
+    assert all("mean_current_a" not in c for c in calls[:-1])  # 1 s steps: the sample's own
+    # the flight's charge: 10 s + 90 s at the counted 12 A (not 90 s at the sample's 2 A)
+    assert fed._flight.charge_as == pytest.approx(12.0 * 100.0)
