@@ -23,7 +23,6 @@ from typing import Any
 from planner.drone.profile import DeliveryMission
 from planner.errors import ParameterError
 from planner.schedule.cost import CostModel
-from planner.schedule.plan import decide
 from planner.schedule.recovery import Carry, relaxation_time_s
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task, TaskId
@@ -158,11 +157,11 @@ class Route:
         return [leg.task.id for leg in self.legs]
 
 
-_Step = tuple[bool, float, float, float, Carry] | None
+_Step = tuple[bool, float, float, float, Carry] | None  # GO, margin, speed, end SOC, after
 
 
 def _go(vehicle: FleetVehicle, task: Task, carried: Carry, full: bool = False) -> _Step:
-    """(GO, speed, end SOC, margin, carry after) of ``task`` from ``carried``; None without a
+    """(GO, margin, speed, end SOC, carry after) of ``task`` from ``carried``; None without a
     prediction. The same step as :func:`planner.schedule.plan.chain`: the unavailable charge of
     the tasks before is carried and recovers (when the model splits its ΔSOC). On a
     :attr:`FleetVehicle.credit_free` vehicle the carried charge is left out (unless ``full``):
@@ -181,8 +180,15 @@ def _go(vehicle: FleetVehicle, task: Task, carried: Carry, full: bool = False) -
     else:
         after = Carry(float(c.soc_end))
     end = after.soc_eff
-    d = decide(soc, end, soc - end, float(c.speed_mps), bool(c.hits_cutoff), vehicle.reserve_soc)
-    return d.go, float(c.speed_mps), end, float(d.margin_soc or 0.0), after
+    return (*go_rule(end, bool(c.hits_cutoff), vehicle.reserve_soc), float(c.speed_mps), end, after)
+
+
+def go_rule(soc_end: float, hits_cutoff: bool, reserve_soc: float) -> tuple[bool, float]:
+    """(GO, margin) of one prediction: :func:`planner.schedule.decide`'s rule (NO-GO at
+    cut-off or with the end SOC below the reserve) without its reason text, which a route
+    never shows (a test compares both). [-, 1]"""
+    margin = soc_end - reserve_soc
+    return (not hits_cutoff and not margin < 0.0), float(margin or 0.0)
 
 
 #: A route's state between two tasks: (the battery state the next task starts from, sortie,
@@ -190,10 +196,9 @@ def _go(vehicle: FleetVehicle, task: Task, carried: Carry, full: bool = False) -
 #: to the next.
 Position = tuple[Carry, int, int, float, bool]
 
-# One step's outcome from a (task, battery state, fresh): None when the task is NO-GO even
-# from a fresh battery, else (swapped first, next task's battery state, speed, SOC start,
-# SOC end, margin, flight time).
-_Outcome = tuple[bool, Carry, float, float, float, float, float] | None
+# One step's outcome from a (task, battery state, fresh, sortie): None when the task is NO-GO
+# even from a fresh battery, else (swapped first, next task's battery state, the leg).
+_Outcome = tuple[bool, Carry, Leg] | None
 
 
 class Stepper:
@@ -216,43 +221,44 @@ class Stepper:
         v = self.vehicle
         return (Carry(v.initial_soc), 1, 0, 0.0, v.initial_soc >= 1.0)
 
-    def _outcome(self, task: Task, state: Carry, fresh: bool) -> _Outcome:
+    def _outcome(self, task: Task, state: Carry, fresh: bool, sortie: int) -> _Outcome:
         vehicle = self.vehicle
         swapped = False
         got = _go(vehicle, task, state, self.full)
         if got is None or not got[0]:
             if fresh:
                 return None
-            state, swapped = Carry(1.0), True
+            state, swapped, sortie = Carry(1.0), True, sortie + 1
             key = (task.id, "fresh")  # the same answer for every route: remembered apart
             if key not in self.memo:
                 self.memo[key] = _go(vehicle, task, state, self.full)
             got = self.memo[key]
             if got is None or not got[0]:
                 return None
-        _, speed, end, margin, after = got
+        _, margin, speed, end, after = got
         flight = task_flight_time_s(vehicle.mission, task.distance_m, speed)
-        # the next task starts right after the landing (no ground time)
-        return swapped, after.rest(0.0), speed, state.soc_eff, end, margin, flight
+        leg = Leg(task, sortie, speed, state.soc_eff, end, margin, flight)
+        # the next task starts right after the landing (no ground time; without the carried
+        # charge the state is its SOC alone, which no rest changes)
+        return swapped, after if self.free else after.rest(0.0), leg
 
     def advance(self, pos: Position, task: Task) -> tuple[Position, Leg] | int:
         """Fly ``task`` from ``pos``: the next state and the leg, or (the task is NO-GO even
         from a fresh battery) the swaps counted when it failed."""
         state, sortie, swaps, time_s, fresh = pos
-        key = (task.id, state.soc_eff if self.free else state, fresh)
+        key = (task.id, state.soc_eff if self.free else state, fresh, sortie)
         memo = self.memo
         if key in memo:
             got = memo[key]
         else:
-            got = memo[key] = self._outcome(task, state, fresh)
+            got = memo[key] = self._outcome(task, state, fresh, sortie)
         if got is None:
             return swaps if fresh else swaps + 1
-        swapped, after, speed, soc_start, end, margin, flight = got
+        swapped, after, leg = got
         if swapped:
             sortie, swaps = sortie + 1, swaps + 1
             time_s += self.vehicle.swap_time_s
-        leg = Leg(task, sortie, speed, soc_start, end, margin, flight)
-        return (after, sortie, swaps, time_s + flight, False), leg
+        return (after, sortie, swaps, time_s + leg.flight_time_s, False), leg
 
 
 def evaluate_route(

@@ -22,7 +22,7 @@ the gap.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 
 from planner.fleet.incremental import Solution
 from planner.fleet.route import FleetVehicle, Position, Route
@@ -55,39 +55,6 @@ def _better(a: Key, b: Key) -> bool:
     return False
 
 
-_Check = Callable[[float, float, float], bool]
-
-
-def _hopeless(objective: str, key: Key) -> _Check:
-    """``check(span, swaps, total)``: True when every key at least (span, swaps, total),
-    component by component, is no improvement on ``key``.
-
-    :func:`_better` is monotone (a key component-wise at least a key that is no better is no
-    better either), so a move whose routes' lower bounds give such a key can be rejected. The
-    time bounds are lowered by a relative 1e-10 first: they are summed in another order than
-    :func:`objective_key` sums the routes, and rounding must never lift them above the key.
-    """
-    y = key
-    lo = [v - 1e-9 * max(1.0, abs(v)) for v in y]
-    hi = [v + 1e-9 * max(1.0, abs(v)) for v in y]
-
-    def check(span: float, swaps: float, total: float) -> bool:
-        span -= 1e-10 * max(1.0, abs(span))
-        total -= 1e-10 * max(1.0, abs(total))
-        first, second = (span, swaps) if objective == "makespan" else (swaps, span)
-        if first < lo[0]:
-            return False
-        if first > hi[0]:
-            return True
-        if second < lo[1]:
-            return False
-        if second > hi[1]:
-            return True
-        return not total < lo[2]
-
-    return check
-
-
 #: One changed vehicle of a move: (vehicle, length of the current order's prefix it keeps, the
 #: tasks after it, lower bound of the new route's time [s], of its swaps).
 _Part = tuple[int, int, list[int], float, int]
@@ -110,7 +77,7 @@ class _Search:
         self.prune = prune
         self.seen: set[tuple[int, tuple[int, ...]]] = set()
         self.key: Key = objective_key(self.sol.routes, objective)
-        self.check: _Check = _hopeless(objective, self.key)
+        self._fixed()
 
     def _fixed(self) -> None:
         """Per round: span, swaps and total time of the routes a move on vehicle a (and b)
@@ -124,20 +91,42 @@ class _Search:
             [max((times[i] for i in range(m) if i not in (a, b)), default=0.0) for b in range(m)]
             for a in range(m)
         ]
-        self.check = _hopeless(self.objective, self.key)
+        tol = [1e-9 * max(1.0, abs(v)) for v in self.key]  # _better's
+        self.lo = [v - e for v, e in zip(self.key, tol, strict=True)]
+        self.hi = [v + e for v, e in zip(self.key, tol, strict=True)]
 
     def hopeless(self, a: int, b: int, lbs: Sequence[tuple[float, int]]) -> bool:
         """The lower bounds ``lbs`` (time [s], swaps) of the new routes of a move on vehicles
         ``a`` and ``b`` (``a`` twice for a move within one route) already prove it no
-        improvement."""
+        improvement: every key at least the bounds' key, component by component, is no better
+        than the current one.
+
+        :func:`_better` is monotone (a key component-wise at least a key that is no better is
+        no better either), so the move can be rejected. The time bounds are lowered by a
+        relative 1e-10 first: they are summed in another order than :func:`objective_key` sums
+        the routes, and rounding must never lift them above the key.
+        """
         span = self.span_without[a][b]
         swaps = self.total_swaps - self.swaps[a] - (self.swaps[b] if b != a else 0)
         total = self.total_s - self.times[a] - (self.times[b] if b != a else 0.0)
         for time_lb, swaps_lb in lbs:
-            span = max(span, time_lb)
+            if time_lb > span:
+                span = time_lb
             swaps += swaps_lb
             total += time_lb
-        return self.check(span, swaps, total)
+        span -= 1e-10 * max(1.0, span)
+        total -= 1e-10 * max(1.0, total)
+        lo, hi = self.lo, self.hi
+        first, second = (span, swaps) if self.objective == "makespan" else (swaps, span)
+        if first < lo[0]:
+            return False
+        if first > hi[0]:
+            return True
+        if second < lo[1]:
+            return False
+        if second > hi[1]:
+            return True
+        return not total < lo[2]
 
     def try_move(self, parts: list[_Part]) -> bool:
         """Fly the move's changed routes and make it current when it improves the objective.

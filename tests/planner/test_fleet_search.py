@@ -226,3 +226,16 @@ def test_floors_never_exceed_a_flown_route(default_table: DeltaSocTable) -> None
             if r.feasible:
                 assert sum(flight_time_floor_s(v, leg.task) for leg in r.legs) <= r.time_s
                 assert math.isfinite(r.time_s)
+
+
+def test_go_rule_is_the_decision_rule() -> None:
+    """The route model's GO and margin are decide()'s, on random and boundary predictions."""
+    from planner.fleet.route import go_rule
+    from planner.schedule.decision import decide
+
+    rng = random.Random(23)
+    cases = [(0.1, False, 0.1), (0.1, True, 0.1), (0.0999999, False, 0.1), (0.5, False, 0.0)]
+    cases += [(rng.uniform(-0.1, 1.0), rng.random() < 0.2, rng.uniform(0, 0.5)) for _ in range(300)]
+    for end, hits, reserve in cases:
+        d = decide(0.9, end, 0.9 - end, 8.0, hits, reserve)
+        assert go_rule(end, hits, reserve) == (d.go, float(d.margin_soc or 0.0))
