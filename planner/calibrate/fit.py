@@ -17,6 +17,9 @@ vertical model of :class:`~planner.drone.Airframe`.
 Standard errors: from the Jacobian at the optimum, ``σ²·(JᵀJ)⁻¹``, on 1 s bin averages,
 inflated for the residuals' lag-1 autocorrelation ρ by ``(1+ρ)/(1−ρ)`` (effective sample
 count), so two logs of the same flight sampled differently agree within them.
+
+The model itself is :mod:`planner.calibrate.model`; the calibrated airframe and the take-off and
+landing overhead are made by :mod:`planner.calibrate.airframe`.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
+from planner.calibrate.airframe import calibrated_airframe, transition_overhead_s
+from planner.calibrate.model import COEFFICIENT_NAMES, PowerCoefficients, model_power_w
 from planner.calibrate.samples import FlightSamples, Regime, classify
 from planner.drone.airframe import Airframe
 from planner.drone.validity import AirframeValidity
@@ -36,67 +41,11 @@ from planner.types import FloatArray
 
 __all__ = ["PowerCoefficients", "PowerFit", "fit_power", "model_power_w"]
 
-_NAMES = ("base_w", "induced_w_per_n15", "cd_area_m2", "climb_w_per_n_mps", "descent_w_per_n_mps")
 #: Relative mass span below which P0 is fixed at 0 (see the module docstring).
 MASS_SPAN_MIN = 0.05
 #: Envelope margins (assumptions): mass ± 2 %, speeds ± 0.5 m/s.
 MASS_MARGIN_FRAC = 0.02
 SPEED_MARGIN_MPS = 0.5
-
-
-@dataclass(frozen=True, slots=True)
-class PowerCoefficients:
-    """The fitted coefficients (motor side).
-
-    Attributes
-    ----------
-    base_w : float
-        P0. [W]
-    induced_w_per_n15 : float
-        k_T. [W/N^1.5]
-    cd_area_m2 : float
-        C_d·A for level flight. [m²]
-    climb_w_per_n_mps, descent_w_per_n_mps : float
-        k_climb, k_descent. [W/(N·m/s)]
-    """
-
-    base_w: float
-    induced_w_per_n15: float
-    cd_area_m2: float
-    climb_w_per_n_mps: float
-    descent_w_per_n_mps: float
-
-    def as_array(self) -> FloatArray:
-        return np.array([getattr(self, n) for n in _NAMES], dtype=np.float64)
-
-    def to_dict(self) -> dict[str, float]:
-        return {n: float(getattr(self, n)) for n in _NAMES}
-
-
-def model_power_w(
-    c: PowerCoefficients | FloatArray,
-    mass_kg: FloatArray,
-    speed_h_mps: FloatArray,
-    speed_v_mps: FloatArray,
-    regime: np.ndarray,
-    *,
-    air_density_kg_m3: float = 1.225,
-    gravity_m_s2: float = 9.81,
-) -> FloatArray:
-    """Motor-side power of the model for samples of a given regime (module docstring). [W]"""
-    p = c.as_array() if isinstance(c, PowerCoefficients) else np.asarray(c, dtype=np.float64)
-    p0, kt, cda, kc, kd = p
-    w = np.asarray(mass_kg, dtype=np.float64) * gravity_m_s2
-    drag = 0.5 * air_density_kg_m3 * cda * np.asarray(speed_h_mps) ** 2
-    level = p0 + kt * np.sqrt(w**2 + drag**2) ** 1.5
-    hover = p0 + kt * w**1.5
-    vz = np.asarray(speed_v_mps, dtype=np.float64)
-    out = np.where(
-        regime == Regime.CLIMB,
-        hover + kc * w * vz,
-        np.where(regime == Regime.DESCENT, hover + kd * w * vz, level),
-    )
-    return np.asarray(out, dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -340,7 +289,7 @@ def fit_power(
         residual_rms_w=float(np.sqrt(np.mean(r**2))),
         source=f"socplan calibrate: {len(flights)} flight(s), {n} s of steady flight",
     )
-    overheads = [_transition_overhead_s(fl, x, converter_efficiency, rho, g) for fl in flights]
+    overheads = [transition_overhead_s(fl, x, converter_efficiency, rho, g) for fl in flights]
     for pf, oh in zip(per_flight, overheads, strict=True):
         pf["transition_overhead_s"] = oh
     known = [o for o in overheads if math.isfinite(o)]
@@ -351,7 +300,7 @@ def fit_power(
     return PowerFit(
         coefficients=coeffs,
         std_errors=errors,
-        fixed=tuple(n for n, f in zip(_NAMES, free, strict=True) if not f),
+        fixed=tuple(n for n, f in zip(COEFFICIENT_NAMES, free, strict=True) if not f),
         residual_rms_w=validity.residual_rms_w,
         per_flight=per_flight,
         validity=validity,
@@ -360,78 +309,4 @@ def fit_power(
         counts=counts,
         notes=tuple(notes),
         transition_overhead_s=overhead,
-    )
-
-
-def _transition_overhead_s(
-    fl: FlightSamples, x: FloatArray, eta: float, rho: float, g: float
-) -> float:
-    """Seconds at hover power per take-off and per landing that the flight spent beyond an
-    ideal profile of itself (legs at the steady climb, descent and cruise speeds). [s]
-
-    Ideal energy: per take-off, climb and descent of the flight's height at the median steady
-    vertical speed, plus the whole horizontal path flown at the median steady cruise speed,
-    all at the fitted model's power. The measured energy (η·V·I while powered) minus the ideal
-    one, over (2 × take-offs × hover power), is the overhead; NaN without level flight.
-    """
-    reg = classify(fl)
-    t, p = fl.time_s, fl.power_w * eta
-    dt = np.gradient(t)
-    on = p > 5.0
-    air = fl.alt_m > 1.0
-    takeoffs = int(np.sum(np.diff(air.astype(np.int64)) == 1)) + int(air[0])
-    vert = (reg == Regime.CLIMB) | (reg == Regime.DESCENT)
-    level = (reg == Regime.LEVEL) & (fl.speed_h_mps > 1.0)
-    if takeoffs == 0 or not vert.any() or not level.any():
-        return math.nan
-    vv = float(np.median(np.abs(fl.speed_v_mps[vert])))
-    vc = float(np.median(fl.speed_h_mps[level]))
-    m = np.array([fl.mass_kg])
-
-    def power(r: Regime, vh: float, vz: float) -> float:
-        out = model_power_w(
-            x,
-            m,
-            np.array([vh]),
-            np.array([vz]),
-            np.array([int(r)]),
-            air_density_kg_m3=rho,
-            gravity_m_s2=g,
-        )
-        return float(out[0])
-
-    h = float(fl.alt_m.max())
-    path = float(np.sum((fl.speed_h_mps * dt)[on]))
-    ideal = takeoffs * (h / vv) * (power(Regime.CLIMB, 0.0, vv) + power(Regime.DESCENT, 0.0, -vv))
-    ideal += path / vc * power(Regime.LEVEL, vc, 0.0)
-    measured = float(np.sum((p * dt)[on]))
-    return (measured - ideal) / (2 * takeoffs * power(Regime.LEVEL, 0.0, 0.0))
-
-
-def calibrated_airframe(
-    base: Airframe,
-    c: PowerCoefficients,
-    validity: AirframeValidity,
-    landed: list[float],
-    name: str | None,
-    flights: list[FlightSamples],
-    notes: list[str],
-) -> Airframe:
-    """The base airframe with the fitted coefficients mapped onto the seed's model."""
-    n = base.n_rotors
-    k = base.thrust_constant
-    poly = (c.base_w / n, 0.0, 0.0, c.induced_w_per_n15 * k**1.5 / n)
-    sources = ", ".join(sorted({f.source.rsplit("/", 1)[-1] for f in flights if f.source}))
-    return replace(
-        base,
-        name=name or f"{base.name}-calibrated",
-        power_poly_w=poly,
-        cd_af_m2=max(c.cd_area_m2, 1e-6),
-        climb_w_per_n_mps=c.climb_w_per_n_mps,
-        descent_w_per_n_mps=c.descent_w_per_n_mps,
-        landed_power_w=float(np.median(landed)) if landed else 0.0,
-        validity=validity,
-        source=f"calibrated by socplan calibrate from {sources or 'flight logs'}; geometry, "
-        f"masses and limits from {base.name}",
-        assumptions=(*base.assumptions, *notes),
     )
