@@ -3,7 +3,9 @@
 Everything the lifespan puts on ``app.state`` is reached through an ``Annotated`` alias here
 (``SettingsDep``, ``StoreDep``, ``TableDep``, ``FleetDep``), so tests can swap any of them with
 ``app.dependency_overrides``. They are ``async`` because they only read ``app.state``: a plain
-``def`` dependency would cost a thread-pool round trip per request each.
+``def`` dependency would cost a thread-pool round trip per request each. The two hot routes,
+``GET /v1/health`` and ``POST /v1/plans``, read ``app.state`` themselves: FastAPI's dependency
+solving costs more per request than the route's own work there (issue 17).
 
 The token guard runs **before** the request body is read: a commanding request without the
 right token is answered 401 whatever its body holds, and nothing else happens.

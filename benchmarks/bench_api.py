@@ -27,22 +27,28 @@ Run::
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import os
 import shutil
-import signal
-import socket
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 import httpx
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from service_load import (
+    free_port,
+    hey_command,
+    hey_phase,
+    load_average,
+    settle,
+    start_socplan,
+    stop,
+    wait_up,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -106,21 +112,6 @@ uvicorn.Server(config).run(sockets=[sock])
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_socplan(repo: Path, data_dir: Path, port: int) -> subprocess.Popen[str]:
-    env = {**os.environ, "PYTHONPATH": str(repo)}
-    cmd = [sys.executable, "-m", "api", "serve", "--port", str(port), "--data-dir", str(data_dir)]
-    cmd += ["--log-level", "warning"]
-    return subprocess.Popen(
-        cmd, cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-
-
 def start_hello(port: int) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-c", HELLO_APP, str(port)],
@@ -130,126 +121,11 @@ def start_hello(port: int) -> subprocess.Popen[str]:
     )
 
 
-def wait_up(url: str, proc: subprocess.Popen[str], timeout_s: float) -> float:
-    """Seconds from now until ``GET url`` answers 200."""
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < timeout_s:
-        if proc.poll() is not None:
-            out = proc.stdout.read() if proc.stdout else ""
-            raise RuntimeError(f"server exited with {proc.returncode}:\n{out}")
-        try:
-            if httpx.get(url, timeout=1.0).status_code == 200:
-                return time.perf_counter() - t0
-        except httpx.TransportError:
-            pass
-        time.sleep(0.02)
-    raise RuntimeError(f"{url} not up within {timeout_s} s")
-
-
-def _tree(pid: int) -> list[int]:
-    """``pid`` and its live descendants (the service's work-pool processes)."""
-    out, todo = [], [pid]
-    while todo:
-        p = todo.pop()
-        out.append(p)
-        for task in Path(f"/proc/{p}/task").glob("*"):
-            try:
-                todo += [int(c) for c in (task / "children").read_text().split()]
-            except OSError:
-                pass
-    return out
-
-
-def cpu_s(pid: int) -> float:
-    """User + system CPU seconds so far of a process and its live descendants (Linux /proc):
-    plans above 6 tasks and the exact orders run in the service's work pool (api.workers), so
-    the main process alone would miss their CPU. (A worker killed during a phase takes its
-    CPU with it; none is with these bodies and the default deadline.)"""
-    total = 0
-    for p in _tree(pid):
-        try:
-            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        total += int(fields[11]) + int(fields[12])
-    return total / os.sysconf("SC_CLK_TCK")
-
-
-def stop(proc: subprocess.Popen[str]) -> None:
-    """Stop a server and whatever it started: its work-pool processes (a forkserver and its
-    workers) were seen outliving a service killed after the 10 s grace, as orphans."""
-    tree = _tree(proc.pid)[1:]
-    proc.terminate()
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    for pid in tree:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-
-
-def hey(
-    url: str, body: Any | None, rate_hz: float, duration_s: float, connections: int, pid: int
-) -> dict[str, Any]:
-    """One load phase with ``hey``; latencies in ms."""
-    cmd = ["hey", "-z", f"{duration_s:g}s", "-c", str(connections)]
-    cmd += ["-q", f"{rate_hz / connections:g}", "-t", "20", "-o", "csv"]
-    tmp = None
-    if body is not None:
-        tmp = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
-        json.dump(body, tmp)
-        tmp.close()
-        cmd += ["-m", "POST", "-T", "application/json", "-D", tmp.name]
-    c0 = cpu_s(pid)
-    t0 = time.perf_counter()
-    try:
-        out = subprocess.run([*cmd, url], capture_output=True, text=True, check=True).stdout
-    finally:
-        if tmp is not None:
-            os.unlink(tmp.name)
-    elapsed = time.perf_counter() - t0
-    c1 = cpu_s(pid)
-    rows = list(csv.DictReader(io.StringIO(out)))
-    lat = sorted(float(r["response-time"]) * 1e3 for r in rows)
-    codes: dict[str, int] = {}
-    for r in rows:
-        codes[r["status-code"]] = codes.get(r["status-code"], 0) + 1
-    n = len(lat)
-    if n == 0:
-        return {"requests": 0, "rps": 0.0, "p50_ms": float("nan"), "p99_ms": float("nan"),
-                "max_ms": float("nan"), "cpu_ms": float("nan"), "codes": codes}  # fmt: skip
-    return {
-        "requests": n,
-        "rps": n / elapsed,
-        "p50_ms": statistics.median(lat),
-        "p99_ms": lat[min(n - 1, int(0.99 * n))],
-        "max_ms": lat[-1],
-        "cpu_ms": (c1 - c0) * 1e3 / n,
-        "codes": codes,
-    }
-
-
 def row(name: str, r: dict[str, Any]) -> str:
     return (
         f"| {name} | {r['requests']} | {r['rps']:.0f} | {r['p50_ms']:.1f} | {r['p99_ms']:.1f} | "
         f"{r['max_ms']:.0f} | {r['cpu_ms']:.2f} | {json.dumps(r['codes'])} |"
     )
-
-
-def settle(pid: int, timeout_s: float = 120.0) -> None:
-    """Wait until the service's process tree is idle (under 5 % of a CPU over 1 s): its work
-    pool starts its processes (each imports the planner and loads the table) in the background,
-    and that CPU must not be counted against the first phase's requests."""
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < timeout_s:
-        c0 = cpu_s(pid)
-        time.sleep(1.0)
-        if cpu_s(pid) - c0 < 0.05:
-            return
 
 
 def run_service(
@@ -264,14 +140,25 @@ def run_service(
     wait_up(f"{base}/v1/health", proc, 600)
     for name in args.bodies.split(","):  # warm the prepared task curves
         httpx.post(f"{base}/v1/plans", json=BODIES[name], timeout=60)
+    if args.max_kept > 0:  # fill the store to its limit: every timed plan then removes one
+        fill_store(f"{base}/v1/plans", args.max_kept)
     settle(proc.pid)
-    results[f"{label} GET /v1/health"] = hey(
+    results[f"{label} GET /v1/health"] = hey_phase(
         f"{base}/v1/health", None, args.rate, args.duration, args.connections, proc.pid
     )
     for name in args.bodies.split(","):
-        results[f"{label} POST /v1/plans {name}"] = hey(
+        results[f"{label} POST /v1/plans {name}"] = hey_phase(
             f"{base}/v1/plans", BODIES[name], args.rate, args.duration, args.connections, proc.pid
         )
+
+
+def fill_store(url: str, n: int) -> None:
+    """``n`` all-GO plans as fast as the service takes them (4 connections)."""
+    with tempfile.NamedTemporaryFile("w", suffix=".json") as f:
+        json.dump(BODIES["all-go"], f)
+        f.flush()
+        cmd = hey_command(url, body_file=f.name, requests=n, connections=4, timeout_s=60)
+        subprocess.run(cmd, capture_output=True, check=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -286,13 +173,22 @@ def main(argv: list[str] | None = None) -> int:
         help="also run the service of this git ref (a temporary worktree) first: before/after",
     )
     ap.add_argument("--bodies", default=",".join(BODIES), help="comma-separated body names")
+    ap.add_argument(
+        "--max-kept",
+        type=int,
+        default=0,
+        help="run the services with SOCPLAN_PLANS_MAX_KEPT=N and fill their store to it before "
+        "the timed phases (the steady state of a long-running service: each plan removes the "
+        "oldest); 0: the default limit (10 000), not reached",
+    )
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args(argv)
     if shutil.which("hey") is None:
         print("bench_api: needs `hey` (apt-get install -y hey)", file=sys.stderr)
         return 2
+    env = {"SOCPLAN_PLANS_MAX_KEPT": str(args.max_kept)} if args.max_kept > 0 else {}
     results: dict[str, dict[str, Any]] = {}
-    load0 = os.getloadavg()[0]
+    load0 = load_average()
     with tempfile.TemporaryDirectory() as tmp:
         services: list[tuple[str, Path]] = []
         if args.baseline_ref is not None:
@@ -308,10 +204,10 @@ def main(argv: list[str] | None = None) -> int:
         try:
             wait_up(f"http://127.0.0.1:{hport}/hello", hello, 60)
             hello_url = f"http://127.0.0.1:{hport}/hello"
-            results["hello GET"] = hey(
+            results["hello GET"] = hey_phase(
                 hello_url, None, args.rate, args.duration, args.connections, hello.pid
             )
-            results["hello POST (Table IX body)"] = hey(
+            results["hello POST (Table IX body)"] = hey_phase(
                 hello_url, BODIES["all-go"], args.rate, args.duration, args.connections, hello.pid
             )
             for k, (label, repo) in enumerate(services):
@@ -320,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
                 for table in (Path(tmp) / f"data-{k - 1}").glob("*.npz"):
                     shutil.copy(table, data)  # the same table: built once per run
                 sport = free_port()
-                socplan = start_socplan(repo, data, sport)
+                socplan = start_socplan(repo, data, sport, env)
                 try:
                     run_service(args, label, sport, socplan, results)
                 finally:
@@ -332,11 +228,12 @@ def main(argv: list[str] | None = None) -> int:
                     ["git", "-C", str(ROOT), "worktree", "remove", "--force",
                      str(Path(tmp) / "baseline")], capture_output=True,
                 )  # fmt: skip
-    load1 = os.getloadavg()[0]
+    load1 = load_average()
     print(
         f"hey -c {args.connections}, {args.rate:g} req/s offered, {args.duration:g} s per phase; "
         f"service from {args.repo}"
         + (f", before: git ref {args.baseline_ref}" if args.baseline_ref else "")
+        + (f"; store full at plans_max_kept {args.max_kept}" if args.max_kept > 0 else "")
     )
     print("| phase | answered | req/s | p50 ms | p99 ms | max ms | server CPU ms/req | codes |")
     print("|---|---|---|---|---|---|---|---|")

@@ -26,15 +26,12 @@ Run::
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import math
 import os
 import shutil
 import signal
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -45,7 +42,15 @@ from typing import Any
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_api import free_port, start_socplan, stop, wait_up
+from service_load import (
+    free_port,
+    hey_command,
+    hey_stats,
+    load_average,
+    start_socplan,
+    stop,
+    wait_up,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -72,39 +77,24 @@ def heavy_range_body(steps: int, n_points: int = 200) -> dict[str, Any]:
     }
 
 
-def _stats(out: str) -> dict[str, Any]:
-    rows = list(csv.DictReader(io.StringIO(out)))
-    lat = sorted(float(r["response-time"]) * 1e3 for r in rows)
-    codes: dict[str, int] = {}
-    for r in rows:
-        codes[r["status-code"]] = codes.get(r["status-code"], 0) + 1
-    n = len(lat)
-    if n == 0:
-        return {"requests": 0, "codes": codes}
-    return {
-        "requests": n,
-        "p50_ms": statistics.median(lat),
-        "p99_ms": lat[min(n - 1, int(0.99 * n))],
-        "max_ms": lat[-1],
-        "codes": codes,
-    }
-
-
 def health_phase(base: str, rate_hz: float, duration_s: float) -> dict[str, Any]:
-    cmd = ["hey", "-z", f"{duration_s:g}s", "-c", "1", "-q", f"{rate_hz:g}", "-t", "30"]
-    out = subprocess.run(
-        [*cmd, "-o", "csv", f"{base}/v1/health"], capture_output=True, text=True, check=True
-    ).stdout
-    return _stats(out)
+    cmd = hey_command(f"{base}/v1/health", duration_s=duration_s, rate_hz=rate_hz, timeout_s=30)
+    return hey_stats(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
 
 
 def loaded_phase(
     base: str, body_file: str, rate_hz: float, duration_s: float, warmup_s: float
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Health while ``hey -c 8`` keeps eight heavy range requests in flight."""
-    cmd = ["hey", "-z", f"{duration_s + warmup_s + 5:g}s", "-c", "8", "-t", "300", "-o", "csv"]
+    cmd = hey_command(
+        f"{base}/v1/range",
+        body_file=body_file,
+        duration_s=duration_s + warmup_s + 5,
+        connections=8,
+        timeout_s=300,
+    )
     heavy = subprocess.Popen(
-        [*cmd, "-m", "POST", "-T", "application/json", "-D", body_file, f"{base}/v1/range"],
+        cmd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -119,7 +109,7 @@ def loaded_phase(
         except subprocess.TimeoutExpired:
             heavy.kill()
             out, _ = heavy.communicate()
-    return health, _stats(out)
+    return health, hey_stats(out)
 
 
 def body_413_s(host: str, port: int) -> tuple[float, str]:
@@ -219,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     if shutil.which("hey") is None:
         print("bench_health_under_load: needs `hey` (apt-get install -y hey)", file=sys.stderr)
         return 2
-    load0 = os.getloadavg()[0]
+    load0 = load_average()
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(heavy_range_body(args.heavy_steps), f)
         body_file = f.name
@@ -230,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         runs["after"] = run_repo(args.repo.resolve(), args, body_file)
     finally:
         os.unlink(body_file)
-    load1 = os.getloadavg()[0]
+    load1 = load_average()
     print(
         f"health: hey -c 1 at {args.health_rate:g} req/s for {args.duration:g} s; heavy: hey -c 8 "
         f"POST /v1/range, route of ~{args.heavy_steps} steps; work_deadline_s {args.deadline:g}"

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Request
-from fastapi.responses import JSONResponse
+from fastapi import APIRouter, Request, Response
 
 import planner
-from api.deps import FleetDep, GuardedRoute, StoreDep
+from api.deps import GuardedRoute
 from api.schemas import Health
 
 router = APIRouter(tags=["health"], route_class=GuardedRoute)
@@ -23,14 +22,17 @@ router = APIRouter(tags=["health"], route_class=GuardedRoute)
         507: {"description": "Degraded: the disk is full"},
     },
 )
-async def health(request: Request, store: StoreDep, fleet: FleetDep) -> Any:
+async def health(request: Request) -> Any:
     """``ok`` (200) when the table is loaded and the database answers and can record; else
     ``degraded``, with 503 (507 for a full disk) when the store cannot record, so that a
     probe sees it. The periodic integrity check runs in the store's background thread; here
     only the cheap checks run (a query, the file is still the one opened).
 
     ``async``: one count on the local database costs less than a thread hop. The count of
-    registered vehicles is the database probe as well (an answer is a working database)."""
+    registered vehicles is the database probe as well (an answer is a working database).
+    The store and fleet are read off ``app.state`` and the answer is encoded here, not by
+    FastAPI's dependency and response machinery (a third of the route's CPU)."""
+    store, fleet = request.app.state.store, request.app.state.fleet
     try:
         vehicles, db_ok = store.vehicle_count(), True
     except Exception:  # the database is down: report it, do not fail the probe
@@ -51,7 +53,5 @@ async def health(request: Request, store: StoreDep, fleet: FleetDep) -> Any:
         database_writable=fault is None and db_ok,
         database_detail=fault if fault is not None else (None if db_ok else "no answer"),
     )
-    if doc.status == "ok":
-        return doc
-    status = 507 if store.fault_full else 503
-    return JSONResponse(doc.model_dump(mode="json"), status_code=status)
+    status = 200 if doc.status == "ok" else 507 if store.fault_full else 503
+    return Response(doc.model_dump_json(), status_code=status, media_type="application/json")

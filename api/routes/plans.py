@@ -20,7 +20,7 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
-from api.deps import FleetDep, GuardedRoute, OptionalTokenDep, StoreDep, TableDep, TokenDep
+from api.deps import GuardedRoute, OptionalTokenDep, StoreDep, TokenDep
 from api.errors import ConflictError, FieldError, NotFoundError
 from api.plan_quota import store_plan
 from api.schemas import Message, PlanList, PlanOut, PlanRequest
@@ -71,9 +71,7 @@ def new_id() -> str:
     responses={404: {"description": "No such vehicle", "model": Message}},
     openapi_extra={"requestBody": {"content": {"application/json": {"example": TABLE_IX_REQUEST}}}},
 )
-async def create_plan(
-    body: PlanRequest, table: TableDep, store: StoreDep, fleet: FleetDep, request: Request
-) -> Any:
+async def create_plan(body: PlanRequest, request: Request) -> Any:
     """Order the tasks by ``policy``, pick each task's energy-best speed from the table, chain
     the SOC from ``initial_soc``, and decide GO/NO-GO per task on the executor's rule: GO only
     if ``soc_end − k·σ ≥ reserve_soc``, inside the models' validity envelope, and no battery
@@ -82,6 +80,11 @@ async def create_plan(
     SOC estimate and σ. The classic (linear, ideal-battery) model's figures are given beside
     the battery-aware ones."""
     from api.vehicle_model import decision_context, needs_build
+
+    # Off app.state, not by dependencies: FastAPI's dependency solving cost more than the
+    # three attribute reads (the hot route of the service; issue 17).
+    state = request.app.state
+    table, store, fleet = state.table, state.store, state.fleet
 
     soc_given = body.initial_soc
     if body.vehicle_id is not None and "initial_soc" not in body.model_fields_set:
