@@ -16,18 +16,32 @@ answers per instance:
   (swap when the next task is NO-GO), the model the engine optimises, so the figures compare;
 * **exact** (n ≤ 7): :func:`planner.fleet.exact_search`.
 
+``--baseline-ref REF`` also runs the engine of commit REF (its ``planner`` package, extracted with
+``git archive``) in a child process on the same instances, interleaved with this one's (the
+child is asked each case right before this process runs it, so both see the same machine
+load), and prints both CPU times, their ratio and whether the plans are identical.
+
 Run::
 
     python benchmarks/bench_fleet.py [--vehicles 5 --tasks 30 --instances 3 --seconds 10]
+        [--baseline-ref 7e212d2~1]
 """
 
 from __future__ import annotations
 
 import argparse
+import io
+import json
+import os
 import random
 import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
-from typing import Any
+from pathlib import Path
+from typing import IO, Any
 
 from planner.fleet import FleetVehicle, evaluate_route, exact_search, objective_key, plan_fleet
 from planner.schedule import Task, as_cost_model
@@ -47,6 +61,85 @@ def instance(rng: random.Random, cost: Any, mission: Any, m: int, n: int) -> tup
         for k in range(m)
     ]
     return vehicles, tasks
+
+
+# The baseline engine's side: reads one case per line (tasks, vehicles, objective), answers
+# with its CPU time and plan. Runs with PYTHONPATH set to the baseline's extracted tree only.
+_CHILD = """
+import json, sys, time
+from planner.fleet import FleetVehicle, plan_fleet
+from planner.schedule import Task, as_cost_model
+from planner.table import DroneModel, TableAxes, build_table
+table = build_table(DroneModel.default(), TableAxes.paper())
+cost, mission = as_cost_model(table), table.model.mission
+print(json.dumps({"ready": True}), flush=True)
+for line in sys.stdin:
+    case = json.loads(line)
+    tasks = [Task(i, w, d) for i, w, d in case["tasks"]]
+    vehicles = [FleetVehicle(i, cost, mission, s, r, g) for i, s, r, g in case["vehicles"]]
+    c0 = time.process_time()
+    p = plan_fleet(vehicles, tasks, case["objective"])
+    cpu = time.process_time() - c0
+    out = {"cpu": cpu, "makespan": p.makespan_s, "swaps": p.battery_swaps,
+           "orders": [r.order for r in p.routes]}
+    print(json.dumps(out), flush=True)
+"""
+
+
+class Baseline:
+    """The engine of another commit in a child process (see the module docstring)."""
+
+    def __init__(self, ref: str) -> None:
+        root = Path(__file__).resolve().parent.parent
+        self._dir = tempfile.TemporaryDirectory(prefix="bench_fleet_base_")
+        archive = subprocess.run(
+            ["git", "-C", str(root), "archive", ref, "planner"],
+            check=True,
+            capture_output=True,
+        ).stdout
+        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+            tar.extractall(self._dir.name, filter="data")
+        env = {**os.environ, "PYTHONPATH": self._dir.name}
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", _CHILD],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            cwd=self._dir.name,
+            env=env,
+        )
+        assert self._readline()["ready"]
+
+    def _readline(self) -> dict[str, Any]:
+        out: IO[str] | None = self._proc.stdout
+        assert out is not None
+        line = out.readline()
+        if not line:
+            raise RuntimeError("the baseline engine's process ended")
+        return dict(json.loads(line))
+
+    def plan(
+        self, vehicles: list[FleetVehicle], tasks: list[Task], objective: str
+    ) -> dict[str, Any]:
+        case = {
+            "tasks": [(t.id, t.payload_kg, t.distance_m) for t in tasks],
+            "vehicles": [(v.id, v.initial_soc, v.reserve_soc, v.swap_time_s) for v in vehicles],
+            "objective": objective,
+        }
+        assert self._proc.stdin is not None
+        self._proc.stdin.write(json.dumps(case) + "\n")
+        self._proc.stdin.flush()
+        return self._readline()
+
+    def close(self) -> None:
+        if self._proc.stdin is not None:
+            self._proc.stdin.close()
+        try:
+            self._proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._dir.cleanup()
 
 
 def ortools_plan(
@@ -136,28 +229,60 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="OR-Tools time limit")
     ap.add_argument("--small", type=int, default=6, help="tasks of the exact comparison")
     ap.add_argument("--seed", type=int, default=17)
+    ap.add_argument("--baseline-ref", help="also run this commit's engine (git ref)")
+    ap.add_argument("--no-ortools", action="store_true", help="skip the OR-Tools column")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     table = build_table(DroneModel.default(), TableAxes.paper())
     cost, mission = as_cost_model(table), table.model.mission
     print(f"table built in {time.perf_counter() - t0:.1f} s")
+    base = Baseline(args.baseline_ref) if args.baseline_ref else None
+    try:
+        rng = _fleet_table(args, cost, mission, base)
+    finally:
+        if base is not None:
+            base.close()
+    _exact_table(args, cost, mission, rng)
+    return 0
+
+
+def _fleet_table(
+    args: argparse.Namespace, cost: Any, mission: Any, base: Baseline | None
+) -> random.Random:
     rng = random.Random(args.seed)
     print(f"\n{args.vehicles} vehicles x {args.tasks} tasks, {args.instances} instances")
-    print("| instance | objective | engine makespan s | swaps | CPU s | OR-Tools makespan s "
-          "(re-evaluated) | swaps (re-evaluated) | swaps OR-Tools planned | "
-          "engine/OR-Tools |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
+    head = "| instance | objective | engine makespan s | swaps | CPU s |"
+    if base is not None:
+        head += f" {args.baseline_ref} CPU s | ratio | same plan |"
+    head += (" OR-Tools makespan s (re-evaluated) | swaps (re-evaluated) | "
+             "swaps OR-Tools planned | engine/OR-Tools |")  # fmt: skip
+    print(head)
+    print("|---" * (head.count("|") - 1) + "|")
     ratios: dict[str, list[float]] = {"makespan": [], "swaps": []}
+    cpus: list[tuple[float, float]] = []
     for inst in range(args.instances):
         vehicles, tasks = instance(rng, cost, mission, args.vehicles, args.tasks)
         for objective in ("makespan", "swaps"):
+            old = base.plan(vehicles, tasks, objective) if base is not None else None
             c0 = time.process_time()
             eng = plan_fleet(vehicles, tasks, objective)
             cpu = time.process_time() - c0
-            got = ortools_plan(vehicles, tasks, objective, args.sorties, args.seconds)
+            row = (
+                f"| {inst} | {objective} | {eng.makespan_s:.1f} | {eng.battery_swaps} | {cpu:.2f} |"
+            )
+            if old is not None:
+                same = old["orders"] == [r.order for r in eng.routes]
+                cpus.append((old["cpu"], cpu))
+                row += f" {old['cpu']:.2f} | {old['cpu'] / cpu:.1f} | {'yes' if same else 'NO'} |"
+                if not same:
+                    row += f" (baseline {old['makespan']:.1f} s / {old['swaps']} swaps)"
+            got = (
+                None
+                if args.no_ortools
+                else ortools_plan(vehicles, tasks, objective, args.sorties, args.seconds)
+            )
             if got is None:
-                print(f"| {inst} | {objective} | {eng.makespan_s:.0f} | {eng.battery_swaps} | "
-                      f"{cpu:.2f} | no solution | | | |")  # fmt: skip
+                print(row + (" skipped |" if args.no_ortools else " no solution |") + " | | |")
                 continue
             orders, planned = got
             routes = [evaluate_route(v, o) for v, o in zip(vehicles, orders, strict=True)]
@@ -168,13 +293,19 @@ def main(argv: list[str] | None = None) -> int:
                 ratios[objective].append(ratio)
             swaps_o = sum(r.swaps for r in routes)
             print(
-                f"| {inst} | {objective} | {eng.makespan_s:.0f} | {eng.battery_swaps} | "
-                f"{cpu:.2f} | {max(r.time_s for r in routes):.0f} | {swaps_o} | "
-                f"{planned} | {ratio:.3f} |"
+                row
+                + f" {max(r.time_s for r in routes):.0f} | {swaps_o} | {planned} | {ratio:.3f} |"
             )
     if ratios["makespan"]:
         print(f"makespan engine / OR-Tools: median {statistics.median(ratios['makespan']):.3f}")
+    if cpus:
+        old_t, new_t = sum(c[0] for c in cpus), sum(c[1] for c in cpus)
+        print(f"engine CPU in all: {args.baseline_ref} {old_t:.2f} s, this {new_t:.2f} s, "
+              f"ratio {old_t / new_t:.1f}")  # fmt: skip
+    return rng  # the exact comparison's instances follow (as they always did)
 
+
+def _exact_table(args: argparse.Namespace, cost: Any, mission: Any, rng: random.Random) -> None:
     print(f"\nexact comparison: 2 vehicles x {args.small} tasks, {args.instances} instances")
     print("| instance | objective | engine | exact | gap |")
     print("|---|---|---|---|---|")
@@ -187,7 +318,6 @@ def main(argv: list[str] | None = None) -> int:
             kx = objective_key(ex, objective)[0]
             gap = (ke - kx) / kx if kx else (0.0 if ke == kx else float("inf"))
             print(f"| {inst} | {objective} | {ke:.1f} | {kx:.1f} | {gap:+.2%} |")
-    return 0
 
 
 if __name__ == "__main__":

@@ -128,6 +128,40 @@ class _Search:
             return True
         return not total < lo[2]
 
+    def safe_time(self, a: int, b: int, lbs: Sequence[tuple[float, int]], q: int) -> float:
+        """A time [s] below which part ``q``'s route (with ``lbs[q]``'s swaps, the other
+        parts' bounds as in ``lbs``) cannot make :meth:`hopeless` true: the same comparisons
+        solved for that route's time, lowered by a relative 1e-9 against rounding. A route
+        being flown is checked only once its time bound reaches it."""
+        span = self.span_without[a][b]
+        swaps = self.total_swaps - self.swaps[a] - (self.swaps[b] if b != a else 0)
+        total = self.total_s - self.times[a] - (self.times[b] if b != a else 0.0)
+        for k, (time_lb, swaps_lb) in enumerate(lbs):
+            swaps += swaps_lb
+            if k != q:
+                span = max(span, time_lb)
+                total += time_lb
+        span -= 1e-10 * max(1.0, span)
+        lo, hi = self.lo, self.hi
+        if self.objective == "makespan":  # (span, swaps, total)
+            if span > hi[0]:
+                return -math.inf
+            if swaps < lo[1]:
+                limit = hi[0]
+            elif swaps > hi[1]:
+                limit = -math.inf
+            else:
+                limit = min(hi[0], lo[2] - total)
+            safe = max(lo[0], limit) if span < lo[0] else limit
+        else:  # (swaps, span, total)
+            if swaps < lo[0]:
+                return math.inf
+            if swaps > hi[0] or span > hi[1]:
+                return -math.inf
+            limit = min(hi[1], lo[2] - total)
+            safe = max(lo[1], limit) if span < lo[1] else limit
+        return safe - 1e-9 * max(1.0, abs(safe)) if math.isfinite(safe) else safe
+
     def try_move(self, parts: list[_Part]) -> bool:
         """Fly the move's changed routes and make it current when it improves the objective.
         With ``prune`` the bounds reject it before or while its routes are flown when they
@@ -138,10 +172,16 @@ class _Search:
         if self.prune and self.hopeless(a, b, lbs):
             return False
         got: dict[int, tuple[Route, list[Position]]] = {}
-        for q in sorted(range(len(parts)), key=lambda q: -parts[q][3]):
+        for q in sorted(range(len(parts)), key=lambda q: self.times[parts[q][0]] - parts[q][3]):
             v, p, rest, _, _ = parts[q]
+            cur = [lbs[q][1], self.safe_time(a, b, lbs, q)]  # swaps, safe time for them
 
-            def bound(time_lb: float, swaps_lb: int, q: int = q) -> bool:
+            def bound(time_lb: float, swaps_lb: int, q: int = q, cur: list[float] = cur) -> bool:
+                if swaps_lb != cur[0]:
+                    lbs[q] = (time_lb, swaps_lb)
+                    cur[:] = [swaps_lb, self.safe_time(a, b, lbs, q)]
+                if time_lb < cur[1]:
+                    return False
                 lbs[q] = (time_lb, swaps_lb)
                 return self.hopeless(a, b, lbs)
 

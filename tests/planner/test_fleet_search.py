@@ -239,3 +239,32 @@ def test_go_rule_is_the_decision_rule() -> None:
     for end, hits, reserve in cases:
         d = decide(0.9, end, 0.9 - end, 8.0, hits, reserve)
         assert go_rule(end, hits, reserve) == (d.go, float(d.margin_soc or 0.0))
+
+
+@pytest.mark.parametrize("objective", ["makespan", "swaps"])
+def test_safe_time_never_skips_a_hopeless_check(
+    default_table: DeltaSocTable, objective: str
+) -> None:
+    """Below safe_time the full bound check is skipped: there it must never be true."""
+    from planner.fleet.search import _construct, _moves, _Search
+
+    rng = random.Random(29)
+    state = _Search(_fleet(default_table, rng, 3), _tasks(rng, 10), objective, True)
+    _construct(state)
+    state._fixed()
+    checked = 0
+    for parts in _moves(state):
+        lbs = [(p[3], p[4]) for p in parts]
+        a, b = parts[0][0], parts[-1][0]
+        for q in range(len(parts)):
+            for _ in range(5):
+                s = lbs[q][1] + rng.choice([0, 0, 1])
+                trial = list(lbs)
+                trial[q] = (0.0, s)
+                safe = state.safe_time(a, b, trial, q)
+                for t in (safe - 1e-6, safe * (1 - 1e-7), rng.uniform(0, 2 * lbs[q][0] + 1)):
+                    if t < safe:
+                        trial[q] = (t, s)
+                        assert not state.hopeless(a, b, trial)
+                        checked += 1
+    assert checked > 500
