@@ -175,9 +175,9 @@ class SafetyInputs:
             reason = detail.reason
             if self.blocked_reason:
                 reason = f"{self.blocked_reason}; {reason}"
-            return dataclasses.replace(
-                detail, reason=reason, k_sigma=k, multiplier=corr.multiplier,
-                multiplier_sigma=corr.sigma,
+            return detail.ruled(
+                detail.go, reason, detail.margin_soc, k, detail.sigma_soc, detail.validity,
+                corr.multiplier, corr.sigma,
             )  # fmt: skip
         if validity is _UNSET:
             validity = self.validities([detail], [task])[0]
@@ -203,14 +203,4 @@ class SafetyInputs:
             reason = numbers
             if validity is not None:
                 reason += f"; {validity.reason}"
-        return dataclasses.replace(
-            detail,
-            go=go,
-            reason=reason,
-            margin_soc=margin,
-            k_sigma=k,
-            sigma_soc=sigma,
-            validity=validity,
-            multiplier=corr.multiplier,
-            multiplier_sigma=corr.sigma,
-        )
+        return detail.ruled(go, reason, margin, k, sigma, validity, corr.multiplier, corr.sigma)

@@ -95,6 +95,36 @@ class Decision:
         """``"GO"`` or ``"NO-GO"``."""
         return GO if self.go else NO_GO
 
+    def ruled(
+        self,
+        go: bool,
+        reason: str,
+        margin_soc: float | None,
+        k_sigma: float,
+        sigma_soc: float,
+        validity: Any,
+        multiplier: float,
+        multiplier_sigma: float,
+    ) -> Decision:
+        """This prediction decided by another rule (:meth:`planner.safety.SafetyInputs.adjust`):
+        ``dataclasses.replace`` of those fields, without its per-call introspection."""
+        return Decision(
+            go,
+            reason,
+            margin_soc,
+            self.soc_start,
+            self.soc_end,
+            self.delta_soc,
+            self.speed_mps,
+            self.hits_cutoff,
+            self.reserve_soc,
+            k_sigma,
+            sigma_soc,
+            validity,
+            multiplier,
+            multiplier_sigma,
+        )
+
 
 def decide(
     soc_start: float,

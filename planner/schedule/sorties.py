@@ -16,7 +16,14 @@ import numpy as np
 from planner.errors import InfeasibleScheduleError
 from planner.schedule.cost import CostModel
 from planner.schedule.order import EXACT_LIMIT, hlf_order
-from planner.schedule.plan import SORTIE_EXACT_LIMIT, Sortie, _order_for, _sequence, chains
+from planner.schedule.plan import (
+    SORTIE_EXACT_LIMIT,
+    PlannedTask,
+    Sortie,
+    _order_for,
+    chain,
+    chains,
+)
 from planner.schedule.tasks import Task, TaskId
 
 __all__ = ["sorties_for"]
@@ -105,6 +112,9 @@ def sorties_for(
     if not servable:
         return (), "none", unservable
     sub = [tasks[i] for i in servable]
+    # orders the first-fit search found for its sorties, by (task ids, start SOC): the same
+    # computation as ordering the final sorties again
+    known: dict[tuple[tuple[TaskId, ...], float], tuple[int, ...]] = {}
     if len(sub) <= min(SORTIE_EXACT_LIMIT, EXACT_LIMIT):
         fresh = _feasible_subsets(cost, sub, policy, 1.0, reserve)
         current = (
@@ -116,14 +126,17 @@ def sorties_for(
         groups = [[sub[b] for b in range(len(sub)) if m >> b & 1] for m in found[1]]
         how = "exact"
     else:
-        groups = _first_fit(cost, sub, policy, initial, reserve)
+        groups = _first_fit(cost, sub, policy, initial, reserve, known)
         how = "first-fit (heuristic)"
     jobs, batteries = [], []
     for k, group in enumerate(groups):
         if not group:
             continue
         soc0 = initial if k == 0 else 1.0
-        jobs.append((group, _order_for(cost, group, policy, soc0).order, soc0))
+        order = known.get((tuple(t.id for t in group), soc0))
+        if order is None:
+            order = _order_for(cost, group, policy, soc0).order
+        jobs.append((group, order, soc0))
         batteries.append("current" if k == 0 else "fresh")
     planned = chains(cost, jobs, reserve, 0.0, safety)  # one validity bound for all sorties
     out = tuple(
@@ -134,13 +147,25 @@ def sorties_for(
 
 
 def _first_fit(
-    cost: CostModel, tasks: Sequence[Task], policy: str, initial: float, reserve: float
+    cost: CostModel,
+    tasks: Sequence[Task],
+    policy: str,
+    initial: float,
+    reserve: float,
+    known: dict[tuple[tuple[TaskId, ...], float], tuple[int, ...]],
 ) -> list[list[Task]]:
     """First-fit in the policy's rank order (given order for ``given``, HLF otherwise).
 
     Sortie 0 is the current battery (it may stay empty); every later one starts full. A task
-    joins the first sortie that stays all-GO when planned with the policy.
+    joins the first sortie that stays all-GO when planned with the policy. ``known`` gets the
+    order found for each sortie as it grew (optimal / worst), by (task ids, start SOC).
     """
+
+    def sequence(group: list[Task], soc0: float) -> tuple[PlannedTask, ...]:
+        order = _order_for(cost, group, policy, soc0).order
+        known[(tuple(t.id for t in group), soc0)] = order
+        return chain(cost, group, order, soc0, reserve)
+
     rank = range(len(tasks)) if policy == "given" else hlf_order(tasks)
     groups: list[list[Task]] = [[]]
     ends: list[float] = [initial]
@@ -170,7 +195,7 @@ def _first_fit(
                 if ends[g] - floor < reserve:
                     continue
                 soc0 = initial if g == 0 else 1.0
-                rows, _ = _sequence(cost, [*group, task], policy, soc0, reserve)
+                rows = sequence([*group, task], soc0)
                 if not all(row.go for row in rows):
                     continue
                 group.append(task)
@@ -179,6 +204,6 @@ def _first_fit(
                 break
         if not placed:
             groups.append([task])
-            rows, _ = _sequence(cost, [task], policy, 1.0, reserve)
+            rows = sequence([task], 1.0)
             ends.append(rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf)
     return groups

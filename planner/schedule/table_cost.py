@@ -110,7 +110,7 @@ class TableCostModel:
 
     @property
     def soc_range(self) -> tuple[float, float]:
-        return (float(self._gs[0]), float(self._gs[-1]))
+        return (self._gs_list[0], self._gs_list[-1])
 
     def check_task(self, task: Task) -> None:
         axes = self.table.axes
@@ -321,7 +321,7 @@ class TableCostModel:
         return hit
 
     def _check_soc(self, soc: float) -> None:
-        if not (math.isfinite(soc) and self._gs[0] <= soc <= self._gs[-1]):
+        if not (math.isfinite(soc) and self._gs_list[0] <= soc <= self._gs_list[-1]):
             raise OutOfTableError(
                 f"soc = {soc:g} is outside the table's soc axis [{self._gs[0]:g}, {self._gs[-1]:g}]"
             )
@@ -503,11 +503,14 @@ class TableCostModel:
         v = self._inner_speed(c, k, fs)
         gv = self._gv_list
         i = min(max(bisect.bisect_right(gv, v) - 1, 0), len(gv) - 2)
+        if not c.node_lists:  # u, m and cut as Python lists (no numpy scalar indexing)
+            c.node_lists.extend((c.u.tolist(), c.m.tolist(), c.cut.tolist()))
+        cu, cm, cc = c.node_lists
         a = 1.0 - fs
-        u0 = a * float(c.u[k, i]) + fs * float(c.u[k + 1, i])
-        u1 = a * float(c.u[k, i + 1]) + fs * float(c.u[k + 1, i + 1])
-        m0 = a * float(c.m[k, i]) + fs * float(c.m[k + 1, i])
-        m1 = a * float(c.m[k, i + 1]) + fs * float(c.m[k + 1, i + 1])
+        u0 = a * cu[k][i] + fs * cu[k + 1][i]
+        u1 = a * cu[k][i + 1] + fs * cu[k + 1][i + 1]
+        m0 = a * cm[k][i] + fs * cm[k + 1][i]
+        m1 = a * cm[k][i + 1] + fs * cm[k + 1][i + 1]
         h = gv[i + 1] - gv[i]
         t = (v - gv[i]) / h
         t2, t3 = t * t, t * t * t
@@ -517,8 +520,8 @@ class TableCostModel:
             + (-2 * t3 + 3 * t2) * u1
             + (t3 - t2) * h * m1
         ) / v
-        cut0 = bool(c.cut[k, i] or c.cut[k + 1, i])
-        cut1 = bool(c.cut[k, i + 1] or c.cut[k + 1, i + 1])
+        cut0 = bool(cc[k][i] or cc[k + 1][i])
+        cut1 = bool(cc[k][i + 1] or cc[k + 1][i + 1])
         return v, value, (cut0 and t < 1) or (cut1 and t > 0)
 
     def _inner_speed(self, c: Curves, kk: int, t: float) -> float:

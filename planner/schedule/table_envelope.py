@@ -14,6 +14,7 @@ import bisect
 import math
 from array import array
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -126,6 +127,8 @@ class Curves:
     # the window's second scalar query (None after the first: a window asked once is answered
     # by the blend; one asked again, as by repeated plans, by a bisection)
     refine_lines: dict[tuple[int, int], RefineLines | None] = field(default_factory=dict)
+    # u, m and cut as nested Python lists, made on the first scalar query
+    node_lists: list[Any] = field(default_factory=list)
 
 
 def allowed(bad: BoolArray) -> BoolArray:

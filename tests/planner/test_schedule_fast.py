@@ -229,3 +229,27 @@ def test_vectorised_queries_match_point_by_point_exactly(default_table: DeltaSoc
             got, want = fast._best(c, socs), fast._best_direct(c, socs)
             for g, w in zip(got, want, strict=True):
                 np.testing.assert_array_equal(g, w)
+
+
+def test_first_fit_sorties_of_the_optimal_policy_keep_their_orders(
+    default_table: DeltaSocTable,
+) -> None:
+    # Above SORTIE_EXACT_LIMIT the sorties are first-fit; with an exact policy each sortie's
+    # order is the one its search found (not ordered a second time): it must be the exact
+    # order of that sortie's tasks from its start SOC, and the whole plan the reference
+    # path's (point-by-point queries).
+    from planner.schedule import optimal_order
+
+    fast, direct = TableCostModel(default_table), DirectCost(default_table)
+    rng = random.Random(41)
+    for n, soc0 in ((11, 0.5), (12, 0.6)):
+        tasks = _random_set(rng, n)
+        a = plan(tasks, fast, policy="optimal", initial_soc=soc0, reserve_soc=0.1)
+        assert a.sortie_method == "first-fit (heuristic)" and len(a.sorties) > 1
+        by_id = {t.id: t for t in tasks}
+        for sortie in a.sorties:
+            group = [by_id[i] for i in sorted(sortie.order, key=lambda i: int(i))]
+            want = optimal_order(direct, group, sortie.initial_soc).order
+            assert sortie.order == [group[i].id for i in want]
+        b = plan(tasks, direct, policy="optimal", initial_soc=soc0, reserve_soc=0.1)
+        _compare(a.to_dict(), b.to_dict(), f"{n} tasks")
