@@ -10,7 +10,7 @@ the vehicle's own (``time_boot_ms``, simulated seconds), never wall time.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -103,28 +103,28 @@ class Link:
         return self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
 
     def set_param(self, name: str, value: float, timeout_s: float = 10.0) -> float:
-        t0 = time.monotonic()
+        """PARAM_SET (REAL32): the value the vehicle answers with."""
         ptype = mavlink.MAV_PARAM_TYPE_REAL32
-        deadline = t0 + timeout_s
-        while True:
-            self.obs.send(
-                lambda mav: mav.param_set_send(self.sysid, 1, name.encode(), float(value), ptype)
-            )
-            try:
-                msg = self.obs.wait_message(
-                    "PARAM_VALUE", 1.0, since=t0, cond=lambda m: m.param_id == name
-                )
-                return float(msg.param_value)
-            except TimeoutError:
-                if time.monotonic() >= deadline:
-                    raise
+        return self._param_exchange(
+            lambda mav: mav.param_set_send(self.sysid, 1, name.encode(), float(value), ptype),
+            name,
+            timeout_s,
+        )
 
     def get_param(self, name: str, timeout_s: float = 10.0) -> float:
         """PARAM_REQUEST_READ: the vehicle's value of ``name``."""
+        return self._param_exchange(
+            lambda mav: mav.param_request_read_send(self.sysid, 1, name.encode(), -1),
+            name,
+            timeout_s,
+        )
+
+    def _param_exchange(self, send: Callable[[Any], None], name: str, timeout_s: float) -> float:
+        """``send`` once a second until a PARAM_VALUE for ``name`` arrives (or ``timeout_s``)."""
         t0 = time.monotonic()
         deadline = t0 + timeout_s
         while True:
-            self.obs.send(lambda mav: mav.param_request_read_send(self.sysid, 1, name.encode(), -1))
+            self.obs.send(send)
             try:
                 msg = self.obs.wait_message(
                     "PARAM_VALUE", 1.0, since=t0, cond=lambda m: m.param_id == name
