@@ -8,34 +8,14 @@ from typing import Literal
 import numpy as np
 
 from planner.battery import classic_delta_soc, simulate_power
-from planner.battery.simulate import DEFAULT_GRID_POINTS
-from planner.battery.simulate.grid import run_ends
 from planner.drone.profile import sample_segments, segment_table
 from planner.errors import ParameterError
 from planner.table._common import Progress
 from planner.table.build_rows import TaskRuns, simulate_rows
 from planner.table.delta_soc import DeltaSocTable
 from planner.table.model import DroneModel, TableAxes
-from planner.types import ArrayLike, BoolArray, FloatArray, IntArray
-
-#: Largest power matrix one end-state batch takes (profiles × steps × 8 bytes); longer grids
-#: run in several batches of profiles of similar length. Only speed and memory depend on it.
-BATCH_BYTES = 256 * 2**20
-
-
-def _batches(lengths: IntArray) -> list[IntArray]:
-    """Profiles sorted by length, cut into batches whose power matrix fits BATCH_BYTES."""
-    order = np.argsort(lengths, kind="stable")
-    sorted_len = np.maximum(lengths[order], 1)
-    out, start = [], 0
-    while start < order.shape[0]:
-        # lengths ascend: a batch's matrix is (its profiles) × (its last profile's length)
-        count = np.arange(1, order.shape[0] - start + 1)
-        fits = int(np.count_nonzero(count * sorted_len[start:] * 8 <= BATCH_BYTES))
-        stop = start + max(1, fits)
-        out.append(order[start:stop])
-        start = stop
-    return out
+from planner.table.shared import shared_prefix_runs
+from planner.types import ArrayLike, BoolArray, FloatArray
 
 
 def _simulate_grid(
@@ -49,42 +29,33 @@ def _simulate_grid(
     """Simulate M profiles × S start SOCs; returns arrays of shape (M·S,), SOC fastest.
 
     The S start SOCs of a profile share its power row (:func:`planner.battery.simulate.grid.
-    run_ends`); a profile's runs stop at its own length."""
+    run_ends`); a profile's runs stop at its own length; the profiles of one payload and speed
+    share their common start (:mod:`planner.table.shared`)."""
     durations, powers, _, feasible = segment_table(
         model.airframe, payload_kg, distance_m, speed_mps, model.mission, beyond_limit=True
     )
     power, lengths = sample_segments(durations, powers, model.dt_s)
     m, n_soc = power.shape[0], soc.shape[0]
     classic = classic_delta_soc(model.pack, power, model.dt_s)
-    delta = np.empty((m, n_soc))
-    hit = np.empty((m, n_soc), dtype=bool)
-    total, done = m * n_soc, 0
     if progress is not None:
-        progress(0, total)
-    for batch in _batches(lengths):
-        t_batch = int(max(1, lengths[batch].max()))
-        start = np.repeat(np.asarray(soc, dtype=np.float64)[:, np.newaxis], batch.shape[0], 1)
-        zero = np.zeros_like(start)
-        ends = run_ends(
-            model.pack,
-            power[batch, :t_batch],
-            model.dt_s,
-            (start, zero, zero, zero),
-            lengths[batch],
-            by_power=True,
-            rate_capacity=model.rate_capacity,
-            grid_points=DEFAULT_GRID_POINTS,
-        )
-        delta[batch] = (ends.soc_eff0 - ends.soc_eff).T
-        hit[batch] = ends.hit_cutoff.T
-        done += batch.shape[0] * n_soc
-        if progress is not None:
-            progress(done, total)
+        progress(0, m * n_soc)
+    _, group = np.unique(np.stack([payload_kg, speed_mps], axis=1), axis=0, return_inverse=True)
+    delta, hit = shared_prefix_runs(
+        model.pack,
+        power,
+        lengths,
+        group.ravel(),
+        soc,
+        model.dt_s,
+        rate_capacity=model.rate_capacity,
+    )
+    if progress is not None:
+        progress(m * n_soc, m * n_soc)
     return TaskRuns(
-        delta_soc=delta.ravel(),
+        delta_soc=delta.T.ravel(),
         classic_delta_soc=np.repeat(classic, n_soc),
         feasible=np.repeat(feasible, n_soc),
-        hit_cutoff=hit.ravel(),
+        hit_cutoff=hit.T.ravel(),
     )
 
 

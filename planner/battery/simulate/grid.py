@@ -43,6 +43,10 @@ class GridEnds:
     voltage_v, current_a : terminal voltage and current of the last step [V], [A]
     hit_cutoff, undeliverable : the run stopped (cut-off, empty or undeliverable power)
     cutoff_time_s : start time of the step at which it stopped (NaN if none) [s]
+    snapshot : (4, S, K) the state (soc, c_unavail_as, v_ts_v, v_tl_v) of the asked columns
+        at the asked steps (``snapshots``), or None; a run that stopped before holds its state
+        at the stop
+    snapshot_stopped : (S, K) whether the run had stopped by then
     """
 
     soc: FloatArray
@@ -56,6 +60,8 @@ class GridEnds:
     hit_cutoff: BoolArray
     undeliverable: BoolArray
     cutoff_time_s: FloatArray
+    snapshot: FloatArray | None = None
+    snapshot_stopped: BoolArray | None = None
 
 
 class _Lookup:
@@ -86,10 +92,14 @@ class _Lookup:
                 # slope of each interval, with a zero after SOC = 1 (index m needs no clamp)
                 self.table[f"d{j}"] = np.append(np.diff(c), 0.0)
 
-    def __call__(self, se: FloatArray) -> list[FloatArray | float]:
-        x = np.maximum(se, 0.0)
-        np.minimum(x, 1.0, out=x)
-        x *= self.m
+    def __call__(self, se: FloatArray, inside: bool = False) -> list[FloatArray | float]:
+        """Parameters at ``se``; ``inside``: the caller knows 0 ≤ se ≤ 1 (no clip needed)."""
+        if inside:
+            x = se * self.m
+        else:
+            x = np.maximum(se, 0.0)
+            np.minimum(x, 1.0, out=x)
+            x *= self.m
         i = x.astype(np.intp)
         x -= i  # the weight inside the interval
         g = self.table.take(i) if self.table.dtype.names else None
@@ -104,6 +114,15 @@ class _Lookup:
         return out
 
 
+def _bury(st: FloatArray, alive: FloatArray, where: tuple[IntArray, ...]) -> None:
+    """Make the runs at ``where`` zombies: a rested full battery with no power draws no
+    current and never stops (their own state is saved before)."""
+    rows, cols = where
+    st[0, rows, cols] = 1.0
+    st[1:, rows, cols] = 0.0
+    alive[rows, cols] = 0.0
+
+
 def run_ends(
     pack: PackParams,
     drive: FloatArray,
@@ -114,6 +133,8 @@ def run_ends(
     by_power: bool,
     rate_capacity: bool,
     grid_points: int | None,
+    stopped: BoolArray | None = None,
+    snapshots: tuple[IntArray, IntArray] | None = None,
 ) -> GridEnds:
     """Simulate S × M runs: run (s, j) drives profile ``drive[j]`` from start state (s, j).
 
@@ -125,6 +146,11 @@ def run_ends(
     state0 : (soc, c_unavail_as, v_ts_v, v_tl_v), each of shape (S, M)
     lengths : (M,) own length of each profile in steps (≤ T)
     by_power, rate_capacity, grid_points : as in :func:`planner.battery.simulate_power`
+    stopped : (S, M) runs that stopped before (e.g. in an earlier part of the same flight):
+        they are not simulated; their end state is ``state0``, ``hit_cutoff`` is True and
+        ``cutoff_time_s`` NaN (the stop was not in this call)
+    snapshots : (columns, steps), each (K,): keep the state of run column ``columns[q]``
+        after ``steps[q]`` steps (≤ T); returned as ``snapshot``
     """
     m_all, t = drive.shape
     n_s = state0[0].shape[0]
@@ -161,17 +187,56 @@ def run_ends(
     cutoff_t = np.full((n_s, m_all), np.nan)
     alive = np.ones((n_s, m_all))  # 0 for zombies (their power is multiplied by it)
     zombies = False
+    if stopped is not None and stopped.any():
+        gone = np.nonzero(np.asarray(stopped)[:, order])
+        hit[gone] = True
+        _bury(st, alive, gone)
+        zombies = True
 
+    if snapshots is not None:
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(m_all)
+        snap_cols, snap_steps = (np.asarray(a, dtype=np.intp) for a in snapshots)
+        snap_order = np.argsort(snap_steps, kind="stable")
+        snap_at = np.searchsorted(snap_steps[snap_order], np.arange(t + 2), side="left")
+        snap = np.empty((4, n_s, snap_cols.shape[0]))
+        snap_stopped = np.empty((n_s, snap_cols.shape[0]), dtype=bool)
+
+    def take_snapshots(first: int, last: int) -> None:
+        """Snapshots asked after ``first`` .. ``last`` − 1 steps: the state now."""
+        q = snap_order[snap_at[first] : snap_at[last]]
+        if q.size:
+            pos = inverse[snap_cols[q]]
+            gone = hit[:, pos]
+            snap[:, :, q] = np.where(gone[np.newaxis], saved[:, :, pos], st[:, :, pos])
+            snap_stopped[:, q] = gone
+
+    # With constant RC elements and a Kim-Qiao term (or none), the whole update is one
+    # multiply-add of the (4, S, m) state block by per-row constants.
+    fused: tuple[FloatArray, FloatArray] | None = None
+    if lookup is not None and all(c is not None for c in lookup.const[2:]) and usable is None:
+        d_ts_c, g_ts_c, d_tl_c, g_tl_c = (float(c) for c in lookup.const[2:])  # type: ignore[arg-type]
+        decay = np.array([1.0, kq_decay if kq else 1.0, d_ts_c, d_tl_c])
+        gain = np.array([-dt_over_q, kq_gain if kq else 0.0, g_ts_c, g_tl_c])
+        fused = (decay[:, np.newaxis, np.newaxis], gain[:, np.newaxis, np.newaxis])
+
+    snapped = 0  # snapshots after fewer steps are taken
     for k in range(t):
+        if snapshots is not None:
+            take_snapshots(k, k + 1)
+            snapped = k + 1
         m = int(running[k])
         if m == 0:
             break
         soc, cu, v_rc = st[0, :, :m], st[1, :, :m], st[2:4, :, :m]
         se = np.multiply(cu, -inv_q)
         se += soc
-        par: list[FloatArray | float] = (
-            list(exact_params(pack, se, dt_s)) if lookup is None else lookup(se)
-        )
+        se_min = float(se.min())
+        par: list[FloatArray | float]
+        if lookup is None:
+            par = list(exact_params(pack, se, dt_s))
+        else:
+            par = lookup(se, inside=se_min >= 0.0 and float(se.max()) <= 1.0)
         voc, r0, d_ts, g_ts, d_tl, g_tl = par
         e = voc - v_rc[0]
         e -= v_rc[1]
@@ -187,8 +252,7 @@ def run_ends(
         ok: BoolArray | None = None
         if by_power:
             disc = e * e
-            tmp = r0 * drive_k
-            tmp *= 2.0
+            tmp = r0 * (drive_k * 2.0)  # 4·R·P_batt (×2 is exact)
             disc -= tmp
             if disc.min() >= 0.0 and e.min() > 0.0:
                 np.sqrt(disc, out=disc)
@@ -200,16 +264,21 @@ def run_ends(
             i = np.broadcast_to(drive_k, e.shape)
         v = i * r0
         np.subtract(e, v, out=v)
-        stop = v < v_cut
-        if se.min() <= 0.0:
-            stop |= se <= 0.0
-        if regen:
-            stop &= i >= 0.0
-        if ok is not None:
-            stop |= ~ok
-        if zombies:
-            stop &= alive[:, :m] > 0.0
-        p_stop = np.nonzero(stop) if stop.any() else None
+        # Stop: below cut-off or empty while discharging, or undeliverable power (the mask is
+        # built only when a run may stop; zombies sit at a rested full charge).
+        p_stop = None
+        empty = se_min <= 0.0
+        if v.min() < v_cut or empty or ok is not None:
+            stop = v < v_cut
+            if empty:
+                stop |= se <= 0.0
+            if regen:
+                stop &= i >= 0.0
+            if ok is not None:
+                stop |= ~ok
+            if zombies:
+                stop &= alive[:, :m] > 0.0
+            p_stop = np.nonzero(stop) if stop.any() else None
         if p_stop is not None:
             rows, cols = p_stop
             saved[:, rows, cols] = st[:, rows, cols]
@@ -229,6 +298,17 @@ def run_ends(
             np.copyto(volts[:, m_next:m], v[:, m_next:], where=live)
             np.copyto(amps[:, m_next:m], i[:, m_next:], where=live)
         # State update (exact RC step, coulomb count, rate capacity).
+        if fused is not None and not regen:
+            # (soc, c_unavail, v_ts, v_tl) · (1, decay, d_ts, d_tl) + i · (−dt/Q, gain, g_ts,
+            # g_tl): soc·1 + (−c)·i rounds as soc − c·i, so the same values as below
+            blk = st[:, :, :m]
+            blk *= fused[0]
+            blk += fused[1] * i
+            np.maximum(soc, 0.0, out=soc)
+            if p_stop is not None:
+                _bury(st, alive, p_stop)
+                zombies = True
+            continue
         v_rc[0] *= d_ts
         v_rc[0] += i * g_ts
         v_rc[1] *= d_tl
@@ -245,12 +325,12 @@ def run_ends(
         elif usable is not None:
             cu[...] = usable.lost_frac(i / pack.capacity_ah) * q_as
         if p_stop is not None:
-            # Zombies: a rested full battery with no power draws no current and never stops.
-            st[0, rows, cols] = 1.0
-            st[1:, rows, cols] = 0.0
-            alive[p_stop] = 0.0
+            _bury(st, alive, p_stop)
             zombies = True
 
+    if snapshots is not None:
+        # the rest (the state is frozen once every run has ended)
+        take_snapshots(snapped, t + 1)
     ends = np.where(hit[np.newaxis], saved, st)
     done = ~hit
     se_end[done] = ends[0][done] - ends[1][done] * inv_q
@@ -272,4 +352,6 @@ def run_ends(
         hit_cutoff=back(hit),
         undeliverable=back(undeliv),
         cutoff_time_s=back(cutoff_t),
+        snapshot=snap if snapshots is not None else None,
+        snapshot_stopped=snap_stopped if snapshots is not None else None,
     )
