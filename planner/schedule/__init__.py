@@ -92,13 +92,13 @@ def as_cost_model(table: Any) -> CostModel:
     ParameterError
         When ``table`` is neither.
     """
-    if isinstance(table, CostModel):
-        return table
     key = id(table)
     hit = _ADAPTERS.get(key)
-    if hit is not None and hit[0] is table:
+    if hit is not None and hit[0] is table:  # before the (slow) runtime protocol check
         _ADAPTERS.move_to_end(key)
         return hit[1]
+    if isinstance(table, CostModel):
+        return table
     try:
         from planner.schedule.table_cost import TableCostModel
         from planner.table import SocTable

@@ -380,17 +380,24 @@ def fixed_order_feasible(
                 break
             sub = (sub - 1) & later
 
-    bad: list[int] = []  # subsets found infeasible: their supersets are too
+    # subsets found infeasible (their supersets are too); a superset of one already here is
+    # not added, so the list holds only subsets no other one in it explains
+    bad: list[int] = []
 
     def known_bad(mask: int) -> bool:
-        return any(b & mask == b for b in bad)
+        for b in bad:
+            if b & mask == b:
+                return True
+        return False
 
     def visit(mask: int, s: float, r0: int) -> None:
         feasible[mask] = True
         t, chained = s, mask
         for r in range(r0, n):
             chained |= bits[r]
-            t = -math.inf if known_bad(chained) else end(r, t)
+            if known_bad(chained):
+                break
+            t = end(r, t)
             if t == -math.inf:
                 bad.append(chained)
                 break
