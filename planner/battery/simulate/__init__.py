@@ -17,12 +17,20 @@ For speed, the SOC-dependent parameters are read from a lookup table over SOC bu
 call (``grid_points`` points, linear interpolation; the exact curves are evaluated at the grid
 points). ``grid_points=None`` evaluates the exact curves at every step instead.
 
+Two loops carry this step with the same floating-point operations in the same order (so the
+same numbers to the last bit, tested): the end-state loop (:mod:`~planner.battery.simulate.grid`,
+S start states × M profiles, only the end of each run kept), taken whenever no traces are
+asked for, the steps are even and the cell has no load-frequency table; and the general loop
+(:mod:`~planner.battery.simulate.general`: traces, uneven steps, the load-frequency history),
+also the reference (``engine="general"``).
+
 Modules: :mod:`~planner.battery.simulate.batch` (:func:`simulate_power`,
-:func:`simulate_current`), :mod:`~planner.battery.simulate.live` (:func:`step_power`,
-:func:`step_current`), :mod:`~planner.battery.simulate.state` (:class:`BatteryState`,
-:class:`SimResult`, :class:`StepResult`), :mod:`~planner.battery.simulate.exact` (the
-parameter lookup table and the exact per-step evaluation), :mod:`~planner.battery.simulate.inputs`
-(input checks). Every public name is re-exported here.
+:func:`simulate_current`: input checks and the choice of loop), :mod:`~planner.battery.simulate.live`
+(:func:`step_power`, :func:`step_current`), :mod:`~planner.battery.simulate.state`
+(:class:`BatteryState`, :class:`SimResult`, :class:`StepResult`),
+:mod:`~planner.battery.simulate.exact` (the parameter lookup table and the exact per-step
+evaluation), :mod:`~planner.battery.simulate.inputs` (input checks). Every public name is
+re-exported here.
 """
 
 from __future__ import annotations
