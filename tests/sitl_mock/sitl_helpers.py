@@ -52,6 +52,20 @@ def delivery_items(
     return items
 
 
+#: MISSION_ITEM_INT's fields after target_system and target_component, in wire order.
+ITEM_INT_FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2",
+                   "param3", "param4", "x", "y", "z", "mission_type")  # fmt: skip
+
+
+def item_int_args(
+    fields: dict[str, Any], target: tuple[int, int] = (1, 1), **changes: Any
+) -> tuple[Any, ...]:
+    """Positional arguments of ``mission_item_int_send`` (or the message class) for one item's
+    fields (:func:`encode`) sent to ``target``, with ``changes`` (e.g. ``z=...``) applied."""
+    f = {**fields, **changes}
+    return (*target, *(f[k] for k in ITEM_INT_FIELDS))
+
+
 def encode(items: list[Item]) -> list[dict[str, Any]]:
     """MISSION_ITEM_INT fields per item; exactly one current=1 (seq 0)."""
     out = []
@@ -211,23 +225,7 @@ class Client:
                 continue  # a request for another GCS (e.g. a second uploader)
             seen.append(m.get_type())
             f = fields[m.seq]
-            self.conn.mav.mission_item_int_send(
-                self.target[0],
-                self.target[1],
-                f["seq"],
-                f["frame"],
-                f["command"],
-                f["current"],
-                f["autocontinue"],
-                f["param1"],
-                f["param2"],
-                f["param3"],
-                f["param4"],
-                f["x"],
-                f["y"],
-                f["z"],
-                0,
-            )
+            self.conn.mav.mission_item_int_send(*item_int_args(f, self.target))
         raise TimeoutError("upload did not finish")
 
     def download(self, timeout_s: float = 5.0) -> list[Any]:

@@ -11,7 +11,7 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
-from sitl_helpers import HOME, Client, delivery_items, encode, offset
+from sitl_helpers import HOME, Client, delivery_items, encode, item_int_args, offset
 
 from sitl_mock import FaultConfig, MissionItem, SimConfig, SimVehicle
 from sitl_mock.ardupilot import FRAME_DOWN as AP_FRAME_DOWN
@@ -116,21 +116,7 @@ def test_corrupt_frame_is_dropped_and_the_item_requested_again() -> None:
             assert cli.wait("MISSION_REQUEST_INT").seq == 0
             f = fields[0]
             msg = mavlink.MAVLink_mission_item_int_message(
-                1,
-                1,
-                0,
-                f["frame"],
-                f["command"],
-                1,
-                1,
-                f["param1"],
-                f["param2"],
-                f["param3"],
-                f["param4"],
-                f["x"],
-                f["y"],
-                f["z"] + 1000.0,
-                0,
+                *item_int_args(f, z=f["z"] + 1000.0)  # an altitude the CRC error hides
             )
             buf = bytearray(msg.pack(mav))
             buf[12] ^= 0xFF  # a bit error inside the payload: the CRC no longer matches

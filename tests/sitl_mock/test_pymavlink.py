@@ -13,7 +13,7 @@ from collections.abc import Iterator
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
-from sitl_helpers import HOME, Client, Item, delivery_items, encode, offset
+from sitl_helpers import HOME, Client, Item, delivery_items, encode, item_int_args, offset
 
 from planner.battery import get_pack
 from sitl_mock import SimConfig, SimVehicle
@@ -168,23 +168,7 @@ def test_out_of_sequence_item_ardupilot_nacks_and_continues(ap: tuple[SimVehicle
 
     def send(i: int) -> None:
         f = fields[i]
-        c.mission_item_int_send(
-            1,
-            1,
-            f["seq"],
-            f["frame"],
-            f["command"],
-            f["current"],
-            1,
-            f["param1"],
-            f["param2"],
-            f["param3"],
-            f["param4"],
-            f["x"],
-            f["y"],
-            f["z"],
-            0,
-        )
+        c.mission_item_int_send(*item_int_args(f))
 
     send(2)  # skips ahead
     ack = cli.wait("MISSION_ACK")
@@ -206,23 +190,7 @@ def test_out_of_sequence_item_px4_is_ignored_and_rerequested(
     c.mission_count_send(1, 1, len(fields), 0)
     assert cli.wait("MISSION_REQUEST_INT").seq == 0
     f = fields[3]
-    c.mission_item_int_send(
-        1,
-        1,
-        3,
-        f["frame"],
-        f["command"],
-        0,
-        1,
-        f["param1"],
-        f["param2"],
-        f["param3"],
-        f["param4"],
-        f["x"],
-        f["y"],
-        f["z"],
-        0,
-    )
+    c.mission_item_int_send(*item_int_args(f))  # seq 3 first
     # no ACK; the vehicle asks for seq 0 again (250 ms retry)
     assert cli.wait("MISSION_REQUEST_INT", 2.0).seq == 0
     assert not cli.drain("MISSION_ACK")
