@@ -11,14 +11,38 @@ import os
 import random
 import threading
 import time
-from typing import Any
+from typing import Any, Self
 
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
 
-class FakeVehicle:
+class PeerThread:
+    """A MAVLink peer (``conn``) run by one daemon thread (``_loop``, until ``_stop`` is set),
+    as a context manager: the thread starts on entry; on exit it is stopped, joined (2 s at
+    most) and the connection closed."""
+
+    conn: Any
+
+    def __init__(self) -> None:
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._t.join(2.0)
+        self.conn.close()
+
+
+class FakeVehicle(PeerThread):
     def __init__(
         self,
         autopilot: str = "ardupilot",
@@ -47,21 +71,11 @@ class FakeVehicle:
             "WPNAV_SPEED_UP": (250.0, 9),
         }
         self.received: list[str] = []
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._loop, daemon=True)
+        super().__init__()
 
     @property
     def url(self) -> str:
         return f"udpout:127.0.0.1:{self.port}"
-
-    def __enter__(self) -> FakeVehicle:
-        self._t.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._t.join(2.0)
-        self.conn.close()
 
     def _send(self, method: str, *args: Any, **kw: Any) -> None:
         if self.conn.address_ready() if hasattr(self.conn, "address_ready") else True:

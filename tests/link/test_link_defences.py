@@ -22,6 +22,8 @@ from pymavlink import mavutil
 
 from api.link import VehicleLink
 
+from .fake_vehicle import PeerThread
+
 KEY = bytes(range(32))
 #: 3S pack at rest: the vehicle reports 3 x 3.700 V, the spoofer 3 x 4.200 V (full).
 TRUE_CELL_MV, SPOOF_CELL_MV = 3700, 4200
@@ -33,7 +35,7 @@ def _free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-class Sender:
+class Sender(PeerThread):
     """A vehicle (or a spoofer) sending HEARTBEAT and BATTERY_STATUS at 20 Hz to a port."""
 
     def __init__(self, port: int, cell_mv: int, key: bytes | None = None) -> None:
@@ -45,8 +47,7 @@ class Sender:
             self.conn.setup_signing(key, sign_outgoing=True)
         self.cell_mv = cell_mv
         self.received = 0
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._loop, daemon=True)
+        super().__init__()
 
     def _loop(self) -> None:
         while not self._stop.is_set():
@@ -60,15 +61,6 @@ class Sender:
             except BlockingIOError:
                 pass
             time.sleep(0.05)
-
-    def __enter__(self) -> Sender:
-        self._t.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._t.join(2.0)
-        self.conn.close()
 
 
 @pytest.fixture
