@@ -37,6 +37,7 @@ from typing import Any
 
 from api.executor.anomaly import AnomalyMixin
 from api.executor.battery import flight_charge
+from planner.battery.estimator import VOLTAGE_SIGMA_PER_CELL_V
 from planner.safety import (
     IncidentDetector,
     battery_anomaly,
@@ -44,6 +45,7 @@ from planner.safety import (
     peak_cell_c_rate_bound,
     update_correction,
 )
+from planner.safety.anomaly import STEP_MAX_DT_S, STEP_MIN_C_RATE, resistance_from_step
 from planner.safety.learning import FLOWN_C_RATE_KEY
 
 __all__ = ["CHARGE_SIGMA_FRAC", "LearningMixin"]
@@ -71,6 +73,10 @@ class _Flight:
     uncounted_gap_s: float = 0.0
     #: when the landing was seen [s], until the interval across it has been counted
     t_land_s: float | None = None
+    #: the last measured sample (voltage [V], current [A]) and the resistance factor, σ the
+    #: last current step showed (:meth:`LearningMixin._step_resistance`)
+    prev_sample: tuple[float, float] | None = None
+    step_r: tuple[float, float] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -258,18 +264,13 @@ class LearningMixin(AnomalyMixin):
                 covered_c = self._flown_range(f, peak_c, up.correction.multiplier)
                 state[FLOWN_C_RATE_KEY] = max(float(state.get(FLOWN_C_RATE_KEY) or 0.0), covered_c)
         self.safety_memory.save(state)
-        if counted and f.uncounted_gap_s > 0.0:
-            source += (
-                f"; its capacity is not checked: {f.uncounted_gap_s:.0f} s of telemetry gap "
-                "without a charge count"
-            )
-        elif counted and rested > 0.02 and self.pack is not None:
-            # the capacity this flight showed (charge over rested ΔSOC): a fade the coulomb
-            # count cannot see
-            q, q_sigma = capacity_from_flight(f.charge_as / 3600.0, rested, rested_sigma)
-            seen = battery_anomaly(1.0, 1.0, q, q_sigma, float(self.pack.capacity_ah))
-            if seen:
-                self._check_anomaly(f.task_id, seen)
+        if self.pack is not None:
+            self._check_flight_battery(f, counted, rested, rested_sigma)
+            if counted and f.uncounted_gap_s > 0.0:
+                source += (
+                    f"; its capacity is not checked: {f.uncounted_gap_s:.0f} s of telemetry "
+                    "gap without a charge count"
+                )
         self._emit(
             "learn",
             f"{up.reason}; measured: {source}",
@@ -326,6 +327,7 @@ class LearningMixin(AnomalyMixin):
         if f is None or dt_s <= 0:
             return
         mean = current_a if mean_current_a is None else float(mean_current_a)
+        self._step_resistance(f, sample, dt_s, current_a)
         if f.landed:
             t1 = float(sample.time_s)
             # the first interval that ends after the landing began in flight (a telemetry gap
@@ -342,3 +344,43 @@ class LearningMixin(AnomalyMixin):
         f.charge_as += mean * dt_s
         f.peak_current_a = max(f.peak_current_a, current_a)
         f.energy_j += mean * float(sample.voltage_v) * dt_s
+
+    def _step_resistance(self, f: _Flight, sample: Any, dt_s: float, current_a: float) -> None:
+        """The resistance factor the last current step of the flight showed (the landing, as
+        a rule: after a sag in the air), :func:`planner.safety.anomaly.resistance_from_step`;
+        measured currents only."""
+        prev, f.prev_sample = f.prev_sample, None
+        if sample.current_a is None or sample.voltage_v is None or self.pack is None:
+            return
+        v, i = float(sample.voltage_v), float(current_a)
+        f.prev_sample = (v, i)
+        if prev is None or dt_s > STEP_MAX_DT_S:
+            return
+        di = i - prev[1]
+        if abs(di) < STEP_MIN_C_RATE * float(self.pack.capacity_ah):
+            return
+        est = getattr(self._estimator, "estimate", None)
+        soc = min(max(float(getattr(est, "soc", 0.5)), 0.05), 1.0)
+        g, sg = resistance_from_step(
+            v - prev[0], di, dt_s, float(self.pack.r_series_ohm(soc)),
+            tuple(float(x) for x in self.pack.rc(soc)),
+            VOLTAGE_SIGMA_PER_CELL_V * float(self.pack.n_series),
+        )  # fmt: skip
+        if math.isfinite(g):
+            f.step_r = (g, sg)
+
+    def _check_flight_battery(
+        self, f: _Flight, counted: bool, rested: float, rested_sigma: float
+    ) -> None:
+        """What the flight itself showed of the battery, to the anomaly check: the capacity
+        (charge over rested ΔSOC: a fade the coulomb count cannot see; not after a gap without
+        a charge count, whose charge is short) and the resistance factor its last current
+        step showed (a sag, read off the voltage apart from the estimator's states)."""
+        q0 = float(self.pack.capacity_ah)
+        q, q_sigma = q0, 0.0
+        if counted and rested > 0.02 and f.uncounted_gap_s <= 0.0:
+            q, q_sigma = capacity_from_flight(f.charge_as / 3600.0, rested, rested_sigma)
+        g, g_sigma = (1.0, 1.0) if f.step_r is None else f.step_r
+        seen = battery_anomaly(g, g_sigma, q, q_sigma, q0)
+        if seen:
+            self._check_anomaly(f.task_id, seen)

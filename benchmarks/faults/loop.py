@@ -53,6 +53,8 @@ from benchmarks.faults.scenario import (
     truth_packs,
 )
 from planner.battery import BatteryState
+from planner.battery.estimator import VOLTAGE_SIGMA_PER_CELL_V
+from planner.safety.anomaly import STEP_MAX_DT_S, STEP_MIN_C_RATE, resistance_from_step
 from planner.schedule import as_cost_model, go_no_go
 
 RULES = ("safe", "aware", "classic")
@@ -372,7 +374,9 @@ def _feed_flight(
     # part of an interval across it)
     in_flight = act & (np.arange(width)[None, :] < fl.lengths[:, None]) & flown[:, None]
     t_land = np.where(flown, fl.lengths.astype(float), -1.0)
-    ekf_f, n_samples, peak = _advance_split(ekf, v_all, i_all, act, in_flight, trace, c_all, t_land)
+    ekf_f, n_samples, peak, step = _advance_split(
+        ekf, v_all, i_all, act, in_flight, trace, c_all, t_land
+    )
     before, sigma_before = est.soc_eff, est.sigma
     if ekf.x.shape[1] == 6:  # what-if: ΔSOC from the clone, with the σ of the difference
         now = ekf.estimate
@@ -392,25 +396,34 @@ def _feed_flight(
         e._flight = _Flight("task", float(delta[k]), float(before[k]), float(sigma_before[k]),
                             None, 0.0, charge_as=float(ekf_f[k]), samples=int(n_samples[k]),
                             peak_current_a=float(peak[k]), landed=True, extra=extra)  # fmt: skip
+        if np.isfinite(step[0][k]):
+            e._flight.step_r = (float(step[0][k]), float(step[1][k]))
 
 
 def _advance_split(
     ekf: BatchExecutorEkf, v: np.ndarray, i: np.ndarray, act: np.ndarray, in_flight: np.ndarray,
     trace: Trace | None = None, consumed: np.ndarray | None = None,
     t_land: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
     """Feed the samples (column c is at c + 1 s); return, of the in-flight samples, the charge
     ∫I dt [A·s], their number and the peak current [A] (``SafetyMixin._on_battery_sample``).
     ``trace`` gets the estimate after each in-flight sample. ``consumed``: the autopilot's
     charge count per column [A·h] (0 at take-off); over a gap the mean current is the count's,
     as the executor takes it (:func:`api.executor.battery.interval_current`). ``t_land``: the
     landing [s]; the charge is the in-flight part of each interval
-    (:func:`api.executor.battery.flight_charge`, as ``SafetyMixin._on_battery_sample``)."""
+    (:func:`api.executor.battery.flight_charge`, as ``SafetyMixin._on_battery_sample``).
+    Also the resistance factor and σ the last current step showed (NaN: none;
+    ``SafetyMixin._step_resistance``)."""
     last = np.zeros(v.shape[0])
     prev_count = np.zeros(v.shape[0])
     charge = np.zeros(v.shape[0])
     count = np.zeros(v.shape[0], dtype=int)
     peak = np.zeros(v.shape[0])
+    pack = ekf.pack
+    step_g, step_sg = np.full(v.shape[0], np.nan), np.full(v.shape[0], np.nan)
+    prev_v, prev_i = np.full(v.shape[0], np.nan), np.full(v.shape[0], np.nan)
+    min_step_a = STEP_MIN_C_RATE * pack.capacity_ah
+    v_sigma = VOLTAGE_SIGMA_PER_CELL_V * pack.n_series
     for c in range(v.shape[1]):
         a = act[:, c]
         if not a.any():
@@ -426,6 +439,9 @@ def _advance_split(
             across = counted & (last < t_land) & (c + 1.0 > t_land)
             tail = np.where(across, c + 1.0 - t_land, np.nan)
         ekf.update(dt, v[:, c], i[:, c], a, mean_current_a=gap, tail_s=tail)
+        step_g, step_sg = _step(ekf, v[:, c], i[:, c], prev_v, prev_i, dt, a, (step_g, step_sg),
+                                min_step_a, v_sigma)  # fmt: skip
+        prev_v, prev_i = np.where(a, v[:, c], prev_v), np.where(a, i[:, c], prev_i)
         fly_c = in_flight[:, c]
         if t_land is None:
             charge += np.where(fly_c, mean * dt, 0.0)
@@ -437,7 +453,27 @@ def _advance_split(
         last = np.where(a, c + 1.0, last)
         if trace is not None and fly_c.any():
             trace.record(c, ekf.estimate, charge, fly_c)
-    return charge, count, peak
+    return charge, count, peak, (step_g, step_sg)
+
+
+def _step(
+    ekf: BatchExecutorEkf, v: np.ndarray, i: np.ndarray, prev_v: np.ndarray, prev_i: np.ndarray,
+    dt: np.ndarray, a: np.ndarray, last: tuple[np.ndarray, np.ndarray], min_step_a: float,
+    v_sigma: float,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """``SafetyMixin._step_resistance`` over the filters: the step's resistance factor and σ
+    where this sample is a current step from the previous one, else the last ones."""
+    di = i - prev_i
+    is_step = a & np.isfinite(di) & (dt <= STEP_MAX_DT_S)
+    is_step &= np.abs(np.nan_to_num(di)) >= min_step_a
+    if not is_step.any():
+        return last
+    pack = ekf.pack
+    soc = np.clip(ekf.x[:, 0], 0.05, 1.0)
+    r0 = np.asarray(pack.r_series_ohm(soc))
+    g, sg = resistance_from_step(v - prev_v, np.where(is_step, di, 1.0), dt, r0, pack.rc(soc),
+                                 v_sigma)  # fmt: skip
+    return np.where(is_step, g, last[0]), np.where(is_step, sg, last[1])
 
 
 def _feed_second(
@@ -451,5 +487,5 @@ def _feed_second(
     act &= flown[:, None]
     v_meas, i_meas = sensor.read(v, i, ns, rng)
     trace = Trace.empty(v.shape[0], v.shape[1])
-    _advance_split(ekf, v_meas, i_meas, act, act, trace)
+    _advance_split(ekf, v_meas, i_meas, act, act, trace)  # its steps are not used
     return trace

@@ -25,6 +25,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "BatteryAnomaly",
     "Incident",
@@ -32,6 +34,7 @@ __all__ = [
     "battery_anomaly",
     "capacity_from_flight",
     "latch_anomaly",
+    "resistance_from_step",
 ]
 
 #: Resistance factor beyond which the battery is "unlike its model" [1] (assumption: ageing
@@ -173,6 +176,63 @@ def _also_text(a: BatteryAnomaly) -> str:
             "as charge drawn)"
         )
     return f"{a.kind} also {a.factor:.2f}× nominal"
+
+
+#: A current change between two samples of at least this many C is a step that shows the
+#: resistance [1/h] (assumption: 1 C, 5.5 A on the default pack; two samples' voltage noise is
+#: then ≤ 1/4 of the step's drop at nominal R). A landing from a descent is 2–3 C.
+STEP_MIN_C_RATE = 1.0
+#: Longest sample interval for such a step [s] (assumption: the RC polarisation that builds in
+#: it stays small beside the series resistance: 0.4 mΩ of 24 in 1 s on the default pack).
+STEP_MAX_DT_S = 2.5
+
+
+def resistance_from_step(
+    dv_v: Any,
+    di_a: Any,
+    dt_s: Any,
+    r_series_ohm: Any,
+    rc: Any,
+    voltage_sigma_v: float,
+) -> tuple[Any, Any]:
+    """The resistance factor a current step shows, and its σ [1] (NaN where no step).
+
+    Between two samples ``ΔI`` apart (``|ΔI| ≥ STEP_MIN_C_RATE``·C is checked by the caller),
+    the voltage changes by ``ΔV = −ΔI·R_step`` with, for the step held over the interval
+    ``dt``, ``R_step = g·(R0 + Σ r_k·(1 − e^(−dt/τ_k)))`` (the OCV moves by a negligible
+    ``ΔI·dt/Q`` in a second). So ``g = −ΔV / (ΔI·R_model)``: the sag read straight off the
+    voltage, apart from the estimator's joint states (which can read a sag as lost SOC). σ:
+    the two samples' voltage noise, ``√2·σ_V/|ΔI|``, and half the RC part (the step may fall
+    anywhere in the interval), over ``R_model``. Floats or numpy arrays.
+
+    Parameters
+    ----------
+    dv_v, di_a : voltage and current change from the previous sample [V], [A]
+    dt_s : interval [s]
+    r_series_ohm : the model's series resistance at the SOC [Ω]
+    rc : the model's ``(R_TS, C_TS, R_TL, C_TL)`` at the SOC [Ω, F, Ω, F]
+    voltage_sigma_v : σ of one voltage sample [V]
+    """
+    dv, di, dt = (np.asarray(x, dtype=float) for x in (dv_v, di_a, dt_s))
+    r_ts, c_ts, r_tl, c_tl = (np.asarray(x, dtype=float) for x in rc)
+    rc_part = r_ts * (1.0 - np.exp(-dt / (r_ts * c_ts))) + r_tl * (
+        1.0 - np.exp(-dt / (r_tl * c_tl))
+    )
+    r_model = np.asarray(r_series_ohm, dtype=float) + rc_part
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ok = (np.abs(di) > 0.0) & (r_model > 0.0)
+        g = np.where(ok, -dv / np.where(ok, di, 1.0) / np.where(ok, r_model, 1.0), np.nan)
+        sg = np.where(
+            ok,
+            np.hypot(
+                math.sqrt(2.0) * voltage_sigma_v / np.abs(np.where(ok, di, 1.0)), 0.5 * rc_part
+            )
+            / np.where(ok, r_model, 1.0),
+            np.nan,
+        )
+    if g.ndim == 0:
+        return float(g), float(sg)
+    return g, sg
 
 
 def capacity_from_flight(

@@ -202,3 +202,36 @@ def test_feed_steps_a_gap_with_the_autopilot_count_and_says_so(
     assert all("mean_current_a" not in c for c in calls[:-1])  # 1 s steps: the sample's own
     # the flight's charge: 10 s + 90 s at the counted 12 A (not 90 s at the sample's 2 A)
     assert fed._flight.charge_as == pytest.approx(12.0 * 100.0)
+
+
+def test_a_landing_step_on_a_sagged_pack_names_r_with_its_ratio(
+    h: Harness, row: SimpleNamespace
+) -> None:
+    # closed form: a 12 A → 0 A step held for 1 s raises the voltage by 12 A·g·R_step, with
+    # R_step = R0 + Σ r_k(1 − e^(−1/τ_k)) of the pack at the SOC; here g = 3
+    from planner.safety.anomaly import resistance_from_step
+
+    pack = h.pack
+    r_ts, c_ts, r_tl, c_tl = (float(x) for x in pack.rc(0.5))
+    r_step = float(pack.r_series_ohm(0.5)) + r_ts * (1 - math.exp(-1 / (r_ts * c_ts)))
+    r_step += r_tl * (1 - math.exp(-1 / (r_tl * c_tl)))
+    g, sg = resistance_from_step(12.0 * 3.0 * r_step, -12.0, 1.0, float(pack.r_series_ohm(0.5)),
+                                 pack.rc(0.5), 0.03)  # fmt: skip
+    assert g == pytest.approx(3.0, rel=1e-12)
+    assert sg == pytest.approx(math.hypot(math.sqrt(2) * 0.03 / 12.0, 0.5 * (r_step - float(
+        pack.r_series_ohm(0.5)))) / r_step, rel=1e-12)  # fmt: skip
+    # through the executor's hooks: the flight's samples, the landing step, the rest
+    h._flight_started(row, 0.9, 0.01, 6.0)
+    v_air = 11.0
+    for t in range(1, 6):
+        h._on_battery_sample(SimpleNamespace(time_s=float(t), voltage_v=v_air, current_a=12.0),
+                             1.0, 12.0)  # fmt: skip
+    h._flight_landed()
+    v_ground = v_air + 12.0 * 3.0 * r_step
+    h._on_battery_sample(SimpleNamespace(time_s=6.0, voltage_v=v_ground, current_a=0.0), 1.0, 0.0)
+    assert h._flight.step_r is not None and h._flight.step_r[0] == pytest.approx(3.0, rel=0.01)
+    h._flight.charge_as = 0.10 * h.pack.capacity_as
+    h._learn_from_flight(0.80, 0.01)  # rested drop 0.10: the charge, no fade
+    anomaly = [e for e in h.events if e[0] == "battery_anomaly"]
+    assert anomaly and anomaly[-1][2]["anomaly_kind"] == "resistance"
+    assert anomaly[-1][1].startswith("battery behaves unlike its model: R 3.0× nominal")
