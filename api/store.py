@@ -169,6 +169,7 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
         # is a queue, where waiting in SQLite's busy handler is a sleep of up to 100 ms per
         # retry. It also keeps each execution's event seq dense.
         self._write_lock = threading.Lock()
+        self._writer: Connection | None = None  # the plan writes' connection (_write_core)
         self._stop = threading.Event()
         self.check_interval_s = check_interval_s
         self._last_check = time.monotonic()
@@ -231,13 +232,33 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
     @contextmanager
     def _write_core(self) -> Iterator[Connection]:
         """:meth:`_write` on a Core connection, without an ORM session (the plan insert: a
-        session's set-up, flush and close cost more than the insert itself)."""
-        with self._writing(True), self.engine.begin() as conn:
-            yield conn
+        session's set-up, flush and close cost more than the insert itself).
+
+        The connection is kept between writes (under the write lock: one writer at a time),
+        so a plan's write skips the pool's check-out and check-in; after any failure it is
+        closed and the next write opens a fresh one."""
+        with self._writing(True):
+            conn = self._writer
+            if conn is None or conn.closed or conn.invalidated:
+                conn = self._writer = self.engine.connect()
+            try:
+                with conn.begin():
+                    yield conn
+            except BaseException:
+                self._writer = None
+                conn.close()
+                raise
+
+    def _close_writer(self) -> None:
+        with self._write_lock:
+            if self._writer is not None:
+                self._writer.close()
+                self._writer = None
 
     def close(self) -> None:
         """Stop the checkpointer, fold the WAL into the database file, release connections."""
         self._stop.set()
+        self._close_writer()
         if self._checkpointer is not None:
             self._checkpointer.join(timeout=5.0)
             if self.file_fault() is None:
