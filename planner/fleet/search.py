@@ -168,13 +168,17 @@ class _Search:
         prove it no improvement."""
         sol = self.sol
         a, b = parts[0][0], parts[-1][0]
-        lbs = [(part[3], part[4]) for part in parts]
-        if self.prune and self.hopeless(a, b, lbs):
-            return False
+        lbs = [(part[3], part[4]) for part in parts]  # the moves come pre-checked with these
         got: dict[int, tuple[Route, list[Position]]] = {}
-        for q in sorted(range(len(parts)), key=lambda q: self.times[parts[q][0]] - parts[q][3]):
+        # the route that grows most first: it is the likelier to prove the move hopeless
+        first = (
+            1
+            if len(parts) == 2 and parts[1][3] - self.times[b] > parts[0][3] - self.times[a]
+            else 0
+        )
+        for q in (first, 1 - first) if len(parts) == 2 else (0,):
             v, p, rest, _, _ = parts[q]
-            cur = [lbs[q][1], self.safe_time(a, b, lbs, q)]  # swaps, safe time for them
+            cur: list[float] = [-1.0, 0.0]  # the swaps the safe time was solved for, and it
 
             def bound(time_lb: float, swaps_lb: int, q: int = q, cur: list[float] = cur) -> bool:
                 if swaps_lb != cur[0]:
@@ -190,6 +194,8 @@ class _Search:
                 return False
             got[v] = res
             lbs[q] = (res[0].time_s, res[0].swaps)
+        if self.prune and self.hopeless(a, b, lbs):  # the routes' own figures: a quick reject
+            return False
         trial = list(sol.routes)
         for v, (route, _) in got.items():
             trial[v] = route
@@ -237,8 +243,9 @@ def _construct(state: _Search) -> None:
 
 def _relocations(state: _Search) -> Iterator[list[_Part]]:
     """Every *relocate* move: one task to any position of any vehicle's route (its own
-    included, its current position excepted)."""
-    sol, seen = state.sol, state.seen
+    included, its current position excepted). With ``prune``, a move whose first bounds
+    already prove it hopeless is counted but not yielded."""
+    sol, seen, prune, hopeless = state.sol, state.seen, state.prune, state.hopeless
     for a in range(len(sol.orders)):
         order_a = sol.orders[a]
         for pos in range(len(order_a)):
@@ -254,24 +261,26 @@ def _relocations(state: _Search) -> Iterator[list[_Part]]:
                         new = [*rest_a[:ins], t, *rest_a[ins:]]
                         seen.add((a, tuple(new)))
                         p = min(pos, ins)
-                        yield [(a, p, new[p:], st_a[p][3] + suf_a[p], st_a[p][2])]
+                        lb = (st_a[p][3] + suf_a[p], st_a[p][2])
+                        if not (prune and hopeless(a, a, (lb,))):
+                            yield [(a, p, new[p:], *lb)]
                     continue
                 order_b, st_b, suf_b = sol.orders[b], sol.states[b], sol.suffix[b]
                 floor_t = sol.floors[b][t]
-                part_a = (a, pos, order_a[pos + 1 :], st_a[pos][3] + suf_a[pos + 1], st_a[pos][2])
+                lb_a = (st_a[pos][3] + suf_a[pos + 1], st_a[pos][2])
+                part_a = (a, pos, order_a[pos + 1 :], *lb_a)
                 seen.add(key_a)
                 for ins in range(len(order_b) + 1):
                     seen.add((b, (*order_b[:ins], t, *order_b[ins:])))
-                    yield [
-                        part_a,
-                        (b, ins, [t, *order_b[ins:]], st_b[ins][3] + floor_t + suf_b[ins],
-                         st_b[ins][2]),
-                    ]  # fmt: skip
+                    lb_b = (st_b[ins][3] + floor_t + suf_b[ins], st_b[ins][2])
+                    if not (prune and hopeless(a, b, (lb_a, lb_b))):
+                        yield [part_a, (b, ins, [t, *order_b[ins:]], *lb_b)]
 
 
 def _exchanges(state: _Search) -> Iterator[list[_Part]]:
-    """Every *exchange* move: two tasks of different vehicles swap places."""
-    sol, seen = state.sol, state.seen
+    """Every *exchange* move: two tasks of different vehicles swap places (the hopeless ones
+    counted, not yielded, as in :func:`_relocations`)."""
+    sol, seen, prune, hopeless = state.sol, state.seen, state.prune, state.hopeless
     m = len(sol.orders)
     for a in range(m):
         for b in range(a + 1, m):
@@ -283,12 +292,13 @@ def _exchanges(state: _Search) -> Iterator[list[_Part]]:
                     ta, tb = order_a[i], order_b[j]
                     seen.add((a, (*order_a[:i], tb, *order_a[i + 1 :])))
                     seen.add((b, (*order_b[:j], ta, *order_b[j + 1 :])))
-                    yield [
-                        (a, i, [tb, *order_a[i + 1 :]], st_a[i][3] + fl_a[tb] + suf_a[i + 1],
-                         st_a[i][2]),
-                        (b, j, [ta, *order_b[j + 1 :]], st_b[j][3] + fl_b[ta] + suf_b[j + 1],
-                         st_b[j][2]),
-                    ]  # fmt: skip
+                    lb_a = (st_a[i][3] + fl_a[tb] + suf_a[i + 1], st_a[i][2])
+                    lb_b = (st_b[j][3] + fl_b[ta] + suf_b[j + 1], st_b[j][2])
+                    if not (prune and hopeless(a, b, (lb_a, lb_b))):
+                        yield [
+                            (a, i, [tb, *order_a[i + 1 :]], *lb_a),
+                            (b, j, [ta, *order_b[j + 1 :]], *lb_b),
+                        ]
 
 
 def _moves(state: _Search) -> Iterator[list[_Part]]:
