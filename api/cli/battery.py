@@ -218,17 +218,24 @@ def run_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _show_pack(pack: Any, as_json: bool) -> int:
-    from planner.battery import cell_to_dict
-
-    doc = {
-        "name": pack.name,
+def pack_summary(pack: Any) -> dict[str, Any]:
+    """A pack's size and limits as ``socplan cell show`` and ``socplan simulate`` print them."""
+    return {
         "n_series": pack.n_series,
         "n_parallel": pack.n_parallel,
         "capacity_ah": pack.capacity_ah,
         "energy_wh": pack.energy_wh,
         "v_cutoff_v": pack.v_cutoff_v,
         "converter_efficiency": pack.converter_efficiency,
+    }
+
+
+def _show_pack(pack: Any, as_json: bool) -> int:
+    from planner.battery import cell_to_dict
+
+    doc = {
+        "name": pack.name,
+        **pack_summary(pack),
         "capacity_fade_frac": pack.capacity_fade_frac,
         "resistance_growth_frac": pack.resistance_growth_frac,
         "cell": cell_to_dict(pack.cell),

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from api.cli import CliError
+from api.cli.battery import pack_summary
 
 
 def register(subparsers: Any) -> None:
@@ -136,14 +137,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     cut_t = float(res.cutoff_time_s[0])
     out = {
         "cell": cell.name,
-        "pack": {
-            "n_series": pack.n_series,
-            "n_parallel": pack.n_parallel,
-            "capacity_ah": pack.capacity_ah,
-            "energy_wh": pack.energy_wh,
-            "v_cutoff_v": pack.v_cutoff_v,
-            "converter_efficiency": pack.converter_efficiency,
-        },
+        "pack": pack_summary(pack),
         "duration_s": duration,
         "steps": {
             "n": int(power.size),
