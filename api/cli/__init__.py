@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 from collections.abc import Sequence
 
@@ -32,6 +33,8 @@ TOPICS: tuple[str, ...] = (
 )
 
 EXIT_USAGE = 2
+#: Exit code when stdout's reader closed the pipe (128 + SIGPIPE, as a shell reports it).
+EXIT_BROKEN_PIPE = 141
 
 
 class CliError(Exception):
@@ -69,6 +72,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # The reader went away (``socplan ... | head``): stop quietly, as other tools do, and
+        # keep the interpreter's final flush of stdout from printing a traceback too.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except (
         CliError,
         ValueError,

@@ -18,7 +18,8 @@ HEADER = """# CLI reference
 
 Generated from the parsers by `python -m api.cli.reference > docs/cli.md` (a test checks that
 this page matches them). Every command exits 0 on success and 2 with one line on stderr for bad
-input; JSON output (`--json`) uses SI units with the unit in each key, and SOC as a fraction 0–1.
+input (141, quietly, when the reader of its output closes the pipe, as `| head` does); JSON output
+(`--json`) uses SI units with the unit in each key, and SOC as a fraction 0–1.
 """
 
 
