@@ -580,10 +580,11 @@ class TableCostModel:
         order = np.argsort(pair, kind="stable")
         ps = pair[order]
         cuts = [0, *(np.flatnonzero(ps[1:] != ps[:-1]) + 1).tolist(), ps.shape[0]]
+        found: list[RefineLines] = []
+        found_rows: list[IntArray] = []
         for a, b in itertools.pairwise(cuts):
             kk, jj = divmod(int(ps[a]), _SCAN_POINTS)
             rows = order[a:b]
-            t = fs[rows]
             lines = c.refine_lines.get((kk, jj))
             if lines is None:
                 ref = self._refined(c, kk, jj)
@@ -591,16 +592,33 @@ class TableCostModel:
                     continue
                 lines = self._lines(c, kk, jj, ref)
                 if lines is None:  # beyond the cache: the blend of the window's points
+                    t = fs[rows]
                     f2 = (1.0 - t[:, None]) * ref.f0 + t[:, None] * ref.f1
                     pos = np.argmin(f2, axis=1)
                     f2p = f2[np.arange(rows.shape[0]), pos]
                     take = f2p <= f_best[rows]
                     v[rows[take]] = ref.v[pos[take]]
                     continue
-            seg = np.searchsorted(lines.env_t_np, t, side="right") - 1
-            f2p = (1.0 - t) * lines.f0_np[seg] + t * lines.f1_np[seg]
+            found.append(lines)
+            found_rows.append(rows)
+        if found:
+            # every window's breakpoints in one sorted array of keys (window number, t): one
+            # search for all queries (complex numbers order by real, then imaginary part)
+            env = [x.env_t_np for x in found]
+            keys = np.empty(sum(e.shape[0] for e in env), dtype=np.complex128)
+            keys.real = np.repeat(np.arange(len(env)), [e.shape[0] for e in env])
+            keys.imag = np.concatenate(env)
+            rows = np.concatenate(found_rows)
+            t = fs[rows]
+            q = np.empty(rows.shape[0], dtype=np.complex128)
+            q.real = np.repeat(np.arange(len(env)), [r.shape[0] for r in found_rows])
+            q.imag = t
+            seg = np.searchsorted(keys, q, side="right") - 1
+            f0 = np.concatenate([x.f0_np for x in found])
+            f1 = np.concatenate([x.f1_np for x in found])
+            f2p = (1.0 - t) * f0[seg] + t * f1[seg]
             take = f2p <= f_best[rows]
-            v[rows[take]] = lines.v_np[seg[take]]
+            v[rows[take]] = np.concatenate([x.v_np for x in found])[seg[take]]
         return v
 
     def _scan_envelope(self, c: Curves, kk: int) -> tuple[FloatArray, IntArray]:
@@ -645,16 +663,29 @@ class TableCostModel:
     def _at_speeds(
         self, c: Curves, k: IntArray, fs: FloatArray, v_star: FloatArray
     ) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """(speed, ΔSOC, cut-off flag) of the interpolant at the chosen speeds."""
-        lo_w, hi_w = (1.0 - fs)[:, None], fs[:, None]
-        lo_used, hi_used = (fs < 1.0)[:, None], (fs > 0.0)[:, None]
-        u = lo_w * c.u[k] + hi_w * c.u[k + 1]
-        m = lo_w * c.m[k] + hi_w * c.m[k + 1]
-        cut = (lo_used & c.cut[k]) | (hi_used & c.cut[k + 1])
-        rows = np.arange(fs.shape[0])
-        i_star, t_star = bracket(self._gv, v_star)
-        delta = self._hermite(u, m, v_star[:, None], i_star[:, None])[:, 0]
-        hits = (cut[rows, i_star] & (t_star < 1)) | (cut[rows, i_star + 1] & (t_star > 0))
+        """(speed, ΔSOC, cut-off flag) of the interpolant at the chosen speeds: the stencil's
+        two speed nodes of each query blended over SOC (element by element the arithmetic of
+        blending the whole rows and evaluating :meth:`_hermite`, without the (M, V) rows)."""
+        lo_w, hi_w = 1.0 - fs, fs
+        lo_used, hi_used = fs < 1.0, fs > 0.0
+        i, t = bracket(self._gv, v_star)
+        i1, k1 = i + 1, k + 1
+        u0 = lo_w * c.u[k, i] + hi_w * c.u[k1, i]
+        u1 = lo_w * c.u[k, i1] + hi_w * c.u[k1, i1]
+        m0 = lo_w * c.m[k, i] + hi_w * c.m[k1, i]
+        m1 = lo_w * c.m[k, i1] + hi_w * c.m[k1, i1]
+        h = self._gv[i1] - self._gv[i]
+        t2, t3 = t * t, t * t * t
+        out = (
+            (2 * t3 - 3 * t2 + 1) * u0
+            + (t3 - 2 * t2 + t) * h * m0
+            + (-2 * t3 + 3 * t2) * u1
+            + (t3 - t2) * h * m1
+        )
+        delta = np.asarray(out / v_star, dtype=np.float64)
+        cut0 = (lo_used & c.cut[k, i]) | (hi_used & c.cut[k1, i])
+        cut1 = (lo_used & c.cut[k, i1]) | (hi_used & c.cut[k1, i1])
+        hits = (cut0 & (t < 1)) | (cut1 & (t > 0))
         return v_star, delta, hits
 
     def _best_direct(self, c: Curves, s: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:
