@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from typing import Any
 
 from planner.fleet.incremental import Solution
 from planner.fleet.route import FleetVehicle, Position, Route
@@ -128,11 +129,15 @@ class _Search:
             return True
         return not total < lo[2]
 
-    def safe_time(self, a: int, b: int, lbs: Sequence[tuple[float, int]], q: int) -> float:
-        """A time [s] below which part ``q``'s route (with ``lbs[q]``'s swaps, the other
-        parts' bounds as in ``lbs``) cannot make :meth:`hopeless` true: the same comparisons
-        solved for that route's time, lowered by a relative 1e-9 against rounding. A route
-        being flown is checked only once its time bound reaches it."""
+    def thresholds(
+        self, a: int, b: int, lbs: Sequence[tuple[float, int]], q: int
+    ) -> tuple[float, float]:
+        """Times [s] around the point where part ``q``'s route (with ``lbs[q]``'s swaps, the
+        other parts' bounds as in ``lbs``) makes :meth:`hopeless` true: below the first it
+        cannot, above the second it does; in between only :meth:`hopeless` knows. The same
+        comparisons solved for that route's time (:meth:`hopeless` is monotone in it), widened
+        by a relative 1e-9 against its rounding and slack. The route's time bound is compared
+        with them instead of calling :meth:`hopeless` for every candidate and every task."""
         span = self.span_without[a][b]
         swaps = self.total_swaps - self.swaps[a] - (self.swaps[b] if b != a else 0)
         total = self.total_s - self.times[a] - (self.times[b] if b != a else 0.0)
@@ -145,22 +150,37 @@ class _Search:
         lo, hi = self.lo, self.hi
         if self.objective == "makespan":  # (span, swaps, total)
             if span > hi[0]:
-                return -math.inf
+                return -math.inf, -math.inf
             if swaps < lo[1]:
                 limit = hi[0]
             elif swaps > hi[1]:
                 limit = -math.inf
             else:
                 limit = min(hi[0], lo[2] - total)
-            safe = max(lo[0], limit) if span < lo[0] else limit
+            at = max(lo[0], limit) if span < lo[0] else limit
         else:  # (swaps, span, total)
             if swaps < lo[0]:
-                return math.inf
+                return math.inf, math.inf
             if swaps > hi[0] or span > hi[1]:
-                return -math.inf
+                return -math.inf, -math.inf
             limit = min(hi[1], lo[2] - total)
-            safe = max(lo[1], limit) if span < lo[1] else limit
-        return safe - 1e-9 * max(1.0, abs(safe)) if math.isfinite(safe) else safe
+            at = max(lo[1], limit) if span < lo[1] else limit
+        if not math.isfinite(at):
+            return at, at
+        margin = 1e-9 * max(1.0, abs(at), abs(total))
+        return at - margin, at + margin
+
+    def hopeless_at(
+        self, a: int, b: int, lbs: list[tuple[float, int]], q: int, cut: tuple[float, float]
+    ) -> bool:
+        """:meth:`hopeless` with part ``q``'s time compared with ``cut`` (:meth:`thresholds`
+        for its swaps) first."""
+        t = lbs[q][0]
+        if t < cut[0]:
+            return False
+        if t > cut[1]:
+            return True
+        return self.hopeless(a, b, lbs)
 
     def try_move(self, parts: list[_Part]) -> bool:
         """Fly the move's changed routes and make it current when it improves the objective.
@@ -178,16 +198,13 @@ class _Search:
         )
         for q in (first, 1 - first) if len(parts) == 2 else (0,):
             v, p, rest, _, _ = parts[q]
-            cur: list[float] = [-1.0, 0.0]  # the swaps the safe time was solved for, and it
+            cur: list[Any] = [-1, None]  # the swaps the thresholds were solved for, and them
 
-            def bound(time_lb: float, swaps_lb: int, q: int = q, cur: list[float] = cur) -> bool:
-                if swaps_lb != cur[0]:
-                    lbs[q] = (time_lb, swaps_lb)
-                    cur[:] = [swaps_lb, self.safe_time(a, b, lbs, q)]
-                if time_lb < cur[1]:
-                    return False
+            def bound(time_lb: float, swaps_lb: int, q: int = q, cur: list[Any] = cur) -> bool:
                 lbs[q] = (time_lb, swaps_lb)
-                return self.hopeless(a, b, lbs)
+                if swaps_lb != cur[0]:
+                    cur[:] = [swaps_lb, self.thresholds(a, b, lbs, q)]
+                return self.hopeless_at(a, b, lbs, q, cur[1])
 
             res = sol.fly(v, p, rest, bound if self.prune else None)
             if res is None or not res[0].feasible:
@@ -245,7 +262,17 @@ def _relocations(state: _Search) -> Iterator[list[_Part]]:
     """Every *relocate* move: one task to any position of any vehicle's route (its own
     included, its current position excepted). With ``prune``, a move whose first bounds
     already prove it hopeless is counted but not yielded."""
-    sol, seen, prune, hopeless = state.sol, state.seen, state.prune, state.hopeless
+    sol, seen, prune = state.sol, state.seen, state.prune
+    cuts: dict[tuple[int, int, float, int, int], tuple[float, float]] = {}
+
+    def cut(a: int, b: int, lbs: list[tuple[float, int]], q: int) -> tuple[float, float]:
+        # the thresholds depend on the other part's bound and on this part's swaps only
+        key = (a, b, lbs[0][0] if q else 0.0, lbs[0][1] if q else 0, lbs[q][1])
+        got = cuts.get(key)
+        if got is None:
+            got = cuts[key] = state.thresholds(a, b, lbs, q)
+        return got
+
     for a in range(len(sol.orders)):
         order_a = sol.orders[a]
         for pos in range(len(order_a)):
@@ -261,9 +288,9 @@ def _relocations(state: _Search) -> Iterator[list[_Part]]:
                         new = [*rest_a[:ins], t, *rest_a[ins:]]
                         seen.add((a, tuple(new)))
                         p = min(pos, ins)
-                        lb = (st_a[p][3] + suf_a[p], st_a[p][2])
-                        if not (prune and hopeless(a, a, (lb,))):
-                            yield [(a, p, new[p:], *lb)]
+                        lbs = [(st_a[p][3] + suf_a[p], st_a[p][2])]
+                        if not (prune and state.hopeless_at(a, a, lbs, 0, cut(a, a, lbs, 0))):
+                            yield [(a, p, new[p:], *lbs[0])]
                     continue
                 order_b, st_b, suf_b = sol.orders[b], sol.states[b], sol.suffix[b]
                 floor_t = sol.floors[b][t]
@@ -272,9 +299,9 @@ def _relocations(state: _Search) -> Iterator[list[_Part]]:
                 seen.add(key_a)
                 for ins in range(len(order_b) + 1):
                     seen.add((b, (*order_b[:ins], t, *order_b[ins:])))
-                    lb_b = (st_b[ins][3] + floor_t + suf_b[ins], st_b[ins][2])
-                    if not (prune and hopeless(a, b, (lb_a, lb_b))):
-                        yield [part_a, (b, ins, [t, *order_b[ins:]], *lb_b)]
+                    lbs = [lb_a, (st_b[ins][3] + floor_t + suf_b[ins], st_b[ins][2])]
+                    if not (prune and state.hopeless_at(a, b, lbs, 1, cut(a, b, lbs, 1))):
+                        yield [part_a, (b, ins, [t, *order_b[ins:]], *lbs[1])]
 
 
 def _exchanges(state: _Search) -> Iterator[list[_Part]]:

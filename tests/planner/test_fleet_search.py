@@ -242,29 +242,34 @@ def test_go_rule_is_the_decision_rule() -> None:
 
 
 @pytest.mark.parametrize("objective", ["makespan", "swaps"])
-def test_safe_time_never_skips_a_hopeless_check(
-    default_table: DeltaSocTable, objective: str
-) -> None:
-    """Below safe_time the full bound check is skipped: there it must never be true."""
+def test_thresholds_agree_with_the_full_check(default_table: DeltaSocTable, objective: str) -> None:
+    """Below the first threshold the move is never hopeless, above the second always: the
+    search compares a route's time bound with them instead of running the full check."""
     from planner.fleet.search import _construct, _moves, _Search
 
     rng = random.Random(29)
-    state = _Search(_fleet(default_table, rng, 3), _tasks(rng, 10), objective, True)
+    state = _Search(_fleet(default_table, rng, 3), _tasks(rng, 10), objective, False)
     _construct(state)
     state._fixed()
-    checked = 0
+    below = above = 0
     for parts in _moves(state):
         lbs = [(p[3], p[4]) for p in parts]
         a, b = parts[0][0], parts[-1][0]
         for q in range(len(parts)):
-            for _ in range(5):
+            for _ in range(4):
                 s = lbs[q][1] + rng.choice([0, 0, 1])
                 trial = list(lbs)
                 trial[q] = (0.0, s)
-                safe = state.safe_time(a, b, trial, q)
-                for t in (safe - 1e-6, safe * (1 - 1e-7), rng.uniform(0, 2 * lbs[q][0] + 1)):
-                    if t < safe:
-                        trial[q] = (t, s)
+                lo, hi = state.thresholds(a, b, trial, q)
+                ts = [lo - 1e-6, lo * (1 - 1e-7), hi + 1e-6, hi * (1 + 1e-7)]
+                for t in [*ts, rng.uniform(0, 2 * lbs[q][0] + 1)]:
+                    if not math.isfinite(t):
+                        continue
+                    trial[q] = (t, s)
+                    if t < lo:
                         assert not state.hopeless(a, b, trial)
-                        checked += 1
-    assert checked > 500
+                        below += 1
+                    elif t > hi:
+                        assert state.hopeless(a, b, trial)
+                        above += 1
+    assert below > 300 and above > 300
