@@ -11,7 +11,8 @@ bodies of ``benchmarks/bench_api.py``:
   the service runs it in its work pool);
 - ``fresh-047``: Table IX from about 0.47 with every request's distances and start SOC drawn
   anew (seeded), so no per-task preparation is reused from an earlier request: the cost of a
-  request whose tasks the planner has not seen.
+  request whose tasks the planner has not seen (planned on a second copy of the table, so that
+  they do not evict the repeated bodies' prepared tasks).
 
 Figures are process CPU time (``time.process_time``) per plan, the median of ``--rounds``
 rounds of ``--repeat`` plans each, after one warm-up plan. ``--baseline-ref REF`` runs the same
@@ -64,12 +65,15 @@ def child(data_dir: str) -> None:
     from api.vehicle_model import no_vehicle_safety
 
     table, _ = load_table(Settings(data_dir=Path(data_dir)))
+    # the fresh tasks on a second copy of the table (its own per-task caches): they would
+    # otherwise evict the repeated bodies' prepared tasks between rounds
+    fresh_table, _ = load_table(Settings(data_dir=Path(data_dir)))
     rng = random.Random(17)
 
     def one(phase: str) -> None:
-        raw = _fresh_body(rng) if phase == "fresh-047" else BODIES[phase]
-        body = PlanRequest.model_validate(raw)
-        plan_document(body, table, no_vehicle_safety(), body.initial_soc)
+        fresh = phase == "fresh-047"
+        body = PlanRequest.model_validate(_fresh_body(rng) if fresh else BODIES[phase])
+        plan_document(body, fresh_table if fresh else table, no_vehicle_safety(), body.initial_soc)
 
     for phase in PHASES:
         one(phase)  # warm-up (imports, the table adapter, each task's curves)
