@@ -120,3 +120,20 @@ def test_blackout_is_not_a_fade_and_a_fade_inside_it_is_still_caught(ctx: Ctx) -
     assert len(caught["fade50@25"]) == 6, caught
     assert len(caught["fade50+blackout"]) >= 5, caught
     assert unsafe == {"fade50@25": 0, "fade50+blackout": 0}
+
+
+@pytest.mark.slow
+def test_no_fault_estimate_within_two_sigma_of_the_truth(ctx: Ctx) -> None:
+    log: list[dict[str, Any]] = []
+    run_kind(Fault("none"), ctx, SOC0, PAYLOAD, DISTANCE, seed=4, log=log, rules=("safe",))
+    assert len(log) == 2 * len(SOC0)
+    flown_second = [r for r in log if r["task"] == 1]
+    assert flown_second and all("unlike its model" not in r["reason"] for r in log)
+    for r in log:
+        err = abs(r["soc_est"] - r["soc_true"])
+        assert err <= 2.0 * r["sigma"], r
+    # after a flight the estimate is not the start value: the filter tracked the discharge
+    first = log[: len(SOC0)]
+    assert all(r["go"] for r in first)  # every first task flew
+    moved = [abs(a["soc_est"] - b["soc_est"]) for a, b in zip(first, flown_second, strict=True)]
+    assert min(moved) > 0.05
