@@ -33,6 +33,14 @@ logger.addHandler(logging.NullHandler())
 
 API_PREFIX = "/v1"
 
+#: FastAPI's native OpenTelemetry (traces, metrics, logs, operation spans) switched off.
+TELEMETRY_OFF: dict[str, Any] = {
+    "tracing": False,
+    "metrics": False,
+    "logs": False,
+    "operation_spans": False,
+}
+
 
 def open_store(settings: Settings) -> Store:
     """Create the data directory and open the checked store; the embedded SQLite file is
@@ -307,6 +315,9 @@ def create_app(
         lifespan=lifespan,
         docs_url=None,  # api.routes.dashboard serves /docs and /redoc from vendored assets
         redoc_url=None,
+        # socplan configures no OpenTelemetry: FastAPI's native telemetry would only look for
+        # global providers on every request (5 % of GET /v1/health's CPU)
+        telemetry=TELEMETRY_OFF,
     )
     app.state.settings = settings
     app.state.token = token

@@ -170,6 +170,8 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
         # retry. It also keeps each execution's event seq dense.
         self._write_lock = threading.Lock()
         self._writer: Connection | None = None  # the plan writes' connection (_write_core)
+        self._probe: Any = None  # the health probe's DB-API connection (vehicle_count)
+        self._probe_lock = threading.Lock()
         self._stop = threading.Event()
         self.check_interval_s = check_interval_s
         self._last_check = time.monotonic()
@@ -259,6 +261,7 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
         """Stop the checkpointer, fold the WAL into the database file, release connections."""
         self._stop.set()
         self._close_writer()
+        self._close_probe()
         if self._checkpointer is not None:
             self._checkpointer.join(timeout=5.0)
             if self.file_fault() is None:
@@ -273,10 +276,35 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
             return session.execute(select(1)).scalar_one() == 1
 
     def vehicle_count(self) -> int:
-        """The number of registered vehicles: one Core query, no session (``GET /v1/health``
-        asks it as its database probe). Raises what the database raises."""
-        with self.engine.connect() as conn:
-            return int(conn.execute(_VEHICLE_COUNT).scalar_one())
+        """The number of registered vehicles: ``GET /v1/health`` asks it as its database probe.
+
+        One query on a database connection kept for it (the pool's check-out and SQLAlchemy's
+        statement machinery cost more than the query); closed after a failure and opened again
+        at the next call. Raises what the database raises."""
+        with self._probe_lock:
+            conn = self._probe
+            if conn is None:
+                conn = self._probe = self.engine.raw_connection()
+            try:
+                cursor = conn.cursor()
+                try:
+                    cursor.execute("SELECT count(*) FROM vehicles")
+                    count = int(cursor.fetchone()[0])
+                finally:
+                    cursor.close()
+                if not self.is_sqlite:
+                    conn.rollback()  # no transaction left open (PostgreSQL began one)
+            except BaseException:
+                self._probe = None
+                conn.invalidate()
+                raise
+            return count
+
+    def _close_probe(self) -> None:
+        with self._probe_lock:
+            if self._probe is not None:
+                self._probe.close()
+                self._probe = None
 
     # -- plans ---------------------------------------------------------------------------------
 
@@ -542,7 +570,6 @@ class Store(StoreHealthMixin, LeaseMixin, PlanRetentionMixin):
 
 #: The plan row's insert, built once (a Core insert on the table skips the ORM's unit of work).
 _PLAN_INSERT = insert(_PlanRow.__table__)
-_VEHICLE_COUNT = select(func.count()).select_from(_VehicleRow)
 
 
 def _check_state(state: str) -> None:

@@ -182,3 +182,30 @@ def test_an_execution_left_running_is_closed_out_at_the_next_start(
     assert doc["state"] == "failed"
     assert [e["kind"] for e in doc["events"]] == ["takeoff", "interrupted"]
     assert "check the vehicle" in doc["events"][-1]["reason"]
+
+
+def test_the_health_probe_counts_vehicles_leaves_no_transaction_and_reconnects(url: str) -> None:
+    """``vehicle_count`` (GET /v1/health's probe) keeps one connection: it must count right,
+    hold no transaction between calls (on PostgreSQL an idle transaction would block a schema
+    change), and open a fresh connection after its own was lost."""
+    store = Store(url)
+    try:
+        assert store.vehicle_count() == 0
+        store.upsert_vehicle("a", "udp:127.0.0.1:14550")
+        store.upsert_vehicle("b", "udp:127.0.0.1:14551")
+        assert store.vehicle_count() == 2
+        if not store.is_sqlite:
+            with store.engine.begin() as conn:  # fails in 2 s if the probe held a lock
+                conn.exec_driver_sql("SET LOCAL lock_timeout = '2s'")
+                conn.exec_driver_sql("ALTER TABLE vehicles ADD COLUMN probe_check INTEGER")
+                conn.exec_driver_sql("ALTER TABLE vehicles DROP COLUMN probe_check")
+        import sqlite3
+
+        import psycopg
+
+        store._probe.dbapi_connection.close()  # the database connection is gone
+        with pytest.raises((sqlite3.Error, psycopg.Error)):
+            store.vehicle_count()
+        assert store.vehicle_count() == 2
+    finally:
+        store.close()
