@@ -9,10 +9,12 @@ Usage: ``python benchmarks/bench_table.py [--repeat N] [--sample N] [--grid pape
 envelope grid of the ``m300`` delivery preset (17 600 cells, 0–2.7 kg, 0–25 km; figure only).
 
 * batched: :func:`planner.table.build_table` (all profiles × start SOCs in the battery
-  engine's end-state loop); best of ``--repeat``.
-* before: ``build_table(..., engine="general")``, the previous build (one battery-engine row
-  per cell through the general step loop, in length-grouped batches), timed in the same run,
-  alternating with the batched build; it must give the same content hash.
+  engine's end-state loop, numba-compiled when the extra ``fast`` is installed); best of
+  ``--repeat``. The numba compile (or load from its cache) is timed apart.
+* ``engine="numpy"``: numpy's end-state loop with shared prefixes (the fallback without
+  numba), and ``engine="general"``, the build before session 4 (one battery-engine row per
+  cell through the general step loop), timed in the same run, alternating with the batched
+  build; both must give the same content hash.
 * cell by cell: the same tasks, one ``simulate_power`` call per (payload, distance, speed,
   SOC) cell with its own unpadded profile — the obvious way to implement Algorithm 1. It is
   timed on a random sample of ``--sample`` cells and **extrapolated** to 4400 cells (the
@@ -32,6 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.battery import simulate_power
+from planner.battery.simulate import compiled
 from planner.drone.profile import delivery_profile
 from planner.table import DroneModel, TableAxes, build_table
 
@@ -55,21 +58,24 @@ def main() -> int:
             soc=axes.soc,
         )
         target_ms = 1000.0
+    jit_s = compiled.compile_seconds()  # numba: compile, or load from its on-disk cache
     build_table(model, axes)  # warm-up (imports, caches)
-    times, cpu, ref_times, ref_cpu = [], [], [], []
+    times, cpu = [], []
+    others: dict[str, tuple[list[float], list[float]]] = {"numpy": ([], []), "general": ([], [])}
     for _ in range(max(1, args.repeat)):
-        # alternate the two builds so that a change in the machine's load hits both
+        # alternate the builds so that a change in the machine's load hits all of them
         t0, c0 = time.perf_counter(), time.process_time()
         table = build_table(model, axes)
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
-        t0, c0 = time.perf_counter(), time.process_time()
-        reference = build_table(model, axes, engine="general")
-        ref_times.append(time.perf_counter() - t0)
-        ref_cpu.append(time.process_time() - c0)
-    if reference.content_hash != table.content_hash:
-        print("the end-state build differs from the general build", file=sys.stderr)
-        return 1
+        for engine, (wall, proc) in others.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            other = build_table(model, axes, engine=engine)  # type: ignore[arg-type]
+            wall.append(time.perf_counter() - t0)
+            proc.append(time.process_time() - c0)
+            if other.content_hash != table.content_hash:
+                print(f"engine {engine!r} gives another table", file=sys.stderr)
+                return 1
     batched = min(times)
     batched_cpu = min(cpu)
 
@@ -137,13 +143,22 @@ def main() -> int:
         f"(median {np.median(cpu) * 1e3:.1f} ms) — on a shared machine the wall time above "
         "includes waiting for a core"
     )
+    loop = "numba-compiled" if compiled.available() else "numpy (numba not installed)"
     print(
-        f"before (engine='general': one row per cell, the general step loop; same table, "
-        f"same content hash): best {min(ref_times) * 1e3:.1f} ms wall (median "
-        f"{np.median(ref_times) * 1e3:.1f} ms), CPU best {min(ref_cpu) * 1e3:.1f} ms; "
-        f"ratio before/after: wall {min(ref_times) / batched:.2f}x, CPU "
-        f"{min(ref_cpu) / batched_cpu:.2f}x"
+        f"end-state loop: {loop}; numba compile or cache load, first call in this process: "
+        f"{jit_s:.2f} s (not in the build times)"
     )
+    labels = {
+        "numpy": "numpy end-state loop with shared prefixes (engine='numpy')",
+        "general": "before: one row per cell, the general step loop (engine='general')",
+    }
+    for engine, (wall, proc) in others.items():
+        print(
+            f"{labels[engine]}; same content hash: best {min(wall) * 1e3:.1f} ms wall "
+            f"(median {np.median(wall) * 1e3:.1f} ms), CPU best {min(proc) * 1e3:.1f} ms; "
+            f"ratio to the build above: wall {min(wall) / batched:.2f}x, CPU "
+            f"{min(proc) / batched_cpu:.2f}x"
+        )
     print(
         f"cell by cell: {len(cells)} sampled cells in {sample_s * 1e3:.1f} ms "
         f"({per_cell * 1e3:.2f} ms/cell), extrapolated to {axes.size} cells: "

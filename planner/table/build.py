@@ -8,6 +8,8 @@ from typing import Literal
 import numpy as np
 
 from planner.battery import classic_delta_soc, simulate_power
+from planner.battery.simulate import DEFAULT_GRID_POINTS
+from planner.battery.simulate.compiled import delta_soc_compiled
 from planner.drone.profile import sample_segments, segment_table
 from planner.errors import ParameterError
 from planner.table._common import Progress
@@ -25,8 +27,14 @@ def _simulate_grid(
     speed_mps: FloatArray,
     soc: FloatArray,
     progress: Progress | None = None,
+    *,
+    use_compiled: bool = True,
 ) -> TaskRuns:
     """Simulate M profiles × S start SOCs; returns arrays of shape (M·S,), SOC fastest.
+
+    With numba installed (extra ``fast``) the runs go through the compiled end-state loop
+    (:mod:`planner.battery.simulate.compiled`, one run at a time), else (or with
+    ``use_compiled=False``) through numpy's:
 
     The S start SOCs of a profile share its power row (:func:`planner.battery.simulate.grid.
     run_ends`); a profile's runs stop at its own length; the profiles of one payload and speed
@@ -39,16 +47,32 @@ def _simulate_grid(
     classic = classic_delta_soc(model.pack, power, model.dt_s)
     if progress is not None:
         progress(0, m * n_soc)
-    _, group = np.unique(np.stack([payload_kg, speed_mps], axis=1), axis=0, return_inverse=True)
-    delta, hit = shared_prefix_runs(
-        model.pack,
-        power,
-        lengths,
-        group.ravel(),
-        soc,
-        model.dt_s,
-        rate_capacity=model.rate_capacity,
+    compiled = (
+        delta_soc_compiled(
+            model.pack,
+            power,
+            lengths,
+            soc,
+            model.dt_s,
+            rate_capacity=model.rate_capacity,
+            grid_points=DEFAULT_GRID_POINTS,
+        )
+        if use_compiled
+        else None
     )
+    if compiled is not None:
+        delta, hit = compiled
+    else:
+        _, group = np.unique(np.stack([payload_kg, speed_mps], axis=1), axis=0, return_inverse=True)
+        delta, hit = shared_prefix_runs(
+            model.pack,
+            power,
+            lengths,
+            group.ravel(),
+            soc,
+            model.dt_s,
+            rate_capacity=model.rate_capacity,
+        )
     if progress is not None:
         progress(m * n_soc, m * n_soc)
     return TaskRuns(
@@ -127,16 +151,18 @@ def build_table(
     axes: TableAxes | None = None,
     progress: Progress | None = None,
     *,
-    engine: Literal["auto", "general"] = "auto",
+    engine: Literal["auto", "numpy", "general"] = "auto",
 ) -> DeltaSocTable:
     """Build the ΔSOC table (Algorithm 1): every profile × every start SOC.
 
     All (payload, distance, speed) profiles × start SOCs run at once through the battery
     engine's end-state loop (:func:`planner.battery.simulate.grid.run_ends`: the start SOCs of
     a profile share its power row; each run is frozen after its own end, so padding costs no
-    ΔSOC). ``engine="general"``, and any pack whose cell has a load-frequency table, use one
-    :func:`planner.battery.simulate_power` row per cell instead (the reference; the same
-    numbers to the last bit).
+    ΔSOC), compiled by numba when the extra ``fast`` is installed (``engine="numpy"``: numpy's
+    loop, with the shared prefixes of :mod:`planner.table.shared`). ``engine="general"``, and
+    any pack whose cell has a load-frequency table, use one
+    :func:`planner.battery.simulate_power` row per cell instead (the reference). All three
+    give the same numbers to the last bit (tested).
 
     Parameters
     ----------
@@ -145,7 +171,7 @@ def build_table(
         Default :meth:`TableAxes.paper` (4400 cells).
     progress : callable, optional
         Called as ``progress(done_runs, total_runs)`` after each batch.
-    engine : "auto" or "general"
+    engine : "auto", "numpy" or "general"
         See above.
 
     Returns
@@ -159,13 +185,13 @@ def build_table(
         raise ParameterError(f"axes must be a TableAxes, got {type(axes).__name__}")
     nw, nd, nv, ns = axes.shape
     w, d, v = np.meshgrid(axes.payload_kg, axes.distance_m, axes.speed_mps, indexing="ij")
-    if engine not in ("auto", "general"):
-        raise ParameterError(f"engine must be 'auto' or 'general', got {engine!r}")
-    general = engine == "general" or (
-        model.frequency_loss and model.pack.cell.frequency_loss is not None
-    )
-    simulate = simulate_rows if general else _simulate_grid
-    runs = simulate(model, w.ravel(), d.ravel(), v.ravel(), np.asarray(axes.soc), progress=progress)
+    if engine not in ("auto", "numpy", "general"):
+        raise ParameterError(f"engine must be 'auto', 'numpy' or 'general', got {engine!r}")
+    inputs = (model, w.ravel(), d.ravel(), v.ravel(), np.asarray(axes.soc))
+    if engine == "general" or (model.frequency_loss and model.pack.cell.frequency_loss):
+        runs = simulate_rows(*inputs, progress=progress)
+    else:
+        runs = _simulate_grid(*inputs, progress=progress, use_compiled=engine == "auto")
     shape = (nw, nd, nv, ns)
     support = runs.delta_soc.reshape(shape)
     support_classic = runs.classic_delta_soc.reshape(shape)

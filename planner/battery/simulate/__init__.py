@@ -22,12 +22,14 @@ same numbers to the last bit, tested): the end-state loop (:mod:`~planner.batter
 S start states × M profiles, only the end of each run kept), taken whenever no traces are
 asked for, the steps are even and the cell has no load-frequency table; and the general loop
 (:mod:`~planner.battery.simulate.general`: traces, uneven steps, the load-frequency history),
-also the reference (``engine="general"``).
+also the reference (``engine="general"``). With numba installed (extra ``fast``), the table
+build runs the end-state loop compiled (:mod:`~planner.battery.simulate.compiled`).
 
 Modules: :mod:`~planner.battery.simulate.batch` (:func:`simulate_power`,
-:func:`simulate_current`: input checks and the choice of loop), :mod:`~planner.battery.simulate.live`
-(:func:`step_power`, :func:`step_current`), :mod:`~planner.battery.simulate.state`
-(:class:`BatteryState`, :class:`SimResult`, :class:`StepResult`),
+:func:`simulate_current`: input checks and the choice of loop),
+:mod:`~planner.battery.simulate.live` (:func:`step_power`, :func:`step_current`),
+:mod:`~planner.battery.simulate.state` (:class:`BatteryState`, :class:`SimResult`,
+:class:`StepResult`),
 :mod:`~planner.battery.simulate.exact` (the parameter lookup table and the exact per-step
 evaluation), :mod:`~planner.battery.simulate.inputs` (input checks). Every public name is
 re-exported here.
