@@ -78,6 +78,31 @@ def _step(
     )
 
 
+def _checked_step(
+    pack: object,
+    state: object,
+    name: str,
+    drive: object,
+    dt_s: object,
+    by_power: bool,
+    rate_capacity: bool,
+    load_frequency_hz: object,
+) -> StepResult:
+    """Input checks shared by :func:`step_power` and :func:`step_current`, then the step."""
+    pack = check_pack(pack)
+    if not isinstance(state, BatteryState):
+        raise ParameterError(f"state must be a BatteryState, got {type(state).__name__}")
+    n = state.n
+    x = _as_vector(name, drive, n)
+    dt = _as_vector("dt_s", dt_s, n)
+    if np.any(dt <= 0.0):
+        raise ParameterError(f"dt_s must be > 0, got {dt}")
+    f = _as_vector("load_frequency_hz", load_frequency_hz, n)
+    return _step(
+        pack, state, x, dt, by_power=by_power, rate_capacity=rate_capacity, load_frequency_hz=f
+    )
+
+
 def step_power(
     pack: PackParams,
     state: BatteryState,
@@ -103,17 +128,8 @@ def step_power(
     rate_capacity : apply the cell's rate-capacity term
     load_frequency_hz : load frequency, scalar or (N,) [Hz]
     """
-    pack = check_pack(pack)
-    if not isinstance(state, BatteryState):
-        raise ParameterError(f"state must be a BatteryState, got {type(state).__name__}")
-    n = state.n
-    p = _as_vector("power_w", power_w, n)
-    dt = _as_vector("dt_s", dt_s, n)
-    if np.any(dt <= 0.0):
-        raise ParameterError(f"dt_s must be > 0, got {dt}")
-    f = _as_vector("load_frequency_hz", load_frequency_hz, n)
-    return _step(
-        pack, state, p, dt, by_power=True, rate_capacity=rate_capacity, load_frequency_hz=f
+    return _checked_step(
+        pack, state, "power_w", power_w, dt_s, True, rate_capacity, load_frequency_hz
     )
 
 
@@ -127,15 +143,6 @@ def step_current(
     load_frequency_hz: float | FloatArray = 0.0,
 ) -> StepResult:
     """Like :func:`step_power` with the battery current given (> 0 discharges) [A]."""
-    pack = check_pack(pack)
-    if not isinstance(state, BatteryState):
-        raise ParameterError(f"state must be a BatteryState, got {type(state).__name__}")
-    n = state.n
-    c = _as_vector("current_a", current_a, n)
-    dt = _as_vector("dt_s", dt_s, n)
-    if np.any(dt <= 0.0):
-        raise ParameterError(f"dt_s must be > 0, got {dt}")
-    f = _as_vector("load_frequency_hz", load_frequency_hz, n)
-    return _step(
-        pack, state, c, dt, by_power=False, rate_capacity=rate_capacity, load_frequency_hz=f
+    return _checked_step(
+        pack, state, "current_a", current_a, dt_s, False, rate_capacity, load_frequency_hz
     )
