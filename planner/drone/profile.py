@@ -39,6 +39,7 @@ __all__ = [
     "delivery_profile",
     "sample_segments",
     "segment_table",
+    "step_counts",
 ]
 
 #: Segment names, in flight order (``dwell`` is present with zero duration when dwell_s = 0).
@@ -225,6 +226,17 @@ def segment_table(
     return durations, powers, omegas, feasible
 
 
+def step_counts(durations_s: FloatArray, dt_s: float) -> IntArray:
+    """Steps of ``dt_s`` per profile row, as :func:`sample_segments` counts them. [-]
+
+    ``durations_s`` : ndarray (N, S) of segment durations [s]; ceil(total / dt_s), at least 1
+    (an exact multiple of ``dt_s`` is not rounded up).
+    """
+    total = np.asarray(durations_s, dtype=np.float64).sum(axis=1)
+    n_steps: IntArray = np.maximum(np.ceil(total / dt_s * (1.0 - _STEP_SLACK)).astype(np.int64), 1)
+    return n_steps
+
+
 def sample_segments(
     durations_s: FloatArray, powers_w: FloatArray, dt_s: float
 ) -> tuple[FloatArray, IntArray]:
@@ -248,9 +260,7 @@ def sample_segments(
         raise ParameterError(f"dt_s must be a finite number > 0, got {dt_s!r}")
     durations = np.asarray(durations_s, dtype=np.float64)
     powers = np.asarray(powers_w, dtype=np.float64)
-    total = durations.sum(axis=1)
-    n_steps = np.ceil(total / dt_s * (1.0 - _STEP_SLACK)).astype(np.int64)
-    n_steps = np.maximum(n_steps, 1)
+    n_steps = step_counts(durations, dt_s)
     t_max = int(n_steps.max()) if n_steps.size else 0
     out = np.zeros((durations.shape[0], t_max))
     edges = np.arange(t_max + 1, dtype=np.float64) * dt_s

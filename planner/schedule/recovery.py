@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.battery import KimQiaoRateCapacity
-from planner.drone.profile import delivery_profile, sample_segments, segment_table
+from planner.drone.profile import delivery_profile, sample_segments, segment_table, step_counts
 from planner.errors import ParameterError
 from planner.table import DroneModel
 
@@ -86,27 +86,60 @@ def unavailable_fraction(
     """Split of a task flown at ``speed_mps`` on ``model`` (see the module docstring).
 
     ``relax_s``: :func:`relaxation_time_s` of ``model`` when the caller already has it (it
-    depends on the pack only); computed when None.
+    depends on the pack only); computed when None. The same computation as
+    :func:`unavailable_fractions` for one speed.
 
     Raises
     ------
     InfeasibleError
         The payload cannot be lifted at that speed.
     """
-    prof = delivery_profile(
-        model.airframe, payload_kg, distance_m, speed_mps, model.mission, dt_s=model.dt_s
-    )
-    power = np.maximum(np.asarray(prof.power_w, dtype=np.float64), 0.0)
-    duration = float(power.shape[0] * model.dt_s)
-    rc = model.pack.cell.rate_capacity
-    if not model.rate_capacity or not isinstance(rc, KimQiaoRateCapacity) or power.sum() <= 0:
-        return TaskSplit(0.0, duration, 0.0, 0.0)
-    decay, gain = rc.step_coefficients(model.dt_s)
-    n = power.shape[0]
-    weights = float(decay) ** np.arange(n - 1, -1, -1, dtype=np.float64)
-    ratio = float(gain) / model.dt_s * float(power @ weights) / float(power.sum())
     relax = relaxation_time_s(model) if relax_s is None else float(relax_s)
-    return TaskSplit(ratio / (1.0 + ratio), duration, rc.k_per_s, relax)
+    got = unavailable_fractions(
+        model, payload_kg, distance_m, np.array([float(speed_mps)]), relax_s=relax
+    )[0]
+    if got is None:
+        # raises the profile's own InfeasibleError (which segment, which limit)
+        delivery_profile(
+            model.airframe, payload_kg, distance_m, speed_mps, model.mission, dt_s=model.dt_s
+        )
+        raise ParameterError(f"no delivery profile at speed_mps={speed_mps!r}")  # not reached
+    return got
+
+
+def _geometric_prefix(x: np.ndarray, n: np.ndarray, log_r: float) -> np.ndarray:
+    """``F(x) = Σ_j r^(n−1−j)·|[j, j+1] ∩ [0, x]|`` for 0 ≤ x ≤ n (x in steps), r = e^log_r.
+
+    Whole steps below ``m = ⌊x⌋`` sum to ``r^(n−m)·(1 − r^m)/(1 − r)`` (expm1: r is close to
+    1), the partial step m adds ``(x − m)·r^(n−1−m)``.
+    """
+    m = np.floor(x)
+    frac = x - m
+    if log_r == 0.0:
+        return x
+    whole = np.exp(log_r * (n - m)) * np.expm1(log_r * m) / math.expm1(log_r)
+    prefix: np.ndarray = whole + frac * np.exp(log_r * (n - 1.0 - m))
+    return prefix
+
+
+def _decay_weighted_sums(
+    durations_s: np.ndarray, powers_w: np.ndarray, n_steps: np.ndarray, dt_s: float, decay: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(Σ_j P_j·decay^(n−1−j), Σ_j P_j)`` of the profile sampled on the ``dt_s`` grid as
+    :func:`planner.drone.profile.sample_segments` samples it (cell averages ``P_j``, the flight
+    cut at ``n`` steps), computed from the piecewise-constant segments directly: segment s over
+    steps ``[a_s, c_s]`` adds ``p_s·(F(c_s) − F(a_s))`` and ``p_s·(c_s − a_s)``
+    (:func:`_geometric_prefix`). Rows (N, S). Valid for powers ≥ 0 (the sampled profile is
+    clamped at 0 cell by cell; the caller samples rows with a negative segment)."""
+    n = n_steps.astype(np.float64)[:, None]
+    bounds = np.concatenate(
+        [np.zeros((durations_s.shape[0], 1)), np.cumsum(durations_s, axis=1)], axis=1
+    )
+    x = np.minimum(bounds / dt_s, n)
+    f = _geometric_prefix(x, n, math.log(decay))
+    weighted = (powers_w * np.diff(f, axis=1)).sum(axis=1)
+    total = (powers_w * np.diff(x, axis=1)).sum(axis=1)
+    return weighted, total
 
 
 def unavailable_fractions(
@@ -117,13 +150,15 @@ def unavailable_fractions(
     *,
     relax_s: float,
 ) -> list[TaskSplit | None]:
-    """:func:`unavailable_fraction` of one task at many speeds in one vectorised profile
-    computation (the planner asks the speeds of a refinement window together).
+    """:func:`unavailable_fraction` of one task at many speeds in one vectorised computation
+    (the planner asks the speeds of a refinement window together).
 
-    Element by element the same arithmetic as the scalar function (the delivery profile's
-    segments broadcast over the speeds, each row sampled and weighted on its own), so the same
-    splits (``tests/planner/test_schedule_recovery.py`` compares them). None for a speed at
-    which the profile is infeasible (the scalar function raises there).
+    The decay-weighted sum of the sampled delivery profile is taken from its piecewise-constant
+    segments in closed form (:func:`_decay_weighted_sums`), not by sampling every step; the
+    sampled sum agrees to rounding (``tests/planner/test_schedule_recovery.py``: 1e-12
+    relative). A row with a negative segment power (a calibrated descent can recuperate) is
+    sampled and clamped step by step as the profile is. None for a speed at which the profile
+    is infeasible (the scalar function raises there).
     """
     speeds = np.asarray(speeds_mps, dtype=np.float64).ravel()
     durations, powers, _, feasible = segment_table(
@@ -133,25 +168,31 @@ def unavailable_fractions(
     ok = np.flatnonzero(feasible)
     if ok.size == 0:
         return out
-    sampled, n_steps = sample_segments(durations[ok], powers[ok], model.dt_s)
+    durations, powers = durations[ok], powers[ok]
+    n_steps = step_counts(durations, model.dt_s)
     rc = model.pack.cell.rate_capacity
     kq = rc if model.rate_capacity and isinstance(rc, KimQiaoRateCapacity) else None
-    decay = gain = 0.0
-    if kq is not None:
-        d_, g_ = kq.step_coefficients(model.dt_s)
-        decay, gain = float(d_), float(g_)
-    weights: dict[int, np.ndarray] = {}
+    if kq is None:
+        for row, i in enumerate(ok.tolist()):
+            out[i] = TaskSplit(0.0, float(int(n_steps[row]) * model.dt_s), 0.0, 0.0)
+        return out
+    d_, g_ = kq.step_coefficients(model.dt_s)
+    decay, gain = float(d_), float(g_)
+    weighted, total = _decay_weighted_sums(durations, powers, n_steps, model.dt_s, decay)
+    negative = np.flatnonzero(np.any((powers < 0) & (durations > 0), axis=1))
+    if negative.size:
+        sampled, _ = sample_segments(durations[negative], powers[negative], model.dt_s)
+        for k, row in enumerate(negative.tolist()):
+            n = int(n_steps[row])
+            power = np.maximum(sampled[k, :n], 0.0)
+            weighted[row] = float(power @ decay ** np.arange(n - 1, -1, -1, dtype=np.float64))
+            total[row] = float(power.sum())
     for row, i in enumerate(ok.tolist()):
-        n = int(n_steps[row])
-        power = np.maximum(sampled[row, :n], 0.0)
-        duration = float(n * model.dt_s)
-        if kq is None or power.sum() <= 0:
+        duration = float(int(n_steps[row]) * model.dt_s)
+        if not total[row] > 0:
             out[i] = TaskSplit(0.0, duration, 0.0, 0.0)
             continue
-        w = weights.get(n)
-        if w is None:
-            w = weights[n] = decay ** np.arange(n - 1, -1, -1, dtype=np.float64)
-        ratio = gain / model.dt_s * float(power @ w) / float(power.sum())
+        ratio = gain / model.dt_s * float(weighted[row]) / float(total[row])
         out[i] = TaskSplit(ratio / (1.0 + ratio), duration, kq.k_per_s, relax_s)
     return out
 

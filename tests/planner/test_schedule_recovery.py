@@ -122,3 +122,91 @@ def test_splits_at_many_speeds_equal_the_scalar_split(default_table: DeltaSocTab
             assert got == unavailable_fraction(model, w, d, float(v)), (w, d, v)
     # an infeasible speed gives None in the batch (the scalar function raises there)
     assert unavailable_fractions(model, 0.4, 500.0, np.array([500.0]), relax_s=relax) == [None]
+
+
+def _sampled_split(model, w: float, d: float, v: float) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """The split as it was computed before the closed form: the delivery profile sampled on the
+    dt grid, clamped at 0, weighted step by step with the Kim & Qiao decay (independent path)."""
+    prof = delivery_profile(model.airframe, w, d, v, model.mission, dt_s=model.dt_s)
+    power = np.maximum(np.asarray(prof.power_w, dtype=np.float64), 0.0)
+    decay, gain = model.pack.cell.rate_capacity.step_coefficients(model.dt_s)
+    weights = float(decay) ** np.arange(power.shape[0] - 1, -1, -1, dtype=np.float64)
+    ratio = float(gain) / model.dt_s * float(power @ weights) / float(power.sum())
+    return ratio / (1.0 + ratio), float(power.shape[0] * model.dt_s)
+
+
+def test_closed_form_split_equals_the_sampled_profile(default_table: DeltaSocTable) -> None:
+    # The split sums the decay-weighted profile from its piecewise-constant segments in closed
+    # form; the sampled profile (cell averages on the dt grid, the same cut at n steps) is the
+    # reference. 1e-12 relative: both are the same sum, rounded in a different order.
+    model = default_table.model
+    relax = relaxation_time_s(model)
+    rng = np.random.default_rng(23)
+    for _ in range(8):
+        w, d = float(rng.choice([0.1, 0.25, 0.4])), float(rng.uniform(0.0, 1500.0))
+        v_max = default_table.max_speed_mps(w)
+        speeds = rng.uniform(float(default_table.axes.speed_mps[0]), v_max, 12)
+        for v, got in zip(
+            speeds, unavailable_fractions(model, w, d, speeds, relax_s=relax), strict=True
+        ):
+            assert got is not None
+            share, duration = _sampled_split(model, w, d, float(v))
+            assert got.unavailable_share == pytest.approx(share, rel=1e-12, abs=0.0), (w, d, v)
+            assert got.duration_s == duration
+
+
+def test_closed_form_sums_on_synthetic_profiles() -> None:
+    # Segment edges on and off the step grid, zero-length segments, a flight cut at n steps:
+    # the closed form equals the step-by-step sum of the sampled cell averages.
+    from planner.drone.profile import sample_segments, step_counts
+    from planner.schedule.recovery import _decay_weighted_sums
+
+    rng = np.random.default_rng(5)
+    for dt, decay in ((1.0, math.exp(-8e-4)), (0.5, math.exp(-0.3)), (0.1, 0.999999)):
+        dur = rng.uniform(0.0, 40.0, (30, 7))
+        dur[:5] = np.round(dur[:5] / dt) * dt  # edges on the grid
+        dur[5:10, 3] = 0.0
+        pw = rng.uniform(0.0, 900.0, (30, 7))
+        n = step_counts(dur, dt)
+        sampled, n_ref = sample_segments(dur, pw, dt)
+        assert np.array_equal(n, n_ref)
+        weighted, total = _decay_weighted_sums(dur, pw, n, dt, decay)
+        for i in range(dur.shape[0]):
+            p = sampled[i, : n[i]]
+            ref_w = float(p @ decay ** np.arange(n[i] - 1, -1, -1, dtype=np.float64))
+            assert weighted[i] == pytest.approx(ref_w, rel=1e-12)
+            assert total[i] == pytest.approx(float(p.sum()), rel=1e-12)
+
+
+def test_negative_segment_power_is_clamped_step_by_step(
+    default_table: DeltaSocTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A segment below 0 W (a calibrated descent can recuperate) is clamped cell by cell in the
+    # sampled profile, which the closed form cannot do: such a row is sampled, as before.
+    import planner.schedule.recovery as rec
+    from planner.drone.profile import sample_segments, segment_table
+
+    model = default_table.model
+
+    def with_negative(*args, **kwargs):  # type: ignore[no-untyped-def]
+        dur, pw, om, ok = segment_table(*args, **kwargs)
+        pw = pw.copy()
+        pw[:, 2] = -150.0  # landing loaded recuperates
+        return dur, pw, om, ok
+
+    monkeypatch.setattr(rec, "segment_table", with_negative)
+    speeds = np.array([8.0, 9.5])
+    got = rec.unavailable_fractions(model, 0.25, 700.0, speeds, relax_s=100.0)
+    dur, pw, _, _ = with_negative(model.airframe, 0.25, 700.0, speeds, model.mission)
+    sampled, n = sample_segments(dur, pw, model.dt_s)
+    decay, gain = model.pack.cell.rate_capacity.step_coefficients(model.dt_s)
+    for i, split in enumerate(got):
+        p = np.maximum(sampled[i, : n[i]], 0.0)
+        ratio = (
+            float(gain)
+            / model.dt_s
+            * float(p @ float(decay) ** np.arange(n[i] - 1, -1, -1))
+            / p.sum()
+        )
+        assert split is not None
+        assert split.unavailable_share == pytest.approx(ratio / (1 + ratio), rel=1e-12)
