@@ -7,14 +7,13 @@ measured consumption → first "is it down?" (landed or disarmed: classify where
 the in-flight decisions, which apply only to a vehicle in the air or on the ground at the
 destination:
 
-* outbound and projected below the reserve → RTL;
-* on the ground at the destination and the return would end below the reserve → LAND (stay);
-* climbing away from the destination with such a projection → LAND back onto it.
-
-"Projected below the reserve" is the pre-task rule on the rest of the route: the projected end
-minus ``k·σ`` (the GO's ``k``; σ from the live estimator, the learned multiplier's σ and the
-remaining share of the task, :func:`api.executor.projection.projection_sigma`) below the
-reserve. The events give k, σ and the margin.
+the route as planned is short when the projected end minus ``k·σ`` (the GO's ``k``; σ from
+the live estimator, the learned multiplier's σ and the remaining share of the task,
+:func:`api.executor.projection.projection_sigma`) is below the reserve, or when its voltage
+under load falls below the cut-off plus the margin; then the options still open (go on, RTL
+with the parcel, stay at the destination) are compared by their predicted end and the safest
+is carried out (:mod:`api.executor.inflight`). The events give k, σ, the margins and the
+voltages.
 """
 
 from __future__ import annotations
@@ -24,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from api.executor.events import MISSION_STATE_COMPLETE
+from api.executor.inflight import InFlightMixin, RouteModel, route_model
 from api.executor.projection import (
     Progress,
     consumption_scale,
@@ -36,6 +36,7 @@ from api.executor.recorder import FlightRecorder, RecorderMixin
 from api.executor.vehicle import AIRBORNE_ALT_M, LANDED_ON_GROUND
 from api.link import LinkError, LinkTimeout, convert
 from planner import mission as pm
+from planner.safety import resistance_from_state
 
 #: Below this height above home a vehicle without a landed state counts as on the ground [m];
 #: assumption: PX4 SIH's rel_alt wanders about ±1 m on the ground.
@@ -61,6 +62,7 @@ class _Flight:
     took_over: bool = False
     armed_seen: bool = False
     complete_seen: bool = False
+    route: RouteModel | None = None
 
 
 def on_ground(snap: Any) -> bool:
@@ -70,7 +72,7 @@ def on_ground(snap: Any) -> bool:
     return snap.rel_alt_m is not None and snap.rel_alt_m < GROUND_ALT_M
 
 
-class FlightMixin(RecorderMixin):
+class FlightMixin(RecorderMixin, InFlightMixin):
     """Start the uploaded mission and follow it until the vehicle is down."""
 
     link: Any
@@ -119,6 +121,7 @@ class FlightMixin(RecorderMixin):
             planned_delta=float(row.delta_soc) if row.delta_soc is not None else 1.0,
             **in_flight_rule(row.decision_detail),
         )
+        fl.route = route_model(self.table, row, speed_mps, getattr(self, "pack", None))
         self._emit(
             "takeoff",
             f"mission started; expected {duration:.0f} s",
@@ -257,78 +260,16 @@ class FlightMixin(RecorderMixin):
                     statustext=list(snap.statustext[-3:]),
                     soc=soc_now,
                 )
-            # 3. in-flight decisions
-            short = margin < 0.0 and row.id not in self.force_task_ids
-            if short and not (fl.rtl_sent or fl.stayed or fl.took_over) and snap.armed:
-                self._decide_short(
-                    fl, seg, grounded, soc_now, (predicted_end, sigma, margin), to_dest
-                )
+            # 3. in-flight decisions (go on, RTL, stay)
+            acting = not (fl.rtl_sent or fl.stayed or fl.took_over) and snap.armed
+            if acting and row.id not in self.force_task_ids:
+                self._in_flight_rule(
+                    fl, now, (seg, within, grounded), (soc_now, self._unavailable_soc()),
+                    (predicted_end, sigma, margin), (from_base, to_dest, snap.rel_alt_m),
+                    scale, self._resistance_seen(),
+                )  # fmt: skip
             if now - t0 > limit:
                 raise LinkTimeout(f"task {row.id!r} not finished within {limit:.0f} s")
-
-    def _decide_short(
-        self,
-        fl: _Flight,
-        seg: int,
-        grounded: bool,
-        soc_now: float,
-        projection: tuple[float, float, float],
-        to_dest: float | None,
-    ) -> None:
-        """The projection minus k·σ ends below the reserve: RTL outbound, stay at the
-        destination."""
-        predicted_end, sigma, margin = projection
-        stage = fl.progress.stage
-        k = fl.k_sigma
-        numbers = (
-            f"live estimate SOC {soc_now:.3f} projects end SOC {predicted_end:.3f} − "
-            f"{k:g}·σ {sigma:.3f} = {predicted_end - k * sigma:.3f} < reserve "
-            f"{self.reserve_soc:.2f} (margin {margin:+.3f})"
-        )
-        data = {
-            "soc": soc_now,
-            "predicted_end_soc": predicted_end,
-            "stage": stage,
-            "k_sigma": k,
-            "sigma_soc": sigma,
-            "margin_soc": margin,
-            "plain_projection_short": predicted_end < self.reserve_soc,
-        }
-        if stage == "destination" and grounded:
-            # Landed at the destination: taking off again (or RTL, which PX4 refuses on the
-            # ground) would not reach home above the reserve. Stay here.
-            self._emit(
-                "stay",
-                f"on the ground at the destination; {numbers}: staying (LAND) instead of "
-                "flying back",
-                task_id=fl.row.id,
-                decision="LAND",
-                **data,
-            )
-            fl.stayed = True
-            self._command("LAND at the destination", self.link.land, fl.row.id)
-        elif stage == "return" and seg == 4:
-            # Climbing away from the destination: the return would end below the reserve.
-            self._emit(
-                "stay",
-                f"climbing at the destination ({to_dest or 0:.0f} m from it); {numbers}: "
-                "landing back on the destination instead of flying back",
-                task_id=fl.row.id,
-                decision="LAND",
-                **data,
-            )
-            fl.stayed = True
-            self._command("LAND at the destination", self.link.land, fl.row.id)
-        elif stage == "outbound" and not grounded and fl.progress.plan.used_frac(seg, 0) > 0:
-            self._emit(
-                "rtl",
-                f"{numbers} (plan said {fl.row.soc_end})",
-                task_id=fl.row.id,
-                decision="RTL",
-                **data,
-            )
-            fl.rtl_sent = True
-            self._command("RTL", self.link.rtl, fl.row.id)
 
     def _finish(
         self, fl: _Flight, snap: Any, from_base: float | None, to_dest: float | None
@@ -407,6 +348,22 @@ class FlightMixin(RecorderMixin):
             self.link.wait_for(lambda s: s.armed is False, 5.0, "disarmed heartbeat")
         except LinkError as exc:
             self._emit("autopilot", f"disarm at base not confirmed: {exc}", task_id=task_id)
+
+    def _unavailable_soc(self) -> float:
+        """The live estimate's unavailable charge ``soc − soc_eff`` [1]."""
+        est = getattr(getattr(self, "_estimator", None), "estimate", None)
+        if est is None:
+            return 0.0
+        return max(float(getattr(est, "soc", 0.0)) - float(getattr(est, "soc_eff", 0.0)), 0.0)
+
+    def _resistance_seen(self) -> float:
+        """The resistance factor the live estimator sees, or the vehicle's stored one
+        (whichever is larger; ≥ 1) [1]."""
+        est = getattr(getattr(self, "_estimator", None), "estimate", None)
+        live = float(getattr(est, "resistance_factor", 1.0) or 1.0) if est is not None else 1.0
+        memory = getattr(self, "safety_memory", None)
+        stored = resistance_from_state(memory.load()) if memory is not None else 1.0
+        return max(live if live == live else 1.0, stored, 1.0)
 
     def _planned_curve(self, row: Any, speed_mps: float) -> tuple[float, Any]:
         """Expected flight time [s] and the planned energy fraction used after ``t`` s if every

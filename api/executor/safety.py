@@ -60,9 +60,28 @@ class SafetyMixin(LearningMixin):
         # from the stored state (planner.safety.inputs_from_state), with the vehicle's own
         # range (its learned flights) on the cell envelope.
         self._check_anomaly(task_id)
+        self._note_resistance()
         inputs = inputs_from_state(self._safety_state(), estimate_sigma(soc_std))
         model = self._vehicle_model(inputs.correction)
         return inputs if model is None else dataclasses.replace(inputs, model=model)
+
+    def _note_resistance(self) -> None:
+        """Keep the estimator's resistance factor in the vehicle's safety state, where the
+        voltage-under-load check reads it on every path (``planner.safety.state``); saved
+        when it moved by more than 1 %."""
+        est = getattr(self._estimator, "estimate", None)
+        g = float(getattr(est, "resistance_factor", math.nan)) if est is not None else math.nan
+        if not math.isfinite(g):
+            return
+        state = self._safety_state()
+        old = (state.get("resistance") or {}).get("factor")
+        if old is not None and abs(float(old) - g) <= 0.01 * max(abs(float(old)), 1.0):
+            return
+        state["resistance"] = {
+            "factor": g,
+            "sigma": float(getattr(est, "resistance_sigma", 0.0) or 0.0),
+        }
+        self.safety_memory.save(state)
 
     def _vehicle_model(self, correction: ConsumptionCorrection) -> Any:
         """The table's model with the cell envelope this vehicle's own learned flights cover

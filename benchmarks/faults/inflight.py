@@ -10,13 +10,17 @@ Per telemetry sample of a GO flight, as ``api.executor.flight.FlightMixin._fly``
 * the projection: :func:`~api.executor.projection.consumption_scale` over the flight and the
   executor's recent window, :func:`~api.executor.projection.projection_sigma` with the GO's
   ``k``, ``σ_m/m`` and ``σ_abs`` (:func:`~api.executor.projection.in_flight_rule`);
-* when ``predicted_end − k·σ < reserve``: ``FlightMixin._decide_short`` itself (through a
-  minimal host) says RTL (outbound), stay (at the destination) or nothing (on the way back).
+* the executor's in-flight rule itself (``api.executor.inflight.InFlightMixin._in_flight_rule``
+  through a minimal host, with the live resistance factor): the SOC projection every second,
+  the voltage under load every ``VOLTAGE_CHECK_PERIOD_S``, and when either is short the
+  options (go on, RTL with the parcel, stay at the destination) compared by
+  :func:`planner.safety.options.choose`.
 
-The truth then flies what the vehicle would: after an RTL the rest is the way back from the
-distance reached, with the parcel (a climb back to cruise height if it was descending at the
-destination, the cruise back, the descent); after a stay it ends landed at the destination
-(a climb already begun is flown back down). Only the pre-task decisions of the rest of the
+The truth then flies what the vehicle would: after an RTL the rest is the planner's RTL route
+from where it was (:func:`planner.safety.options.rtl_pieces`: a climb back to cruise height,
+the cruise back and the descent, all with the parcel); after a stay it ends landed at the
+destination (a stay chosen outbound flies on to the destination; a climb already begun is
+flown back down). Only the pre-task decisions of the rest of the
 matrix are unchanged: the second task after a first-flight RTL is decided on the estimator and
 truth of the full first flight (see ``docs/safety.md``).
 """
@@ -31,7 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from api.executor.flight import FlightMixin, _Flight
+from api.executor.flight import _Flight
+from api.executor.inflight import InFlightMixin, route_model
 from api.executor.projection import (
     Progress,
     consumption_scale,
@@ -42,6 +47,8 @@ from api.executor.projection import (
 from benchmarks.faults.scenario import UNSAFE_BELOW, fly
 from planner import mission as pm
 from planner.drone.profile import delivery_profile
+from planner.safety import resistance_from_state
+from planner.safety.options import rtl_pieces, stay_pieces
 
 #: The executor's default arrival radius (``api.executor.runner.BASE_RADIUS_M``) [m].
 ARRIVE_RADIUS_M = 10.0
@@ -50,19 +57,22 @@ ARRIVE_RADIUS_M = 10.0
 @dataclass
 class Trace:
     """The estimator after each sample of a flight, (N, T): SOC_eff and σ (what ``_soc``
-    reads), the charge state ``soc`` (what ``_charge_offset`` compares) and the charge ∫I dt
-    counted so far [A·s]; ``sampled`` marks the columns that carried a sample."""
+    reads), the charge state ``soc`` (what ``_charge_offset`` compares), the charge ∫I dt
+    counted so far [A·s] and the resistance factor; ``sampled`` marks the columns that carried
+    a sample."""
 
     soc_eff: np.ndarray
     sigma: np.ndarray
     soc: np.ndarray
     charge_as: np.ndarray
     sampled: np.ndarray
+    r_factor: np.ndarray
 
     @classmethod
     def empty(cls, n: int, t: int) -> Trace:
         z = np.zeros((n, t))
-        return cls(z.copy(), z.copy(), z.copy(), z.copy(), np.zeros((n, t), dtype=bool))
+        return cls(z.copy(), z.copy(), z.copy(), z.copy(), np.zeros((n, t), dtype=bool),
+                   np.ones((n, t)))  # fmt: skip
 
     def record(self, c: int, est: Any, charge: np.ndarray, active: np.ndarray) -> None:
         if c >= self.soc.shape[1]:
@@ -70,10 +80,11 @@ class Trace:
         self.soc_eff[:, c], self.sigma[:, c], self.soc[:, c] = est.soc_eff, est.sigma, est.soc
         self.charge_as[:, c] = charge
         self.sampled[:, c] = active
+        self.r_factor[:, c] = est.resistance_factor
 
 
-class _Host:
-    """The attributes ``FlightMixin._decide_short`` reads; commands and events are kept."""
+class _Host(InFlightMixin):
+    """The attributes ``InFlightMixin._in_flight_rule`` reads; commands and events are kept."""
 
     def __init__(self, reserve_soc: float) -> None:
         self.reserve_soc = reserve_soc
@@ -116,7 +127,8 @@ def _where(bounds: list[float], t: float, d: float, h: float) -> tuple[float, fl
 @dataclass
 class Action:
     """What the rule did on one flight: ``kind`` "rtl" / "stay", at trace column ``col``,
-    in segment ``seg`` at ``from_base_m`` and height ``alt_m``; ``message`` the event's."""
+    in segment ``seg`` (``within`` of it) at ``from_base_m`` and height ``alt_m``; ``message``
+    the event's."""
 
     kind: str
     col: int
@@ -124,6 +136,7 @@ class Action:
     from_base_m: float
     alt_m: float
     message: str
+    within: float = 0.0
 
 
 def follow(
@@ -139,14 +152,17 @@ def follow(
         cruise_height_m=mission.cruise_height_m, vertical_speed_mps=mission.vertical_speed_mps
     )
     row = SimpleNamespace(id=f"set{k}", distance_m=d, payload_kg=w, dwell_s=0.0,
-                          soc_end=getattr(dec, "soc_end", None))  # fmt: skip
+                          soc_end=getattr(dec, "soc_end", None), decision_detail=dec)  # fmt: skip
     plan = route_plan(table, row, speed, config)
     segs = delivery_profile(table.model.airframe, w, d, speed, mission).segments
     bounds = list(np.cumsum([float(s.duration_s) for s in segs]))
     fl = _Flight(row=row, dest=(0.0, 0.0), last_seq=8, home_wp_seq=7,
                  progress=Progress(plan, 3, 4, ARRIVE_RADIUS_M), soc0=math.nan,
                  planned_delta=float(dec.delta_soc), **in_flight_rule(dec))  # fmt: skip
+    fl.route = route_model(table, row, speed, table.model.pack)
     host = _Host(reserve)
+    r_stored = resistance_from_state(ex.safety_memory.load())
+    r_live = trace.r_factor[k].tolist()
     sampled = trace.sampled[k, :length].tolist()
     history: deque[tuple[float, float, float]] = deque()
     window_s = max(60.0, plan.duration_s / 4.0)
@@ -184,14 +200,15 @@ def follow(
                 soc_std, left, fl.relative_sigma, 1.0 - frac, fl.model_error_abs_soc
             )
             margin = predicted_end - fl.k_sigma * sigma - reserve
-            if margin < 0.0:
-                FlightMixin._decide_short(
-                    host,  # type: ignore[arg-type]
-                    fl, seg, grounded, soc_now, (predicted_end, sigma, margin), to_dest,
-                )  # fmt: skip
-                if fl.rtl_sent or fl.stayed:
-                    kind = "rtl" if fl.rtl_sent else "stay"
-                    return Action(kind, c, seg, from_base, alt, host.events[-1][1])
+            unavail = max(soc_c[last] - soc_eff[last], 0.0)
+            rf = max(r_live[last], r_stored, 1.0)
+            InFlightMixin._in_flight_rule(
+                host, fl, now, (seg, within, grounded), (soc_now, unavail),
+                (predicted_end, sigma, margin), (from_base, to_dest, alt), scale, rf,
+            )  # fmt: skip
+            if fl.rtl_sent or fl.stayed:
+                kind = "rtl" if fl.rtl_sent else "stay"
+                return Action(kind, c, seg, from_base, alt, host.events[-1][1], within)
     finally:
         ex._estimator, ex._flight, ex._count_soc = saved
     return None
@@ -210,12 +227,10 @@ def changed_profile(
     h, vv = m.mission.cruise_height_m, m.mission.vertical_speed_mps
     flown = power[: act.col + 1]
     if act.kind == "rtl":  # back with the parcel: climb if below cruise, cruise, descend
-        climb = _steps(segs[0].power_w, (h - act.alt_m) / vv)
-        cruise = _steps(segs[1].power_w, act.from_base_m / speed)
-        down = _steps(segs[2].power_w, h / vv)
-        return np.concatenate([flown, climb, cruise, down])
-    # stay: land back at the destination (empty) from the height reached
-    return np.concatenate([flown, _steps(segs[6].power_w, act.alt_m / vv)])
+        pieces = rtl_pieces(segs, act.from_base_m, act.alt_m, speed, h, vv)
+    else:  # stay: landed at the destination, or land back on it from the height reached
+        pieces = stay_pieces(segs, act.seg, act.within, act.alt_m, vv)
+    return np.concatenate([flown] + [_steps(p.power_w, p.duration_s) for p in pieces])
 
 
 @dataclass

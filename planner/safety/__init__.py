@@ -12,6 +12,10 @@ with its reasons; the planner, the REST go/no-go and the executor use it alike:
   block (an unacknowledged battery anomaly);
 * :mod:`planner.safety.state` — a vehicle's stored safety document → those inputs, the same
   way for the executor and the REST go/no-go;
+* :mod:`planner.safety.voltage` — the minimum voltage under load along a route on the ECM
+  (the learned power, the resistance seen) against the cut-off plus a margin;
+* :mod:`planner.safety.options` — in flight: go on, RTL with the parcel or stay at the
+  destination, compared by their predicted end SOC and voltage;
 * :mod:`planner.safety.anomaly` — a battery unlike its model (resistance, capacity) from the
   estimator's joint states, and in-flight incidents (cut-off, collapse, link lost when low).
 
@@ -39,6 +43,7 @@ from planner.safety.state import (
     correction_from_state,
     estimate_sigma,
     inputs_from_state,
+    resistance_from_state,
 )
 from planner.safety.validity import peak_cell_c_rate_bound, task_validity
 
@@ -60,6 +65,7 @@ __all__ = [
     "inputs_from_state",
     "latch_anomaly",
     "peak_cell_c_rate_bound",
+    "resistance_from_state",
     "task_validity",
     "update_correction",
 ]

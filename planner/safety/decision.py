@@ -13,7 +13,12 @@ GO only if, for the task at position ``i`` of a plan (0 = the next task)::
 * the task's :class:`~planner.battery.envelope.Validity` must be in range (out of range:
   NO-GO with its reason — the conservative choice; no derating is applied);
 * a block (an unacknowledged battery anomaly, a latched autopilot state) is a NO-GO for
-  every task, with its reason.
+  every task, with its reason;
+* the voltage under load (:mod:`planner.safety.voltage`): the route simulated on the ECM from
+  ``soc_start − k·σ_i`` with the motor power × the multiplier and the resistances × the
+  factor the estimator has seen must stay above the cut-off plus
+  :data:`~planner.safety.voltage.VOLTAGE_MARGIN_V` (a sag or a heavy airframe reaches the
+  cut-off with SOC left, which the SOC rule cannot see).
 
 ``k``, ``σ`` and the margin are in every decision (:class:`planner.schedule.Decision`).
 """
@@ -30,6 +35,7 @@ from planner.errors import ParameterError
 from planner.safety.cost import CorrectedCostModel
 from planner.safety.learning import ConsumptionCorrection
 from planner.safety.validity import task_validities
+from planner.safety.voltage import VOLTAGE_MARGIN_V, route_voltage
 
 __all__ = ["DEFAULT_K_SIGMA", "MODEL_ERROR_ABS_SOC", "SafetyInputs", "SafetyPolicy"]
 
@@ -54,14 +60,20 @@ class SafetyPolicy:
         ``σ_abs`` [1].
     enforce_validity : bool
         NO-GO out of the model's envelope (True) or only report it (False).
+    voltage_margin_v : float
+        Margin above the cut-off the minimum voltage under load must keep [V].
+    enforce_voltage : bool
+        NO-GO when the voltage under load is predicted below it (True) or only report it.
     """
 
     k_sigma: float = DEFAULT_K_SIGMA
     model_error_abs_soc: float = MODEL_ERROR_ABS_SOC
     enforce_validity: bool = True
+    voltage_margin_v: float = VOLTAGE_MARGIN_V
+    enforce_voltage: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("k_sigma", "model_error_abs_soc"):
+        for name in ("k_sigma", "model_error_abs_soc", "voltage_margin_v"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ParameterError(f"{name} must be a finite number, got {v!r}")
@@ -83,8 +95,10 @@ class SafetyInputs:
     blocked_reason : str or None
         When set, every task is NO-GO with this reason (e.g. an unacknowledged anomaly).
     model : object or None
-        The :class:`planner.table.DroneModel` the table was built for (for the validity);
-        filled in from the table by :meth:`bind` when None.
+        The :class:`planner.table.DroneModel` the table was built for (for the validity and
+        the voltage); filled in from the table by :meth:`bind` when None.
+    resistance_factor : float
+        The pack's resistance the estimator has seen, × nominal (for the voltage) [1].
     """
 
     policy: SafetyPolicy = field(default_factory=SafetyPolicy)
@@ -92,8 +106,12 @@ class SafetyInputs:
     correction: ConsumptionCorrection = field(default_factory=ConsumptionCorrection)
     blocked_reason: str | None = None
     model: Any = None
+    resistance_factor: float = 1.0
 
     def __post_init__(self) -> None:
+        rf = self.resistance_factor
+        if isinstance(rf, bool) or not isinstance(rf, int | float) or not math.isfinite(rf):
+            raise ParameterError(f"resistance_factor must be a finite number, got {rf!r}")
         s = self.sigma_soc
         if isinstance(s, bool) or not isinstance(s, int | float) or not math.isfinite(s) or s < 0:
             raise ParameterError(f"sigma_soc must be a finite number ≥ 0, got {s!r}")
@@ -203,4 +221,16 @@ class SafetyInputs:
             reason = numbers
             if validity is not None:
                 reason += f"; {validity.reason}"
-        return detail.ruled(go, reason, margin, k, sigma, validity, corr.multiplier, corr.sigma)
+        volt = None
+        if go and self.model is not None:
+            volt = route_voltage(
+                self.model, task, float(detail.speed_mps), float(detail.soc_start) - k * sigma,
+                corr.multiplier, self.resistance_factor, pol.voltage_margin_v,
+            )  # fmt: skip
+            if volt is not None and not volt.ok and pol.enforce_voltage:
+                go, reason = False, f"voltage: {volt.describe()}; {numbers}"
+            elif volt is not None:
+                reason += f"; {volt.describe()}"
+        return detail.ruled(
+            go, reason, margin, k, sigma, validity, corr.multiplier, corr.sigma, volt
+        )

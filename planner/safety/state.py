@@ -8,7 +8,11 @@ executor, ``api.executor.safety``)::
 
     {"correction": {"multiplier", "sigma", "flights"},
      "anomaly": {"kind", "factor", "sigma", "message", "acknowledged",
-                 "acknowledged_factor"} | None}
+                 "acknowledged_factor"} | None,
+     "resistance": {"factor", "sigma"}}   # the estimator's last resistance factor
+
+The resistance factor (× the model's, never below 1) drives the voltage-under-load check
+(:mod:`planner.safety.voltage`); a latched resistance anomaly's factor counts as well.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ __all__ = [
     "correction_from_state",
     "estimate_sigma",
     "inputs_from_state",
+    "resistance_from_state",
 ]
 
 #: σ of the start SOC used when the estimator gives none (NaN, negative) [1] (assumption: a
@@ -46,6 +51,25 @@ def blocked_reason(state: Mapping[str, Any] | None) -> str | None:
     if latched and not latched.get("acknowledged"):
         return f"{latched.get('message')} (not acknowledged by the operator)"
     return None
+
+
+def resistance_from_state(state: Mapping[str, Any] | None) -> float:
+    """The pack's resistance × nominal the vehicle has shown (≥ 1): the larger of the
+    estimator's last factor (``"resistance"``) and a latched resistance anomaly's."""
+    doc = state or {}
+    found = [1.0]
+    r = doc.get("resistance") or {}
+    a = doc.get("anomaly") or {}
+    for v in (r.get("factor"), a.get("factor") if a.get("kind") == "resistance" else None):
+        if v is None:
+            continue
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            continue
+        if math.isfinite(x):
+            found.append(x)
+    return max(found)
 
 
 def estimate_sigma(soc_std: float | None) -> float:
@@ -81,4 +105,5 @@ def inputs_from_state(
         sigma_soc=float(sigma_soc),
         correction=correction_from_state(state),
         blocked_reason=blocked_reason(state),
+        resistance_factor=resistance_from_state(state),
     )

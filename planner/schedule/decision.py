@@ -73,6 +73,9 @@ class Decision:
         not checked.
     multiplier, multiplier_sigma : float
         The vehicle's consumption multiplier applied to ``delta_soc`` and its σ. [1]
+    voltage : VoltageForecast or None
+        The minimum voltage under load along the task (:mod:`planner.safety.voltage`);
+        None when not checked.
     """
 
     go: bool
@@ -89,6 +92,7 @@ class Decision:
     validity: Any = None
     multiplier: float = 1.0
     multiplier_sigma: float = 0.0
+    voltage: Any = None
 
     @property
     def decision(self) -> str:
@@ -105,6 +109,7 @@ class Decision:
         validity: Any,
         multiplier: float,
         multiplier_sigma: float,
+        voltage: Any = None,
     ) -> Decision:
         """This prediction decided by another rule (:meth:`planner.safety.SafetyInputs.adjust`):
         ``dataclasses.replace`` of those fields, without its per-call introspection."""
@@ -123,6 +128,7 @@ class Decision:
             validity,
             multiplier,
             multiplier_sigma,
+            voltage,
         )
 
 

@@ -1,0 +1,279 @@
+"""In flight: turn back, go on, or go on and stay at the destination (issue 13, in-flight rule).
+
+When the live projection of the planned route is short (its end SOC minus ``k·σ`` below the
+reserve, or its voltage under load below the cut-off plus the margin), the options still
+open are compared by their predicted end:
+
+* ``continue`` — go on as planned: deliver and fly back (the SOC projection of the executor,
+  and the voltage along the rest of the route);
+* ``rtl`` — turn back now with the parcel (only outbound): climb back to cruise height if
+  below it, cruise back from where the vehicle is, descend at base — all with the loaded
+  power, which is more than the planned empty way back;
+* ``stay`` — go on to the destination (or stay there) and stay landed: the rest of the way
+  out and the descent at the destination (outbound), nothing more (on the ground there),
+  or the descent back from the height reached (climbing away from it).
+
+Each option is simulated on the ECM (:func:`planner.safety.voltage.forecast_voltage`) from
+``SOC − k·σ`` with the motor power × (learned multiplier × the flight's measured/planned
+ratio) and the resistance the estimator has seen. An option is **safe** when its end SOC is
+at or above the reserve and its voltage stays above the cut-off plus the margin. The choice
+(:func:`choose`): ``continue`` when it is safe (completing is preferred); else the safest
+safe option; when none is safe, the one with the largest score — a cut-off scores −∞, so a
+landing at the destination beats a cut-off on the way back. The score of an option is its
+smaller margin in units of the margin required::
+
+    score = min((soc_end − reserve) / reserve, (V_min − V_cutoff − ΔV) / ΔV)
+
+(assumption: the two margins made comparable by their own required size).
+
+Pure computation; the executor (``api.executor``) and the fault matrix
+(``benchmarks.faults.inflight``) both call :func:`assess_options` and :func:`choose`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.battery.ecm import battery_power_w, current_from_power
+from planner.battery.parameters import PackParams
+from planner.safety.voltage import VOLTAGE_MARGIN_V, Piece, VoltageForecast, forecast_voltage
+
+__all__ = [
+    "SCREEN_SOC_SLACK",
+    "OptionOutcome",
+    "assess_options",
+    "choose",
+    "open_options",
+    "remaining_pieces",
+    "rtl_pieces",
+    "stay_pieces",
+    "voltage_screen",
+]
+
+#: SOC below the projected end down to which the quick voltage screen looks [1]
+#: (assumption: five times the estimate's typical σ; the ECM runs whenever the screen is not
+#: certain).
+SCREEN_SOC_SLACK = 0.05
+
+#: Words of each option in events.
+OPTION_WORDS = {
+    "continue": "go on, deliver and fly back",
+    "rtl": "turn back now with the parcel",
+    "stay": "go on and stay landed at the destination",
+}
+
+
+def _piece(seg: object, duration_s: float, name: str | None = None) -> Piece:
+    return Piece(
+        str(name or getattr(seg, "name")),  # noqa: B009
+        float(getattr(seg, "power_w")),  # noqa: B009
+        max(float(duration_s), 0.0),
+    )
+
+
+def remaining_pieces(segments: Sequence[object], seg: int, within: float) -> list[Piece]:
+    """The planned route from ``within`` (0-1) of segment ``seg`` to its end."""
+    w = min(max(float(within), 0.0), 1.0)
+    out = [_piece(segments[seg], float(getattr(segments[seg], "duration_s")) * (1.0 - w))]  # noqa: B009
+    out += [_piece(s, float(getattr(s, "duration_s"))) for s in segments[seg + 1 :]]  # noqa: B009
+    return [p for p in out if p.duration_s > 0.0]
+
+
+def rtl_pieces(
+    segments: Sequence[object],
+    from_base_m: float,
+    alt_m: float,
+    speed_mps: float,
+    height_m: float,
+    vertical_mps: float,
+) -> list[Piece]:
+    """Back to base now with the parcel: the loaded climb to ``height_m`` from ``alt_m``,
+    the loaded cruise over ``from_base_m`` at ``speed_mps``, the loaded descent."""
+    climb, cruise, land = segments[0], segments[1], segments[2]
+    out = [
+        _piece(climb, max(height_m - alt_m, 0.0) / vertical_mps, "rtl_climb"),
+        _piece(cruise, max(from_base_m, 0.0) / speed_mps, "rtl_cruise"),
+        _piece(land, height_m / vertical_mps, "rtl_descent"),
+    ]
+    return [p for p in out if p.duration_s > 0.0]
+
+
+def stay_pieces(
+    segments: Sequence[object], seg: int, within: float, alt_m: float, vertical_mps: float
+) -> list[Piece]:
+    """To the destination and down there: the rest of the way out (segments up to the
+    descent at the destination); on the ground there nothing; climbing away from it, the
+    (empty) descent back from ``alt_m``."""
+    if seg <= 2:
+        return remaining_pieces(segments[:3], seg, within)
+    if seg == 4:
+        return [p for p in [_piece(segments[6], max(alt_m, 0.0) / vertical_mps)] if p.duration_s]
+    return []
+
+
+def open_options(stage: str, seg: int, grounded: bool) -> tuple[str, ...]:
+    """The options still open: outbound in the air all three; on the ground at the
+    destination, or climbing away from it, go on or stay; on the way back only go on."""
+    if stage == "outbound" and not grounded and seg <= 2:
+        return ("continue", "rtl", "stay")
+    if (stage == "destination" and grounded) or (stage == "return" and seg == 4):
+        return ("continue", "stay")
+    return ("continue",)
+
+
+_SCREEN: dict[int, tuple[PackParams, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _screen_tables(pack: PackParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    hit = _SCREEN.get(id(pack))
+    if hit is not None and hit[0] is pack:
+        return hit[1], hit[2], hit[3]
+    soc = np.linspace(0.0, 1.0, 101)
+    r_ts, _c1, r_tl, _c2 = pack.rc(soc)
+    r_sum = np.asarray(pack.r_series_ohm(soc)) + np.asarray(r_ts) + np.asarray(r_tl)
+    voc = np.asarray(pack.voc_v(soc))
+    if len(_SCREEN) > 64:
+        _SCREEN.clear()
+    _SCREEN[id(pack)] = (pack, soc, voc, r_sum)
+    return soc, voc, r_sum
+
+
+def voltage_screen(
+    pack: PackParams,
+    pieces: Sequence[Piece],
+    soc_low: float,
+    soc_high: float,
+    power_factor: float,
+    resistance_factor: float,
+    margin_v: float = VOLTAGE_MARGIN_V,
+) -> bool:
+    """True when the route's voltage is certainly above the cut-off plus the margin for an
+    SOC staying in ``[soc_low, soc_high]``: the lowest open-circuit voltage there minus the
+    peak power's current through every resistance (series and both RC branches at their
+    largest, steady state, × the resistance factor). False: not certain (run the ECM)."""
+    if not pieces:
+        return True
+    soc, voc, r_sum = _screen_tables(pack)
+    lo, hi = max(float(soc_low), 0.0), min(max(float(soc_high), 0.0), 1.0)
+    if lo >= hi:
+        lo = hi
+    sel = (soc >= lo - 0.01) & (soc <= hi + 0.01)
+    e = float(voc[sel].min())
+    r = float(r_sum[soc >= lo - 0.01].max()) * max(float(resistance_factor), 1.0)
+    p_peak = max(q.power_w for q in pieces) * float(power_factor)
+    p_batt = float(battery_power_w(p_peak, pack.converter_efficiency))
+    i, ok = current_from_power(p_batt, e, r)
+    if not bool(ok):
+        return False
+    return e - float(i) * r >= float(pack.v_cutoff_v) + float(margin_v)
+
+
+@dataclass(frozen=True, slots=True)
+class OptionOutcome:
+    """One option's predicted end.
+
+    Attributes
+    ----------
+    kind : "continue", "rtl" or "stay"
+    soc_end : predicted end SOC, already with ``k·σ`` taken off [1]
+    soc_margin : ``soc_end − reserve`` [1]
+    voltage : its voltage forecast (None: the screen was certain it is fine)
+    safe : SOC margin ≥ 0 and the voltage above the cut-off plus the margin
+    score : :mod:`module docstring <planner.safety.options>` (−inf after a cut-off)
+    """
+
+    kind: str
+    soc_end: float
+    soc_margin: float
+    voltage: VoltageForecast | None
+    safe: bool
+    score: float
+
+    def describe(self) -> str:
+        v = "voltage screen clear" if self.voltage is None else self.voltage.describe()
+        return (
+            f"{OPTION_WORDS.get(self.kind, self.kind)}: end SOC {self.soc_end:.3f} − k·σ "
+            f"(margin {self.soc_margin:+.3f}), {v} — {'safe' if self.safe else 'unsafe'}"
+        )
+
+
+def _outcome(
+    kind: str,
+    pieces: Sequence[Piece],
+    pack: PackParams,
+    soc_low: float,
+    unavailable_soc: float,
+    power_factor: float,
+    resistance_factor: float,
+    margin_v: float,
+    reserve_soc: float,
+    soc_end_cap: float | None,
+) -> OptionOutcome:
+    f = forecast_voltage(
+        pack, pieces, soc_low, multiplier=power_factor, resistance_factor=resistance_factor,
+        unavailable_soc=unavailable_soc, loaded=True, margin_v=margin_v,
+    )  # fmt: skip
+    end = f.soc_end if soc_end_cap is None else min(f.soc_end, soc_end_cap)
+    margin = end - reserve_soc
+    v_score = -math.inf if f.hit_cutoff else f.headroom_v / max(margin_v, 1e-9)
+    score = min(margin / max(reserve_soc, 1e-9), v_score)
+    return OptionOutcome(kind, end, margin, f, margin >= 0.0 and f.ok, score)
+
+
+def assess_options(
+    kinds: Sequence[str],
+    pack: PackParams,
+    routes: dict[str, list[Piece]],
+    soc_now: float,
+    k_sigma_soc: float,
+    unavailable_soc: float,
+    power_factor: float,
+    resistance_factor: float,
+    reserve_soc: float,
+    continue_end: float | None = None,
+    margin_v: float = VOLTAGE_MARGIN_V,
+) -> list[OptionOutcome]:
+    """The outcome of each option of ``kinds`` (``routes[kind]``: its pieces).
+
+    Parameters
+    ----------
+    pack : the vehicle's pack model
+    routes : the pieces of each option (:func:`remaining_pieces`, :func:`rtl_pieces`,
+        :func:`stay_pieces`)
+    soc_now : the live SOC_eff (capped by the charge count) [1]
+    k_sigma_soc : ``k·σ`` of the projection, taken off the start SOC [1]
+    unavailable_soc : the estimate's unavailable charge ``soc − soc_eff`` [1]
+    power_factor : learned multiplier × the flight's measured/planned ratio [1]
+    resistance_factor : the resistance the estimator has seen, × nominal [1]
+    reserve_soc : [1]
+    continue_end : the executor's SOC projection of ``continue`` minus ``k·σ``; its end SOC
+        is the smaller of this and the ECM's [1]
+    margin_v : [V]
+    """
+    start = float(soc_now) - float(k_sigma_soc)
+    out = []
+    for kind in kinds:
+        cap = continue_end if kind == "continue" else None
+        o = _outcome(
+            kind, routes.get(kind, []), pack, start, unavailable_soc, power_factor,
+            resistance_factor, margin_v, reserve_soc, cap,
+        )  # fmt: skip
+        out.append(o)
+    return out
+
+
+def choose(outcomes: Sequence[OptionOutcome]) -> OptionOutcome:
+    """``continue`` if it is safe; else the safe option with the largest score; else the
+    option with the largest score (module docstring)."""
+    if not outcomes:
+        raise ValueError("no option to choose from")
+    for o in outcomes:
+        if o.kind == "continue" and o.safe:
+            return o
+    safe = [o for o in outcomes if o.safe]
+    pool = safe or list(outcomes)
+    return max(pool, key=lambda o: (o.score, o.soc_margin))

@@ -1,0 +1,318 @@
+"""The voltage under load along a route, against the cut-off (issue 13: a sag, a heavy airframe).
+
+A SOC-based rule cannot see a cut-off coming: a pack whose series resistance has grown ×4, or
+an airframe that needs 3× the modelled power, reaches the cut-off voltage with a third of its
+charge left. This module runs the planner's own ECM (:func:`planner.battery.simulate_power`)
+on the rest of a route with what the vehicle has shown:
+
+* the motor power of each piece of the route times the consumption multiplier (the learned
+  one, times the in-flight measured/planned ratio): the current scales with it;
+* the pack's resistances (series and RC) times the resistance factor the estimator has seen
+  (never below 1: a pack is not assumed better than its model);
+* from the start SOC minus ``k·σ`` (the decision's: the minimum voltage "with k·σ").
+
+and reports the minimum terminal voltage ``OCV(SOC) − I·R − V_TS − V_TL`` along it. The rule:
+the route is **voltage-safe** only if the simulation reaches no cut-off and
+
+    V_min ≥ V_cutoff + :data:`VOLTAGE_MARGIN_V`.
+
+Steps: each piece (constant motor power) is cut into steps of at most :data:`MAX_STEP_S`
+(each integrated exactly by the ECM for its own length, the current solved from the power at
+the step's start) with a probe step of :data:`PROBE_STEP_S` at the end of every piece, so the
+voltage at each piece's end — where a constant-power piece has its lowest voltage — is seen.
+
+Start state: a rested pack (pre-task) or, in flight, the estimate's charge and unavailable
+charge with the RC branches at their steady state for the first piece's current (their
+largest value under that load; assumption: conservative, the estimator's RC states are not
+reported). Pure computation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.battery.ecm import battery_power_w, current_from_power
+from planner.battery.parameters import PackParams
+from planner.battery.simulate import BatteryState, simulate_power
+from planner.drone.profile import delivery_profile
+from planner.errors import InfeasibleError, ParameterError
+
+__all__ = [
+    "MAX_STEP_S",
+    "PROBE_STEP_S",
+    "VOLTAGE_MARGIN_V",
+    "Piece",
+    "VoltageForecast",
+    "forecast_voltage",
+    "pieces_of",
+    "route_voltage",
+    "scaled_pack",
+]
+
+#: Margin above the pack's cut-off the minimum voltage under load must keep [V] (assumption:
+#: 0.2 V on a 3S pack, 67 mV per cell — the ECM's voltage error on its fitted range is
+#: 10 mV per cell (``planner.battery.estimator.VOLTAGE_SIGMA_PER_CELL_V``), and the
+#: autopilot's own battery failsafe triggers above the cell cut-off).
+VOLTAGE_MARGIN_V = 0.2
+#: Longest simulation step inside a constant-power piece [s] (assumption: the SOC moves by
+#: less than 1 % in it at 3× the default model's power; the test against a 1 s simulation
+#: allows 30 mV).
+MAX_STEP_S = 10.0
+#: Length of the probe step at the end of each piece [s] (the voltage at the piece's end).
+PROBE_STEP_S = 1e-3
+
+
+#: Profile segment names in words (for reasons and events).
+SEGMENT_WORDS = {
+    "takeoff_loaded": "the climb at base",
+    "cruise_out": "the cruise out",
+    "land_loaded": "the descent at the destination",
+    "dwell": "the dwell",
+    "takeoff_empty": "the climb at the destination",
+    "cruise_back": "the cruise back",
+    "land_empty": "the descent at base",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Piece:
+    """A constant motor power over a time: ``name`` (the profile segment), ``power_w`` [W],
+    ``duration_s`` [s]."""
+
+    name: str
+    power_w: float
+    duration_s: float
+
+
+def pieces_of(segments: Sequence[object]) -> list[Piece]:
+    """The pieces of a :func:`planner.drone.profile.delivery_profile`'s segments (those
+    with a duration)."""
+    out = []
+    for s in segments:
+        d = float(getattr(s, "duration_s"))  # noqa: B009
+        if d > 0.0:
+            out.append(Piece(str(getattr(s, "name")), float(getattr(s, "power_w")), d))  # noqa: B009
+    return out
+
+
+def scaled_pack(pack: PackParams, resistance_factor: float) -> PackParams:
+    """``pack`` with every resistance ×``max(resistance_factor, 1)`` (on top of its own
+    growth, as ``sitl_mock`` applies a sudden sag)."""
+    f = max(float(resistance_factor), 1.0)
+    if f == 1.0:
+        return pack
+    growth = (1.0 + pack.resistance_growth_frac) * f - 1.0
+    return dataclasses.replace(pack, resistance_growth_frac=growth)
+
+
+@dataclass(frozen=True, slots=True)
+class VoltageForecast:
+    """The minimum voltage under load along a route.
+
+    Attributes
+    ----------
+    min_voltage_v : lowest terminal voltage while drawing power [V]
+    where : the piece in which it occurs (a profile segment name)
+    cutoff_v : the pack's cut-off [V]
+    margin_v : the margin required above it [V]
+    hit_cutoff : the simulation stopped at cut-off (or undeliverable power) before the end
+    soc_end : SOC_eff at the route's end (at the stop when it hit cut-off) [1]
+    multiplier, resistance_factor : the power and resistance factors used [1]
+    soc_start : the SOC_eff the simulation started from [1]
+    """
+
+    min_voltage_v: float
+    where: str
+    cutoff_v: float
+    margin_v: float
+    hit_cutoff: bool
+    soc_end: float
+    multiplier: float
+    resistance_factor: float
+    soc_start: float
+
+    @property
+    def headroom_v(self) -> float:
+        """``V_min − (V_cutoff + margin)`` [V] (−inf after a cut-off)."""
+        if self.hit_cutoff:
+            return -math.inf
+        return self.min_voltage_v - self.cutoff_v - self.margin_v
+
+    @property
+    def ok(self) -> bool:
+        """No cut-off and ``V_min ≥ V_cutoff + margin``."""
+        return not self.hit_cutoff and self.headroom_v >= 0.0
+
+    def describe(self) -> str:
+        """The numbers in words."""
+        factors = (
+            f"power ×{self.multiplier:.2f}, R ×{self.resistance_factor:.2f} nominal, "
+            f"from SOC {self.soc_start:.3f}"
+        )
+        where = SEGMENT_WORDS.get(self.where, self.where)
+        limit = f"cut-off {self.cutoff_v:.2f} V + {self.margin_v:.2f} V margin"
+        if self.hit_cutoff:
+            return f"predicted to reach the cut-off under load in {where} ({limit}; {factors})"
+        return f"predicted {self.min_voltage_v:.2f} V under load in {where}, {limit} ({factors})"
+
+
+def route_voltage(
+    model: object,
+    task: object,
+    speed_mps: float,
+    soc_eff: float,
+    multiplier: float,
+    resistance_factor: float,
+    margin_v: float = VOLTAGE_MARGIN_V,
+) -> VoltageForecast | None:
+    """:func:`forecast_voltage` of a whole delivery (``task``: ``payload_kg``,
+    ``distance_m``) at ``speed_mps`` on ``model`` (a :class:`planner.table.DroneModel`: its
+    airframe, mission and pack) from a rested pack at ``soc_eff``; None when the model has no
+    profile for it (no airframe, an infeasible speed: the table then has no GO either)."""
+    key = (id(model), float(getattr(task, "payload_kg", math.nan)),
+           float(getattr(task, "distance_m", math.nan)), float(speed_mps), float(soc_eff),
+           float(multiplier), float(resistance_factor), float(margin_v))  # fmt: skip
+    hit = _REMEMBERED.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    found = _route_voltage(model, task, speed_mps, soc_eff, multiplier, resistance_factor,
+                           margin_v)  # fmt: skip
+    if len(_REMEMBERED) >= _REMEMBER_MAX:
+        _REMEMBERED.clear()
+    _REMEMBERED[key] = (model, found)
+    return found
+
+
+#: Forecasts of whole deliveries by their exact inputs (a plan's search and a re-plan ask the
+#: same rows again; the model is kept with its answer so that a reused id cannot match).
+_REMEMBERED: dict[tuple[float, ...], tuple[object, VoltageForecast | None]] = {}
+_REMEMBER_MAX = 4096
+
+
+def _route_voltage(
+    model: object,
+    task: object,
+    speed_mps: float,
+    soc_eff: float,
+    multiplier: float,
+    resistance_factor: float,
+    margin_v: float,
+) -> VoltageForecast | None:
+    try:
+        prof = delivery_profile(
+            getattr(model, "airframe"), float(getattr(task, "payload_kg")),  # noqa: B009
+            float(getattr(task, "distance_m")), float(speed_mps),  # noqa: B009
+            getattr(model, "mission"),  # noqa: B009
+        )  # fmt: skip
+        pack = getattr(model, "pack")  # noqa: B009
+    except (AttributeError, TypeError, ValueError, InfeasibleError):
+        return None
+    return forecast_voltage(
+        pack, pieces_of(prof.segments), soc_eff, multiplier=multiplier,
+        resistance_factor=resistance_factor, margin_v=margin_v,
+    )  # fmt: skip
+
+
+def _grid(pieces: Sequence[Piece], max_step_s: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    powers: list[float] = []
+    dts: list[float] = []
+    names: list[str] = []
+    for p in pieces:
+        n = max(1, math.ceil(p.duration_s / max_step_s - 1e-9))
+        dt = p.duration_s / n
+        powers += [p.power_w] * n + [p.power_w]
+        dts += [dt] * n + [PROBE_STEP_S]
+        names += [p.name] * (n + 1)
+    return np.asarray(powers), np.asarray(dts), names
+
+
+def forecast_voltage(
+    pack: PackParams,
+    pieces: Sequence[Piece],
+    soc_eff: float,
+    *,
+    multiplier: float = 1.0,
+    resistance_factor: float = 1.0,
+    unavailable_soc: float = 0.0,
+    loaded: bool = False,
+    margin_v: float = VOLTAGE_MARGIN_V,
+    max_step_s: float = MAX_STEP_S,
+) -> VoltageForecast:
+    """Simulate ``pieces`` (motor power × ``multiplier``) on ``pack`` with its resistances ×
+    ``resistance_factor`` from ``soc_eff`` and report the minimum voltage (module docstring).
+
+    Parameters
+    ----------
+    pack : the vehicle's pack model
+    pieces : the route still to fly, in order
+    soc_eff : start SOC_eff (already lowered by k·σ where the caller wants it) [1]
+    multiplier : motor-power factor (learned multiplier × in-flight scale) [1]
+    resistance_factor : the resistance the estimator has seen, × nominal (< 1 taken as 1) [1]
+    unavailable_soc : unavailable charge at the start (estimate's ``soc − soc_eff``) [1]
+    loaded : in flight: the RC branches start at their steady state for the first piece
+        (False: a rested pack, RC at 0)
+    margin_v : required margin above the cut-off [V]
+    max_step_s : longest step inside a piece [s]
+    """
+    for name, v in (("soc_eff", soc_eff), ("multiplier", multiplier),
+                    ("resistance_factor", resistance_factor), ("margin_v", margin_v),
+                    ("unavailable_soc", unavailable_soc)):  # fmt: skip
+        if not math.isfinite(float(v)):
+            raise ParameterError(f"{name} must be finite, got {v!r}")
+    if multiplier <= 0.0:
+        raise ParameterError(f"multiplier must be > 0, got {multiplier!r}")
+    rf = max(float(resistance_factor), 1.0)
+    p = scaled_pack(pack, rf)
+    cutoff = float(p.v_cutoff_v)
+    s0 = min(max(float(soc_eff), 0.0), 1.0)
+    pieces = [q for q in pieces if q.duration_s > 0.0]
+    if not pieces:
+        return VoltageForecast(math.inf, "nothing left", cutoff, margin_v, False, s0,
+                               float(multiplier), rf, s0)  # fmt: skip
+    power, dt, names = _grid(pieces, max_step_s)
+    power = power * float(multiplier)
+    unavail = min(max(float(unavailable_soc), 0.0), 1.0 - s0)
+    state = _start_state(p, s0, unavail, power[0] if loaded else 0.0)
+    r = simulate_power(p, power[None, :], dt, state, frequency_loss=False, grid_points=None)
+    drawing = r.current_a[0] > 0.0
+    volts = np.where(drawing, r.voltage_v[0], np.inf)
+    j = int(np.argmin(volts))
+    hit = bool(r.hit_cutoff[0])
+    if hit:  # the step where it stopped
+        j = int(np.flatnonzero(r.current_a[0] == 0.0)[0]) if not drawing.all() else j
+    v_min = float(volts.min()) if drawing.any() else math.inf
+    if hit:  # it reached the cut-off (or could not deliver the power at all)
+        v_min = min(v_min, cutoff)
+    return VoltageForecast(
+        min_voltage_v=v_min,
+        where=names[min(j, len(names) - 1)],
+        cutoff_v=cutoff,
+        margin_v=float(margin_v),
+        hit_cutoff=hit,
+        soc_end=float(r.soc_eff[0, int(r.end_index[0])]),
+        multiplier=float(multiplier),
+        resistance_factor=rf,
+        soc_start=s0,
+    )
+
+
+def _start_state(pack: PackParams, soc_eff: float, unavail: float, motor_w: float) -> BatteryState:
+    q = float(pack.capacity_as)
+    soc = min(soc_eff + unavail, 1.0)
+    if motor_w <= 0.0:
+        return BatteryState(np.array([soc]), np.array([unavail * q]), np.zeros(1), np.zeros(1))
+    r_ts, _c_ts, r_tl, _c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(soc_eff))
+    r_s = float(pack.r_series_ohm(soc_eff))
+    voc = float(pack.voc_v(soc_eff))
+    p_batt = float(battery_power_w(motor_w, pack.converter_efficiency))
+    # steady state: V = Voc − I·(R_s + R_TS + R_TL), P = V·I (the smaller root)
+    i, _ok = current_from_power(p_batt, voc, r_s + r_ts + r_tl)
+    i_a = float(i)
+    return BatteryState(
+        np.array([soc]), np.array([unavail * q]), np.array([i_a * r_ts]), np.array([i_a * r_tl])
+    )

@@ -1,0 +1,209 @@
+"""The voltage under load along a route (planner.safety.voltage, planner.safety.options)
+against an independent direct ECM simulation: ``simulate_power`` at 1 s steps of the eq 11
+profile on a pack whose resistances are ×N (``PackParams.resistance_growth_frac``), power ×m.
+
+Tolerance: the rule's steps are up to 10 s long inside a constant-power piece (the current
+solved at each step's start); against the 1 s simulation its minimum voltage is within 30 mV
+(measured 13 mV over these cases), so "exactly when" holds outside a 30 mV band around the
+cut-off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planner.battery import simulate_power
+from planner.drone.profile import delivery_profile
+from planner.safety import SafetyInputs, SafetyPolicy, inputs_from_state, resistance_from_state
+from planner.safety.options import (
+    OptionOutcome,
+    assess_options,
+    choose,
+    open_options,
+    remaining_pieces,
+    rtl_pieces,
+    stay_pieces,
+    voltage_screen,
+)
+from planner.safety.voltage import forecast_voltage, pieces_of, route_voltage
+from planner.schedule import go_no_go
+from planner.table import DroneModel
+
+TOL_V = 0.03
+
+
+@pytest.fixture(scope="module")
+def model() -> Any:
+    return DroneModel.default()
+
+
+def _direct(model: Any, w: float, d: float, v: float, soc: float, r: float, m: float) -> Any:
+    """(reached cut-off, minimum voltage while drawing) of a 1 s simulation."""
+    pack = dataclasses.replace(model.pack, resistance_growth_frac=r - 1.0)
+    prof = delivery_profile(model.airframe, w, d, v, model.mission, 1.0)
+    res = simulate_power(pack, np.asarray(prof.power_w)[None, :] * m, 1.0, soc,
+                         frequency_loss=False)  # fmt: skip
+    drawing = res.current_a[0] > 0
+    hit = bool(res.hit_cutoff[0])
+    v_min = float(res.voltage_v[0][drawing].min()) if drawing.any() and not hit else -np.inf
+    return hit, v_min
+
+
+@pytest.mark.parametrize(("r", "m"), [(4.0, 1.0), (1.0, 3.0), (2.0, 1.5), (1.0, 1.0)])
+def test_minimum_voltage_matches_a_direct_one_second_simulation(
+    model: Any, r: float, m: float
+) -> None:
+    w, d, v = 0.1, 300.0, 8.0
+    pieces = pieces_of(delivery_profile(model.airframe, w, d, v, model.mission).segments)
+    cutoff = model.pack.v_cutoff_v
+    seen = set()
+    for soc in np.arange(0.15, 1.0, 0.05):
+        f = forecast_voltage(model.pack, pieces, soc, multiplier=m, resistance_factor=r,
+                             margin_v=0.0)  # fmt: skip
+        hit, v_min = _direct(model, w, d, v, float(soc), r, m)
+        seen.add(hit)
+        if abs(v_min - cutoff) < TOL_V:
+            continue  # inside the band: either answer is within the integration error
+        assert f.ok == (not hit), (soc, f, v_min)
+        if not hit:
+            assert f.min_voltage_v == pytest.approx(v_min, abs=TOL_V)
+    if (r, m) != (1.0, 1.0):
+        assert seen == {True, False}  # the sweep crosses the cut-off
+
+
+def test_no_go_exactly_when_the_direct_simulation_reaches_cut_off_with_r_times_four(
+    model: Any, default_table: Any
+) -> None:
+    # a pack whose resistance the estimator saw at ×4; σ 0, margin 0 V: the rule's NO-GO by
+    # voltage must coincide with a direct 1 s simulation of the flown task reaching cut-off
+    policy = SafetyPolicy(k_sigma=0.0, model_error_abs_soc=0.0, voltage_margin_v=0.0)
+    inputs = inputs_from_state({"resistance": {"factor": 4.0, "sigma": 0.05}}, 0.0,
+                               policy=policy)  # fmt: skip
+    assert inputs.resistance_factor == 4.0
+    nominal = dataclasses.replace(inputs, resistance_factor=1.0)
+    w, d = 0.2, 500.0
+    answers = set()
+    for soc in np.arange(0.30, 1.0, 0.02):
+        if not go_no_go(default_table, w, d, float(soc), 0.10, safety=nominal).go:
+            continue  # the SOC rule alone says NO-GO: not a voltage case
+        dec = go_no_go(default_table, w, d, float(soc), 0.10, safety=inputs)
+        assert dec.speed_mps is not None
+        hit, v_min = _direct(model, w, d, float(dec.speed_mps), float(soc), 4.0, 1.0)
+        if abs(v_min - model.pack.v_cutoff_v) < TOL_V:
+            continue
+        by_voltage = dec.reason.startswith("voltage:")
+        answers.add(by_voltage)
+        assert by_voltage == hit, (soc, dec.reason, v_min)
+        assert dec.go == (not hit)
+        assert dec.voltage is not None and dec.voltage.resistance_factor == 4.0
+    assert answers == {True, False}
+    # the reason names the voltage, the cut-off and the margin in words
+    low = go_no_go(default_table, w, d, 0.40, 0.10, safety=inputs)
+    assert "under load" in low.reason and "cut-off 9.00 V + 0.00 V margin" in low.reason
+    assert not low.go
+    # the same pack at its model's resistance: GO at that SOC
+    assert go_no_go(default_table, w, d, 0.40, 0.10, safety=nominal).go
+
+
+def test_margin_is_required_above_the_cut_off(model: Any) -> None:
+    prof = delivery_profile(model.airframe, 0.1, 300.0, 8.0, model.mission)
+    pieces = pieces_of(prof.segments)
+    f = forecast_voltage(model.pack, pieces, 0.5, resistance_factor=4.0, margin_v=0.0)
+    assert f.ok
+    g = forecast_voltage(model.pack, pieces, 0.5, resistance_factor=4.0,
+                         margin_v=f.min_voltage_v - model.pack.v_cutoff_v + 0.01)  # fmt: skip
+    assert not g.ok and g.min_voltage_v == pytest.approx(f.min_voltage_v, abs=1e-9)
+    # a resistance factor below 1 is taken as 1 (never better than the model)
+    h = forecast_voltage(model.pack, pieces, 0.5, resistance_factor=0.5)
+    assert h.resistance_factor == 1.0
+    assert route_voltage(model, type("T", (), {"payload_kg": 0.1, "distance_m": 300.0})(),
+                         8.0, 0.5, 1.0, 1.0) is not None  # fmt: skip
+
+
+def test_resistance_from_state_takes_the_larger_of_the_estimate_and_the_latched_anomaly() -> None:
+    assert resistance_from_state(None) == 1.0
+    assert resistance_from_state({"resistance": {"factor": 0.8}}) == 1.0
+    assert resistance_from_state({"resistance": {"factor": 2.5}}) == 2.5
+    doc = {"resistance": {"factor": 1.2},
+           "anomaly": {"kind": "resistance", "factor": 3.9, "acknowledged": True}}  # fmt: skip
+    assert resistance_from_state(doc) == 3.9
+    doc["anomaly"]["kind"] = "capacity"
+    assert resistance_from_state(doc) == 1.2
+
+
+def test_screen_is_never_clear_where_the_ecm_is_below_the_margin(model: Any) -> None:
+    prof = delivery_profile(model.airframe, 0.3, 800.0, 7.0, model.mission)
+    pieces = pieces_of(prof.segments)
+    checked = 0
+    for soc in np.arange(0.2, 1.0, 0.05):
+        for r, m in ((1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (4.0, 1.0)):
+            f = forecast_voltage(model.pack, pieces, soc, multiplier=m, resistance_factor=r,
+                                 loaded=True)  # fmt: skip
+            if voltage_screen(model.pack, pieces, f.soc_end, soc, m, r):
+                checked += 1
+                assert f.ok, (soc, r, m, f)
+    assert checked > 5
+
+
+def test_options_turn_back_go_on_or_stay(model: Any) -> None:
+    w, d, v = 0.2, 1000.0, 8.0
+    segs = delivery_profile(model.airframe, w, d, v, model.mission).segments
+    h, vv = model.mission.cruise_height_m, model.mission.vertical_speed_mps
+    assert open_options("outbound", 1, False) == ("continue", "rtl", "stay")
+    assert open_options("destination", 3, True) == ("continue", "stay")
+    assert open_options("return", 5, False) == ("continue",)
+    # the RTL route is flown with the parcel: the loaded cruise power over the way back
+    rtl = rtl_pieces(segs, 900.0, h, v, h, vv)
+    assert [p.name for p in rtl] == ["rtl_cruise", "rtl_descent"]
+    assert rtl[0].power_w == segs[1].power_w > segs[5].power_w
+    assert rtl[0].duration_s == pytest.approx(112.5)
+    # 90 % out at SOC 0.2 with R ×2: going on ends below the reserve, turning back with the
+    # parcel reaches the cut-off; landing at the destination is what is left
+    routes = {"continue": remaining_pieces(segs, 1, 0.9), "rtl": rtl,
+              "stay": stay_pieces(segs, 1, 0.9, h, vv)}  # fmt: skip
+    out = assess_options(("continue", "rtl", "stay"), model.pack, routes, 0.20, 0.02, 0.0,
+                         1.0, 2.0, 0.10)  # fmt: skip
+    by = {o.kind: o for o in out}
+    assert not by["continue"].safe and by["continue"].soc_margin < 0, out
+    assert by["rtl"].voltage is not None and by["rtl"].voltage.hit_cutoff, out
+    assert by["stay"].safe, out
+    assert choose(out).kind == "stay"
+    # never optimistic against a direct 1 s simulation of each option's route from a rested
+    # pack at the same SOC (the rule starts its RC branches loaded, at their steady state):
+    # a direct cut-off is a predicted cut-off, and a safe option does not cut off directly
+    for o in out:
+        p = np.concatenate([np.full(round(q.duration_s), q.power_w) for q in routes[o.kind]])
+        pack = dataclasses.replace(model.pack, resistance_growth_frac=1.0)
+        res = simulate_power(pack, p[None, :], 1.0, 0.18, frequency_loss=False)
+        assert o.voltage is not None
+        if res.hit_cutoff[0]:
+            assert o.voltage.hit_cutoff, o
+        if o.safe:
+            assert not res.hit_cutoff[0], o
+    # a healthy pack: going on is safe and preferred
+    ok = assess_options(("continue", "rtl", "stay"), model.pack, routes, 0.60, 0.02, 0.0,
+                        1.0, 1.0, 0.10)  # fmt: skip
+    assert choose(ok).kind == "continue"
+
+
+def test_choose_prefers_completing_then_the_safest_and_a_landing_over_a_cut_off() -> None:
+    def o(kind: str, safe: bool, score: float) -> OptionOutcome:
+        return OptionOutcome(kind, 0.2, 0.1, None, safe, score)
+
+    assert choose([o("continue", True, 0.1), o("rtl", True, 5.0)]).kind == "continue"
+    safest = choose([o("continue", False, -1), o("rtl", True, 0.5), o("stay", True, 2)])
+    assert safest.kind == "stay"
+    cut = float("-inf")
+    landing = choose([o("continue", False, cut), o("rtl", False, cut), o("stay", False, -0.5)])
+    assert landing.kind == "stay"
+
+
+def test_safety_inputs_reject_a_bad_resistance_factor() -> None:
+    from planner.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="resistance_factor"):
+        SafetyInputs(resistance_factor=float("nan"))
