@@ -20,6 +20,7 @@ latched and not acknowledged (``POST /v1/vehicles/{id}/battery-ack``).
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from api.executor.anomaly import REARM_FRAC, IncidentError
