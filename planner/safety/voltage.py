@@ -76,6 +76,9 @@ SEGMENT_WORDS = {
     "takeoff_empty": "the climb at the destination",
     "cruise_back": "the cruise back",
     "land_empty": "the descent at base",
+    "rtl_climb": "the climb back to cruise height (RTL, with the parcel)",
+    "rtl_cruise": "the cruise back with the parcel (RTL)",
+    "rtl_descent": "the descent at base with the parcel (RTL)",
 }
 
 

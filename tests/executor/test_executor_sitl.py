@@ -107,7 +107,8 @@ def _mock_ratios(table: Any, run: tuple[Executor, Any, list[ExecutionEvent]]) ->
     ratios keeps it valid whatever the mock's physics are.
     """
     ex, _truth, events = run
-    before = [e.data["soc"] for e in _of(events, "estimate")]  # before each decision
+    # before each decision (not the one-off "no battery current" notice, which has no SOC)
+    before = [e.data["soc"] for e in _of(events, "estimate") if "soc" in e.data]
     assert ex.flown[:5] == HLF_IX[:5], ex.flown
     by_id = {t.id: t for t in TABLE_IX}
     return {
@@ -232,18 +233,26 @@ def test_table_ix_replans_and_says_no_go_before_the_last(
         for e in events
         if e.kind == "decision"
     ]
-    assert ex.flown == HLF_IX[:-1], (ix_soc, seen)  # HLF order, replanned each time
-    assert ex.skipped == [2]
     replans = _of(events, "replan")
     assert len(replans) == 6  # one re-plan before every task
     assert [r.data["order"][0] for r in replans] == HLF_IX
     decisions = _of(events, "decision")
-    last = decisions[-1]
-    assert last.task_id == 2 and last.decision == "NO-GO"
-    assert last.data["classic_decision"] == "GO"  # the classic model would have flown it
-    assert last.reason  # e.g. "battery reaches cut-off during the task (...)"
-    lo, hi = _last_task_band(table)
-    assert lo <= last.data["soc_start"] <= hi
+    no_go = [d for d in decisions if d.decision == "NO-GO"]
+    assert len(no_go) == 1, (ix_soc, seen)
+    refused = no_go[0]
+    assert refused.data["classic_decision"] == "GO"  # the classic model would have flown it
+    if refused.task_id == 6:
+        # At reserve 0 task 6 ends near SOC_eff 0.04, where the open-circuit voltage falls
+        # steeply: from the start SOC minus k·σ the voltage under load reaches the cut-off
+        # (planner.safety.voltage), so the executor refuses it and flies the lighter task 2.
+        assert refused.reason.startswith("voltage:") and "under load" in refused.reason
+        assert ex.flown == [*HLF_IX[:4], 2] and ex.skipped == [6], (ix_soc, seen)
+    else:
+        assert ex.flown == HLF_IX[:-1], (ix_soc, seen)  # HLF order, replanned each time
+        assert ex.skipped == [2] and refused is decisions[-1]
+        assert refused.task_id == 2 and refused.reason  # e.g. "battery reaches cut-off ..."
+        lo, hi = _last_task_band(table)
+        assert lo <= refused.data["soc_start"] <= hi
     # Planned speeds read back from the vehicle's own copy of each mission.
     gos = [d for d in decisions if d.decision == "GO"]
     verifies = _of(events, "verify")

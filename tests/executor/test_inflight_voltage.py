@@ -1,0 +1,103 @@
+"""The voltage under load in the in-flight rule (issue 13) against sitl_mock.
+
+The task is a GO on the model's pack (the voltage under load along it stays well above the
+cut-off plus the margin). Once the mission is uploaded the mock's truth pack sags: every
+resistance ×4 (``SimVehicle.inject(resistance_factor=4)``, as ``Physics.apply_fault``). From
+this start SOC the delivery flown as planned would still end far above the reserve — the SOC
+projection has nothing to say — but the voltage under load along the rest of the route drops
+below the cut-off plus the 0.2 V margin (the planner's ECM with the resistance the executor's
+EKF sees). The executor must compare its options on the voltage and act on it, with the
+numbers in the event, and the truth must not reach the cut-off.
+
+The autopilot's own voltage failsafe (BATT_LOW_VOLT 10.5 V, which the sagged pack crosses
+under load at once) is switched off so that the executor's decision is what is tested (as in
+``test_executor_sitl._no_voltage_failsafe``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from api.executor import ExecutionEvent, Executor
+from api.link import VehicleLink
+from planner.schedule import Task, plan
+from planner.table import DroneModel, TableAxes, build_table
+
+sitl_mock = pytest.importorskip("sitl_mock")
+
+pytestmark = pytest.mark.sitl
+
+SPEEDUP = 100.0
+HOME = (45.0, 7.6, 0.0)
+RESERVE = 0.10
+TASK = Task(1, 0.2, 500.0)
+#: Start SOC [1]: a GO on the model's pack whose flight, with R ×4, ends near SOC 0.38 and
+#: reaches about 9.1 V under load (direct simulation, tests/planner/safety/test_voltage.py):
+#: above the cut-off (9.0 V), below the cut-off plus the margin.
+START_SOC = 0.50
+R_FACTOR = 4.0
+
+
+@pytest.fixture(scope="module")
+def table() -> Any:
+    ax = TableAxes.paper()
+    soc = tuple(round(0.02 * i, 10) for i in range(1, 51))
+    return build_table(
+        DroneModel.default(), TableAxes(ax.payload_kg, ax.distance_m, ax.speed_mps, soc)
+    )
+
+
+def test_sag_after_take_off_is_acted_on_by_the_voltage_under_load(table: Any) -> None:
+    row = plan([TASK], table, policy="given", initial_soc=START_SOC, reserve_soc=RESERVE).tasks[0]
+    assert row.go and row.decision_detail.soc_end > RESERVE + 0.2  # premise: SOC is ample
+    cfg = sitl_mock.SimConfig(
+        autopilot="ardupilot", connect="tcpin:127.0.0.1:0", home_deg=HOME, speedup=SPEEDUP,
+        start_soc=START_SOC,
+    )  # fmt: skip
+    events: list[ExecutionEvent] = []
+    with sitl_mock.SimVehicle(cfg) as veh:
+        link = VehicleLink(
+            veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
+        )
+        with link.connect(10.0):
+            link.set_param("BATT_LOW_VOLT", 0)
+
+            def sink(ev: ExecutionEvent) -> None:
+                events.append(ev)
+                if ev.kind == "decision" and ev.decision == "GO":
+                    veh.set_payload(TASK.payload_kg)
+                if ev.kind == "mission":
+                    veh.inject(resistance_factor=R_FACTOR)  # the pack sags before take-off
+
+            ex = Executor(
+                [TASK], link, table, sink=sink, reserve_soc=RESERVE, policy="given",
+                stale_after_s=15.0, link_lost_after_s=20.0, rest_s=3.0,
+            )  # fmt: skip
+            ex.start()
+            finished = ex.join(timeout=120.0)
+            if not finished:
+                ex.abort("test timeout")
+                ex.join(5.0)
+            truth = veh.truth
+    assert finished, [e.kind for e in events[-5:]]
+    decision = next(e for e in events if e.kind == "decision")
+    assert decision.decision == "GO", decision.reason
+    assert "under load" in decision.reason  # the pre-task voltage, on the model's pack
+    acted = [e for e in events if e.kind in ("rtl", "stay", "continue")]
+    assert acted, [e.reason for e in events if e.kind in ("prediction", "task_done")]
+    first = acted[0]
+    d = first.data
+    print(f"{first.kind}: {first.reason}")
+    # the decision was the voltage's: the SOC projection alone was not short
+    assert d["voltage_based"] is True and d["margin_soc"] >= 0.0
+    assert d["min_voltage_v"] < d["cutoff_v"] + d["voltage_margin_v"]
+    assert d["resistance_factor"] > 1.5  # the EKF saw the sag
+    assert "V under load" in first.reason or "cut-off under load" in first.reason
+    assert "cut-off 9.00 V + 0.20 V margin" in first.reason
+    # every option was weighed and is in the event
+    kinds = [o["kind"] for o in d["options"]]
+    assert kinds[0] == "continue" and d["choice"] in kinds
+    assert first.kind in ("rtl", "stay")  # going on was not the safest
+    assert not truth.hit_cutoff
