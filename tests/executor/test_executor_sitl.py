@@ -263,12 +263,14 @@ def test_table_ix_replans_and_says_no_go_before_the_last(
 
 
 def test_table_ix_forced_last_task_reaches_cutoff(table: Any, ix_soc: float) -> None:
+    # task 6 is forced too: at reserve 0 the voltage under load may refuse it (see above),
+    # and the scenario is the HLF order with only the last task's decision overridden
     _ex, truth, events = _run(
         table,
         TABLE_IX,
         start_soc=ix_soc,
         reserve=IX_RESERVE,
-        force_task_ids=[2],
+        force_task_ids=[6, 2],
         timeout_s=IX_TIMEOUT_S,
         link_setup=_no_voltage_failsafe,
     )
