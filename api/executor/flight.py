@@ -267,6 +267,7 @@ class FlightMixin(RecorderMixin, InFlightMixin):
                     fl, now, (seg, within, grounded), (soc_now, self._unavailable_soc()),
                     (predicted_end, sigma, margin), (from_base, to_dest, snap.rel_alt_m),
                     scale, self._resistance_seen(),
+                    (snap.battery_voltage_v, snap.battery_current_a),
                 )  # fmt: skip
             if now - t0 > limit:
                 raise LinkTimeout(f"task {row.id!r} not finished within {limit:.0f} s")

@@ -36,7 +36,7 @@ from planner.safety.options import (
     stay_pieces,
     voltage_screen,
 )
-from planner.safety.voltage import VOLTAGE_MARGIN_V
+from planner.safety.voltage import VOLTAGE_MARGIN_V, load_anchor
 
 #: Seconds between two voltage checks of the route (and between two re-assessments once
 #: going on was chosen while short) [s] (assumption: the voltage under load moves by less
@@ -97,11 +97,15 @@ class InFlightMixin:
         self, fl: Any, now: float, where: tuple[int, float, bool], soc: tuple[float, float],
         projection: tuple[float, float, float], position: tuple[float | None, ...],
         scale: float, resistance_factor: float,
+        measured: tuple[float | None, float | None] = (None, None),
     ) -> None:  # fmt: skip
         """One loop's decision (module docstring). ``where``: (segment, fraction within it,
         on the ground); ``soc``: (the live SOC_eff capped by the charge count, its
         unavailable charge); ``projection``: (predicted end, σ, margin); ``position``:
-        (from base [m], to the destination [m], height [m])."""
+        (from base [m], to the destination [m], height [m]); ``measured``: the newest
+        battery sample (voltage [V], current [A]), which anchors the voltage forecast to what
+        the vehicle shows under load (:func:`planner.safety.voltage.load_anchor`; None: the
+        model alone)."""
         seg, within, grounded = where
         rm: RouteModel | None = getattr(fl, "route", None)
         stage = fl.progress.stage
@@ -122,16 +126,18 @@ class InFlightMixin:
             return
         k = fl.k_sigma
         pf = rm.multiplier * max(scale, 1.0)
+        anchor = load_anchor(rm.pack, soc_now, measured[0], measured[1], resistance_factor)
         routes = {"continue": remaining_pieces(rm.segments, seg, within)}
         if not soc_short:
             rm.last_check_s = now
             low = predicted_end - k * sigma - SCREEN_SOC_SLACK
             if voltage_screen(rm.pack, routes["continue"], low, soc_now, pf, resistance_factor,
-                              rm.margin_v):  # fmt: skip
+                              rm.margin_v, anchor):  # fmt: skip
                 return
             cont = assess_options(
                 ("continue",), rm.pack, routes, soc_now, k * sigma, unavail, pf,
                 resistance_factor, self.reserve_soc, predicted_end - k * sigma, rm.margin_v,
+                anchor,
             )[0]  # fmt: skip
             if cont.safe:
                 return
@@ -145,7 +151,7 @@ class InFlightMixin:
             routes["stay"] = stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps)
         outcomes = assess_options(
             kinds, rm.pack, routes, soc_now, k * sigma, unavail, pf, resistance_factor,
-            self.reserve_soc, predicted_end - k * sigma, rm.margin_v,
+            self.reserve_soc, predicted_end - k * sigma, rm.margin_v, anchor,
         )  # fmt: skip
         best = choose(outcomes)
         cont = outcomes[0]
@@ -168,6 +174,7 @@ class InFlightMixin:
             "voltage_based": not soc_short,
             "power_factor": pf,
             "resistance_factor": resistance_factor,
+            "voltage_anchor_v": None if anchor is None else anchor.delta_v,
             "choice": best.kind,
             "options": [_option_dict(o) for o in outcomes],
         }

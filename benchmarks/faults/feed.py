@@ -136,7 +136,7 @@ def _advance_split(
         peak = np.where(fly_c, np.maximum(peak, i[:, c]), peak)
         last = np.where(a, c + 1.0, last)
         if trace is not None and fly_c.any():
-            trace.record(c, ekf.estimate, charge, fly_c)
+            trace.record(c, ekf.estimate, charge, fly_c, (v[:, c], i[:, c]))
     return charge, count, peak, (step_g, step_sg)
 
 

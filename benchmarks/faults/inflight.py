@@ -67,20 +67,29 @@ class Trace:
     charge_as: np.ndarray
     sampled: np.ndarray
     r_factor: np.ndarray
+    voltage_v: np.ndarray
+    current_a: np.ndarray
 
     @classmethod
     def empty(cls, n: int, t: int) -> Trace:
         z = np.zeros((n, t))
         return cls(z.copy(), z.copy(), z.copy(), z.copy(), np.zeros((n, t), dtype=bool),
-                   np.ones((n, t)))  # fmt: skip
+                   np.ones((n, t)), z.copy(), z.copy())  # fmt: skip
 
-    def record(self, c: int, est: Any, charge: np.ndarray, active: np.ndarray) -> None:
+    def record(
+        self, c: int, est: Any, charge: np.ndarray, active: np.ndarray,
+        sample: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:  # fmt: skip
+        """The estimate after column ``c``'s sample; ``sample``: its measured voltage [V] and
+        current [A] (what the executor's loop passes the in-flight rule as ``measured``)."""
         if c >= self.soc.shape[1]:
             return
         self.soc_eff[:, c], self.sigma[:, c], self.soc[:, c] = est.soc_eff, est.sigma, est.soc
         self.charge_as[:, c] = charge
         self.sampled[:, c] = active
         self.r_factor[:, c] = est.resistance_factor
+        if sample is not None:
+            self.voltage_v[:, c], self.current_a[:, c] = sample
 
 
 class _Host(InFlightMixin):
@@ -163,6 +172,7 @@ def follow(
     host = _Host(reserve)
     r_stored = resistance_from_state(ex.safety_memory.load())
     r_live = trace.r_factor[k].tolist()
+    v_meas, i_meas = trace.voltage_v[k].tolist(), trace.current_a[k].tolist()
     sampled = trace.sampled[k, :length].tolist()
     history: deque[tuple[float, float, float]] = deque()
     window_s = max(60.0, plan.duration_s / 4.0)
@@ -205,6 +215,7 @@ def follow(
             InFlightMixin._in_flight_rule(
                 host, fl, now, (seg, within, grounded), (soc_now, unavail),
                 (predicted_end, sigma, margin), (from_base, to_dest, alt), scale, rf,
+                (v_meas[last], i_meas[last]),
             )  # fmt: skip
             if fl.rtl_sent or fl.stayed:
                 kind = "rtl" if fl.rtl_sent else "stay"

@@ -40,7 +40,13 @@ import numpy as np
 
 from planner.battery.ecm import battery_power_w, current_from_power
 from planner.battery.parameters import PackParams
-from planner.safety.voltage import VOLTAGE_MARGIN_V, Piece, VoltageForecast, forecast_voltage
+from planner.safety.voltage import (
+    VOLTAGE_MARGIN_V,
+    LoadAnchor,
+    Piece,
+    VoltageForecast,
+    forecast_voltage,
+)
 
 __all__ = [
     "SCREEN_SOC_SLACK",
@@ -150,11 +156,14 @@ def voltage_screen(
     power_factor: float,
     resistance_factor: float,
     margin_v: float = VOLTAGE_MARGIN_V,
+    anchor: LoadAnchor | None = None,
 ) -> bool:
     """True when the route's voltage is certainly above the cut-off plus the margin for an
     SOC staying in ``[soc_low, soc_high]``: the lowest open-circuit voltage there minus the
     peak power's current through every resistance (series and both RC branches at their
-    largest, steady state, × the resistance factor). False: not certain (run the ECM)."""
+    largest, steady state, × the resistance factor), minus what ``anchor`` shows the pack
+    sags beyond its model (:class:`planner.safety.voltage.LoadAnchor`; a vehicle above its
+    model gets no credit here). False: not certain (run the forecast)."""
     if not pieces:
         return True
     soc, voc, r_sum = _screen_tables(pack)
@@ -169,7 +178,10 @@ def voltage_screen(
     i, ok = current_from_power(p_batt, e, r)
     if not bool(ok):
         return False
-    return e - float(i) * r >= float(pack.v_cutoff_v) + float(margin_v)
+    v = e - float(i) * r
+    if anchor is not None and anchor.delta_v < 0.0:  # sags more than its model
+        v += anchor.delta_v * max(float(i) / anchor.current_a, 1.0)
+    return v >= float(pack.v_cutoff_v) + float(margin_v)
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,10 +224,11 @@ def _outcome(
     margin_v: float,
     reserve_soc: float,
     soc_end_cap: float | None,
+    anchor: LoadAnchor | None = None,
 ) -> OptionOutcome:
     f = forecast_voltage(
         pack, pieces, soc_low, multiplier=power_factor, resistance_factor=resistance_factor,
-        unavailable_soc=unavailable_soc, loaded=True, margin_v=margin_v,
+        unavailable_soc=unavailable_soc, loaded=True, margin_v=margin_v, anchor=anchor,
     )  # fmt: skip
     end = f.soc_end if soc_end_cap is None else min(f.soc_end, soc_end_cap)
     margin = end - reserve_soc
@@ -236,6 +249,7 @@ def assess_options(
     reserve_soc: float,
     continue_end: float | None = None,
     margin_v: float = VOLTAGE_MARGIN_V,
+    anchor: LoadAnchor | None = None,
 ) -> list[OptionOutcome]:
     """The outcome of each option of ``kinds`` (``routes[kind]``: its pieces).
 
@@ -253,6 +267,7 @@ def assess_options(
     continue_end : the executor's SOC projection of ``continue`` minus ``k·σ``; its end SOC
         is the smaller of this and the ECM's [1]
     margin_v : [V]
+    anchor : what the vehicle's voltage under load showed (None: the model alone)
     """
     start = float(soc_now) - float(k_sigma_soc)
     out = []
@@ -260,7 +275,7 @@ def assess_options(
         cap = continue_end if kind == "continue" else None
         o = _outcome(
             kind, routes.get(kind, []), pack, start, unavailable_soc, power_factor,
-            resistance_factor, margin_v, reserve_soc, cap,
+            resistance_factor, margin_v, reserve_soc, cap, anchor,
         )  # fmt: skip
         out.append(o)
     return out

@@ -43,12 +43,16 @@ from planner.drone.profile import delivery_profile
 from planner.errors import InfeasibleError, ParameterError
 
 __all__ = [
+    "ANCHOR_MIN_C_RATE",
     "MAX_STEP_S",
     "PROBE_STEP_S",
     "VOLTAGE_MARGIN_V",
+    "LoadAnchor",
     "Piece",
     "VoltageForecast",
     "forecast_voltage",
+    "load_anchor",
+    "measured_min_voltage",
     "pieces_of",
     "route_voltage",
     "scaled_pack",
@@ -65,6 +69,124 @@ VOLTAGE_MARGIN_V = 0.2
 MAX_STEP_S = 10.0
 #: Length of the probe step at the end of each piece [s] (the voltage at the piece's end).
 PROBE_STEP_S = 1e-3
+
+
+#: Smallest measured current, as a C-rate of the pack model, at which the voltage under load
+#: the vehicle shows anchors the forecast [1/h] (assumption: below it the drop is too small
+#: against the voltage sensor's noise to say anything about the resistance).
+ANCHOR_MIN_C_RATE = 0.5
+#: Largest credit the anchor may give, per cell [V] (assumption: 0.5 V per cell is more than
+#: a healthy pack's whole drop under load; the forecast's cut-off is lowered by at most this).
+ANCHOR_MAX_CREDIT_PER_CELL_V = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class LoadAnchor:
+    """What the vehicle's own voltage under load says of the model's drop (in flight).
+
+    ``delta_v`` [V]: the measured voltage minus the model's at the measured current
+    ``current_a`` [A] and the live SOC. Positive only by as much as the model's voltage with
+    *no* RC drop built up (its highest) is below the measurement: the model certainly
+    overstates the drop by that much. Negative only by as much as the measurement is below
+    the model's voltage with both RC branches at their steady state (its lowest): the pack
+    certainly sags more than its model. Zero in between (the model is not contradicted).
+
+    How :func:`forecast_voltage` uses it: a negative ``delta_v`` is charged to every step
+    drawing ``i`` [A] as ``delta_v·max(1, i/current_a)``; a positive one means the model's
+    drop is not this vehicle's, and the forecast is extrapolated from the sample itself
+    (:func:`measured_min_voltage`).
+    """
+
+    delta_v: float
+    current_a: float
+    measured_v: float
+
+    def describe(self) -> str:
+        sign = "above" if self.delta_v >= 0.0 else "below"
+        return (
+            f"the vehicle showed {self.measured_v:.2f} V at {self.current_a:.1f} A, "
+            f"{abs(self.delta_v):.2f} V {sign} the model"
+        )
+
+
+def load_anchor(
+    pack: PackParams,
+    soc_eff: float,
+    voltage_v: float | None,
+    current_a: float | None,
+    resistance_factor: float = 1.0,
+) -> LoadAnchor | None:
+    """The :class:`LoadAnchor` of one telemetry sample taken under load (None: no voltage,
+    no current — PX4 SIH reports none — or too little current to tell).
+
+    Parameters
+    ----------
+    pack : the vehicle's pack model
+    soc_eff : the live SOC_eff [1]
+    voltage_v, current_a : the sample's pack voltage [V] and current (> 0 discharging) [A]
+    resistance_factor : the resistance already assumed (× nominal, < 1 taken as 1) [1]
+    """
+    if voltage_v is None or current_a is None:
+        return None
+    v, i = float(voltage_v), float(current_a)
+    if not (math.isfinite(v) and math.isfinite(i) and v > 0.0):
+        return None
+    if i < ANCHOR_MIN_C_RATE * float(pack.capacity_ah):
+        return None
+    rf = max(float(resistance_factor), 1.0)
+    s = min(max(float(soc_eff), 0.0), 1.0)
+    voc = float(pack.voc_v(s))
+    r_s = float(pack.r_series_ohm(s)) * rf
+    r_ts, _c_ts, r_tl, _c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(s))
+    highest = voc - i * r_s
+    lowest = voc - i * (r_s + (r_ts + r_tl) * rf)
+    if v > highest:
+        cap = ANCHOR_MAX_CREDIT_PER_CELL_V * int(pack.n_series)
+        return LoadAnchor(min(v - highest, cap), i, v)
+    if v < lowest:
+        return LoadAnchor(v - lowest, i, v)
+    return LoadAnchor(0.0, i, v)
+
+
+def measured_min_voltage(
+    pack: PackParams, pieces: Sequence[Piece], soc_eff: float, anchor: LoadAnchor
+) -> tuple[float, str, float]:
+    """The route's minimum voltage on this vehicle's own scale, when its voltage under load
+    (``anchor``) is above anything the model gives at that current.
+
+    The sample bounds the vehicle's resistance: its whole drop ``OCV(SOC) − V`` is at least
+    its series part, so with every resistance a common multiple ``g`` of the model's (as a
+    sag scales them), ``g ≤ (OCV(SOC) − V) / (I · R_series)`` (< 1 here). Each piece then
+    draws the sample's battery power ``V·I`` × its motor power over the first piece's, at
+    the steady state of that largest ``g`` (every RC branch fully built:
+    ``V = OCV(SOC) − I·g·(R_s + R_TS + R_TL)``, the current solved from the power), at the
+    SOC the charge drawn so far leaves (the end of each piece, its lowest).
+    Returns (minimum voltage [V] — the cut-off when the power cannot be delivered —, where,
+    SOC_eff at the end [1])."""
+    q = float(pack.capacity_as)
+    s = min(max(float(soc_eff), 0.0), 1.0)
+    voc0 = float(pack.voc_v(s))
+    g = max(voc0 - anchor.measured_v, 0.0) / (anchor.current_a * float(pack.r_series_ohm(s)))
+    p_now = anchor.measured_v * anchor.current_a
+    p0 = max(pieces[0].power_w, 1e-9)
+    v_min, where = math.inf, pieces[0].name
+    for piece in pieces:
+        p_batt = p_now * max(piece.power_w, 0.0) / p0
+        if p_batt <= 0.0:
+            continue
+        for first in (True, False):  # at the piece's start SOC, then at its end SOC
+            r_ts, _c, r_tl, _c2 = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(s))
+            r = g * (float(pack.r_series_ohm(s)) + r_ts + r_tl)
+            e = float(pack.voc_v(s))
+            i, ok = current_from_power(p_batt, e, r)
+            if not bool(ok):
+                return float(pack.v_cutoff_v), piece.name, s
+            v = e - float(i) * r
+            if v < v_min:
+                v_min, where = v, piece.name
+            if first:
+                s = max(s - float(i) * piece.duration_s / q, 0.0)
+    return v_min, where, s
 
 
 #: Profile segment names in words (for reasons and events).
@@ -127,6 +249,7 @@ class VoltageForecast:
     soc_end : SOC_eff at the route's end (at the stop when it hit cut-off) [1]
     multiplier, resistance_factor : the power and resistance factors used [1]
     soc_start : the SOC_eff the simulation started from [1]
+    anchor_delta_v : the correction the vehicle's voltage under load gave (0: none) [V]
     """
 
     min_voltage_v: float
@@ -138,6 +261,7 @@ class VoltageForecast:
     multiplier: float
     resistance_factor: float
     soc_start: float
+    anchor_delta_v: float = 0.0
 
     @property
     def headroom_v(self) -> float:
@@ -157,6 +281,17 @@ class VoltageForecast:
             f"power ×{self.multiplier:.2f}, R ×{self.resistance_factor:.2f} nominal, "
             f"from SOC {self.soc_start:.3f}"
         )
+        if self.anchor_delta_v > 0.0:
+            factors = (
+                f"extrapolated from the vehicle's own voltage under load, "
+                f"{self.anchor_delta_v:.2f} V above anything the model gives at its current, "
+                f"from SOC {self.soc_start:.3f}"
+            )
+        elif self.anchor_delta_v < 0.0:
+            factors += (
+                f"; the vehicle's voltage under load {-self.anchor_delta_v:.2f} V below the "
+                "model's lowest"
+            )
         where = SEGMENT_WORDS.get(self.where, self.where)
         limit = f"cut-off {self.cutoff_v:.2f} V + {self.margin_v:.2f} V margin"
         if self.hit_cutoff:
@@ -245,6 +380,7 @@ def forecast_voltage(
     loaded: bool = False,
     margin_v: float = VOLTAGE_MARGIN_V,
     max_step_s: float = MAX_STEP_S,
+    anchor: LoadAnchor | None = None,
 ) -> VoltageForecast:
     """Simulate ``pieces`` (motor power × ``multiplier``) on ``pack`` with its resistances ×
     ``resistance_factor`` from ``soc_eff`` and report the minimum voltage (module docstring).
@@ -261,6 +397,8 @@ def forecast_voltage(
         (False: a rested pack, RC at 0)
     margin_v : required margin above the cut-off [V]
     max_step_s : longest step inside a piece [s]
+    anchor : in flight, what the vehicle's voltage under load showed (:func:`load_anchor`):
+        every step's voltage is corrected by it (:class:`LoadAnchor`); None: the model alone
     """
     for name, v in (("soc_eff", soc_eff), ("multiplier", multiplier),
                     ("resistance_factor", resistance_factor), ("margin_v", margin_v),
@@ -281,12 +419,25 @@ def forecast_voltage(
     power = power * float(multiplier)
     unavail = min(max(float(unavailable_soc), 0.0), 1.0 - s0)
     state = _start_state(p, s0, unavail, power[0] if loaded else 0.0)
+    if anchor is not None and anchor.delta_v > 0.0:
+        # the vehicle's voltage is above anything the model gives at its current: the model's
+        # drop is not this vehicle's; extrapolate from the vehicle's own sample instead
+        v_m, where_m, s_end = measured_min_voltage(p, pieces, s0, anchor)
+        return VoltageForecast(
+            min_voltage_v=v_m if v_m >= cutoff else cutoff,
+            where=where_m, cutoff_v=cutoff, margin_v=float(margin_v), hit_cutoff=v_m < cutoff,
+            soc_end=s_end, multiplier=float(multiplier), resistance_factor=rf, soc_start=s0,
+            anchor_delta_v=float(anchor.delta_v),
+        )  # fmt: skip
     r = simulate_power(p, power[None, :], dt, state, frequency_loss=False, grid_points=None)
     drawing = r.current_a[0] > 0.0
     volts = np.where(drawing, r.voltage_v[0], np.inf)
+    if anchor is not None and anchor.delta_v < 0.0:  # sags more than its model: charge it
+        ratio = np.maximum(r.current_a[0] / anchor.current_a, 1.0)
+        volts = np.where(drawing, volts + anchor.delta_v * ratio, np.inf)
     j = int(np.argmin(volts))
-    hit = bool(r.hit_cutoff[0])
-    if hit:  # the step where it stopped
+    hit = bool(r.hit_cutoff[0]) or bool(drawing.any() and volts.min() < cutoff)
+    if bool(r.hit_cutoff[0]):  # the step where it stopped
         j = int(np.flatnonzero(r.current_a[0] == 0.0)[0]) if not drawing.all() else j
     v_min = float(volts.min()) if drawing.any() else math.inf
     if hit:  # it reached the cut-off (or could not deliver the power at all)
@@ -301,6 +452,7 @@ def forecast_voltage(
         multiplier=float(multiplier),
         resistance_factor=rf,
         soc_start=s0,
+        anchor_delta_v=0.0 if anchor is None else float(anchor.delta_v),
     )
 
 
