@@ -45,6 +45,7 @@ from planner.errors import InfeasibleError, ParameterError
 __all__ = [
     "ANCHOR_MIN_C_RATE",
     "MAX_STEP_S",
+    "MIN_RESISTANCE_MULTIPLE",
     "PROBE_STEP_S",
     "VOLTAGE_MARGIN_V",
     "LoadAnchor",
@@ -75,6 +76,9 @@ PROBE_STEP_S = 1e-3
 #: the vehicle shows anchors the forecast [1/h] (assumption: below it the drop is too small
 #: against the voltage sensor's noise to say anything about the resistance).
 ANCHOR_MIN_C_RATE = 0.5
+#: Smallest multiple of the model's resistances a vehicle's own scale may take [1]
+#: (assumption: a pack with a twentieth of its model's resistance is a sample error).
+MIN_RESISTANCE_MULTIPLE = 0.05
 #: Largest credit the anchor may give, per cell [V] (assumption: 0.5 V per cell is more than
 #: a healthy pack's whole drop under load; the forecast's cut-off is lowered by at most this).
 ANCHOR_MAX_CREDIT_PER_CELL_V = 0.5
@@ -138,6 +142,8 @@ def load_anchor(
     voc = float(pack.voc_v(s))
     r_s = float(pack.r_series_ohm(s)) * rf
     r_ts, _c_ts, r_tl, _c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(s))
+    if v >= voc:  # no drop at all under load: the SOC estimate, not the pack, is off
+        return None
     highest = voc - i * r_s
     lowest = voc - i * (r_s + (r_ts + r_tl) * rf)
     if v > highest:
@@ -176,7 +182,7 @@ def measured_min_voltage(
             continue
         for first in (True, False):  # at the piece's start SOC, then at its end SOC
             r_ts, _c, r_tl, _c2 = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(s))
-            r = g * (float(pack.r_series_ohm(s)) + r_ts + r_tl)
+            r = max(g, MIN_RESISTANCE_MULTIPLE) * (float(pack.r_series_ohm(s)) + r_ts + r_tl)
             e = float(pack.voc_v(s))
             i, ok = current_from_power(p_batt, e, r)
             if not bool(ok):
