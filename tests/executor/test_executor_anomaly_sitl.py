@@ -66,6 +66,19 @@ def test_sag_in_flight_is_named_r_with_its_ratio(table: Any) -> None:
         timeout_s=400.0,
         link_setup=_no_voltage_failsafe,
     )
+    if not _of(events, "battery_anomaly"):
+        # the in-flight rule may act on the sag first: the vehicle's voltage under load is below
+        # anything its model gives (the anchor), so it turns back or stays at the destination
+        # on the voltage, and a flight not flown whole teaches nothing (no latch). Then that
+        # in-flight decision must have been made on the voltage, and the pack never cut off.
+        acted = [e for e in events if e.kind in ("rtl", "stay")]
+        assert acted, [e.reason for e in events if e.kind in ("learn", "decision")]
+        assert any(
+            e.data.get("voltage_based") or (e.data.get("voltage_anchor_v") or 0.0) < 0.0
+            for e in acted
+        ), [e.reason for e in acted]
+        assert not truth.hit_cutoff
+        return
     anomaly, later = _latched(events)
     assert anomaly.data["anomaly_kind"] == "resistance", anomaly.reason
     m = re.match(r"battery behaves unlike its model: R (\d+\.\d)× nominal", anomaly.reason)
