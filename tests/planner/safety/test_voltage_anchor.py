@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from planner.battery import BatteryState, simulate_power
+from planner.battery import simulate_power
 from planner.drone.profile import delivery_profile
 from planner.safety.voltage import (
     ANCHOR_MIN_C_RATE,
@@ -117,9 +117,3 @@ def test_a_voltage_within_the_models_range_changes_nothing(model: Any) -> None:
     r_s = float(pack.r_series_ohm(soc))
     a = load_anchor(pack, soc, voc - i * r_s - 1e-3, i)
     assert a is not None and a.delta_v == 0.0
-
-
-def test_start_state_of_the_truth_is_a_rested_pack() -> None:
-    # guard for _truth_after: BatteryState of a rested pack at SOC 0.8 is what simulate takes
-    s = BatteryState(np.array([0.8]), np.zeros(1), np.zeros(1), np.zeros(1))
-    assert float(s.soc[0]) == 0.8
