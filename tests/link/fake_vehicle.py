@@ -7,6 +7,7 @@ paths are exercised deterministically. Flight and battery physics live in ``sitl
 
 from __future__ import annotations
 
+import abc
 import os
 import random
 import threading
@@ -18,7 +19,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 
-class PeerThread:
+class PeerThread(abc.ABC):
     """A MAVLink peer (``conn``) run by one daemon thread (``_loop``, until ``_stop`` is set),
     as a context manager: the thread starts on entry; on exit it is stopped, joined (2 s at
     most) and the connection closed."""
@@ -29,8 +30,9 @@ class PeerThread:
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._loop, daemon=True)
 
+    @abc.abstractmethod
     def _loop(self) -> None:
-        raise NotImplementedError
+        """The peer's work, run on its thread until stopped."""
 
     def __enter__(self) -> Self:
         self._t.start()
