@@ -141,7 +141,7 @@ def load_anchor(
     s = min(max(float(soc_eff), 0.0), 1.0)
     voc = float(pack.voc_v(s))
     r_s = float(pack.r_series_ohm(s)) * rf
-    r_ts, _c_ts, r_tl, _c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(s))
+    r_ts, r_tl = _rc_resistances(pack, s)
     if v >= voc:  # no drop at all under load: the SOC estimate, not the pack, is off
         return None
     highest = voc - i * r_s
@@ -181,7 +181,7 @@ def measured_min_voltage(
         if p_batt <= 0.0:
             continue
         for first in (True, False):  # at the piece's start SOC, then at its end SOC
-            r_ts, _c, r_tl, _c2 = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(s))
+            r_ts, r_tl = _rc_resistances(pack, s)
             r = max(g, MIN_RESISTANCE_MULTIPLE) * (float(pack.r_series_ohm(s)) + r_ts + r_tl)
             e = float(pack.voc_v(s))
             i, ok = current_from_power(p_batt, e, r)
@@ -467,7 +467,7 @@ def _start_state(pack: PackParams, soc_eff: float, unavail: float, motor_w: floa
     soc = min(soc_eff + unavail, 1.0)
     if motor_w <= 0.0:
         return BatteryState(np.array([soc]), np.array([unavail * q]), np.zeros(1), np.zeros(1))
-    r_ts, _c_ts, r_tl, _c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(soc_eff))
+    r_ts, r_tl = _rc_resistances(pack, soc_eff)
     r_s = float(pack.r_series_ohm(soc_eff))
     voc = float(pack.voc_v(soc_eff))
     p_batt = float(battery_power_w(motor_w, pack.converter_efficiency))
@@ -477,3 +477,9 @@ def _start_state(pack: PackParams, soc_eff: float, unavail: float, motor_w: floa
     return BatteryState(
         np.array([soc]), np.array([unavail * q]), np.array([i_a * r_ts]), np.array([i_a * r_tl])
     )
+
+
+def _rc_resistances(pack: PackParams, soc: float) -> tuple[float, float]:
+    """The pack's two RC branch resistances at ``soc`` as numbers [Ω]."""
+    r_ts, _c_ts, r_tl, _c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(soc))
+    return r_ts, r_tl
