@@ -12,7 +12,7 @@ MODULES = [
     "planner.battery.classic",
     "planner.battery.frequency",
     "planner.battery.simulate.batch",
-    "planner.battery.estimator",
+    "planner.battery.estimator.ekf",
 ]
 
 

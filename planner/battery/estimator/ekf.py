@@ -1,4 +1,4 @@
-"""SOC from telemetry: an extended Kalman filter (EKF) on the ECM, with its uncertainty.
+"""The SOC filter: an extended Kalman filter (EKF) on the ECM, with its uncertainty.
 
 States ``x = [SOC, V_TS, V_TL]`` (optionally a fourth, the inverse capacity ``1/Q``, when
 ``estimate_capacity=True``); measurement: the terminal voltage under the measured current.
@@ -30,12 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.battery.estimator.initial import DSOC, soc_from_rest_voltage
 from planner.battery.parameters import KimQiaoRateCapacity, PackParams, UsableCapacityTable
+from planner.battery.parameters.checks import finite
 from planner.errors import ParameterError
 from planner.types import FloatArray
-
-#: Finite-difference step for dVoc/dSOC and dR/dSOC [-].
-_DSOC = 1e-4
 
 #: Default voltage-measurement noise per cell [V] (assumption: 10 mV per cell covers the
 #: MAVLink mV resolution, ADC noise and ECM model error).
@@ -77,46 +76,6 @@ class SocEstimate:
     resistance_factor: float = 1.0
     resistance_sigma: float = 0.0
     capacity_sigma_ah: float = 0.0
-
-
-def _finite(name: str, value: object) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ParameterError(f"{name} must be finite, got {x}")
-    return x
-
-
-def soc_from_rest_voltage(pack: PackParams, voltage_v: float) -> float:
-    """Invert the open-circuit voltage of a rested pack: the SOC with ``Voc(SOC) = V`` [-].
-
-    Voltages outside ``[Voc(0), Voc(1)]`` give 0 or 1.
-
-    Raises
-    ------
-    ParameterError
-        If the voltage is not finite or not > 0, or Voc is not increasing in SOC.
-    """
-    v = _finite("voltage_v", voltage_v)
-    if v <= 0.0:
-        raise ParameterError(f"voltage_v must be > 0, got {v}")
-    s = np.linspace(0.0, 1.0, 10001)
-    voc = np.asarray(pack.voc_v(s))
-    if np.any(np.diff(voc) < 0.0) or voc[-1] <= voc[0]:
-        raise ParameterError(f"pack {pack.name!r}: Voc is not increasing in SOC; cannot invert")
-    voc_u, first = np.unique(voc, return_index=True)  # a flat stretch maps to its low end
-    x = float(np.interp(v, voc_u, s[first]))
-    # one Newton polish on the exact curve
-    for _ in range(2):
-        f = float(pack.voc_v(x)) - v
-        df = (float(pack.voc_v(min(x + _DSOC, 1.0))) - float(pack.voc_v(max(x - _DSOC, 0.0)))) / (
-            min(x + _DSOC, 1.0) - max(x - _DSOC, 0.0)
-        )
-        if 0.0 < x < 1.0 and df > 0.0:
-            x = min(max(x - f / df, 0.0), 1.0)
-    return x
 
 
 class SocEstimator:
@@ -171,34 +130,34 @@ class SocEstimator:
         if not isinstance(pack, PackParams):
             raise ParameterError(f"pack must be a PackParams, got {type(pack).__name__}")
         self.pack = pack
-        sigma0 = _finite("initial_sigma", initial_sigma)
+        sigma0 = finite("initial_sigma", initial_sigma)
         if sigma0 <= 0.0:
             raise ParameterError(f"initial_sigma must be > 0, got {sigma0}")
         if initial_soc is None:
             soc0, sigma0 = 0.5, max(sigma0, 0.3)
         else:
-            soc0 = _finite("initial_soc", initial_soc)
+            soc0 = finite("initial_soc", initial_soc)
             if not 0.0 <= soc0 <= 1.0:
                 raise ParameterError(f"initial_soc must be in [0, 1], got {soc0}")
-        q_ah = pack.capacity_ah if capacity_ah is None else _finite("capacity_ah", capacity_ah)
+        q_ah = pack.capacity_ah if capacity_ah is None else finite("capacity_ah", capacity_ah)
         if q_ah <= 0.0:
             raise ParameterError(f"capacity_ah must be > 0, got {q_ah}")
-        cap_sigma = _finite("capacity_sigma_frac", capacity_sigma_frac)
+        cap_sigma = finite("capacity_sigma_frac", capacity_sigma_frac)
         if estimate_capacity and not 0.0 < cap_sigma < 1.0:
             raise ParameterError(f"capacity_sigma_frac must be in (0, 1), got {cap_sigma}")
-        res_sigma = _finite("resistance_sigma_frac", resistance_sigma_frac)
+        res_sigma = finite("resistance_sigma_frac", resistance_sigma_frac)
         if estimate_resistance and not 0.0 < res_sigma < 1.0:
             raise ParameterError(f"resistance_sigma_frac must be in (0, 1), got {res_sigma}")
         vs = (
             VOLTAGE_SIGMA_PER_CELL_V * pack.n_series
             if voltage_sigma_v is None
-            else _finite("voltage_sigma_v", voltage_sigma_v)
+            else finite("voltage_sigma_v", voltage_sigma_v)
         )
         if vs <= 0.0:
             raise ParameterError(f"voltage_sigma_v must be > 0, got {vs}")
-        self._cs_frac = _finite("current_sigma_frac", current_sigma_frac)
-        self._cs_off = _finite("current_sigma_offset_a", current_sigma_offset_a)
-        self._rw = _finite("soc_random_walk_per_sqrt_s", soc_random_walk_per_sqrt_s)
+        self._cs_frac = finite("current_sigma_frac", current_sigma_frac)
+        self._cs_off = finite("current_sigma_offset_a", current_sigma_offset_a)
+        self._rw = finite("soc_random_walk_per_sqrt_s", soc_random_walk_per_sqrt_s)
         if self._cs_frac < 0.0 or self._cs_off < 0.0 or self._rw < 0.0:
             raise ParameterError("current_sigma_* and soc_random_walk_per_sqrt_s must be ≥ 0")
         self._r_meas = vs * vs
@@ -288,7 +247,7 @@ class SocEstimator:
         and the RC elements (kept for the next predict step, i.e. at the interval's start)."""
         pack = self.pack
         s = min(max(soc_eff, 0.0), 1.0)
-        lo, hi = max(s - _DSOC, 0.0), min(s + _DSOC, 1.0)
+        lo, hi = max(s - DSOC, 0.0), min(s + DSOC, 1.0)
         pts = np.array([lo, s, hi])
         voc = np.asarray(pack.voc_v(pts))
         r0 = np.asarray(pack.r_series_ohm(pts))
@@ -330,7 +289,7 @@ class SocEstimator:
         x_new[2] = x[2] * d_tl + i * g * g_tl
         sigma_i = self._cs_frac * abs(i) + self._cs_off
         if current_sigma_a is not None:
-            sigma_i = max(_finite("current_sigma_a", current_sigma_a), sigma_i)
+            sigma_i = max(finite("current_sigma_a", current_sigma_a), sigma_i)
         qk = np.zeros((n, n))
         qk[0, 0] = (sigma_i * dt / q_as) ** 2 + self._rw**2 * dt
         qk[1, 1] = (sigma_i * g * g_ts) ** 2
@@ -384,12 +343,12 @@ class SocEstimator:
             On a non-finite or non-positive voltage, a non-finite current, or dt_s ≤ 0 (the
             filter is left unchanged).
         """
-        v_meas = _finite("voltage_v", voltage_v)
+        v_meas = finite("voltage_v", voltage_v)
         if v_meas <= 0.0:
             raise ParameterError(f"voltage_v must be > 0, got {v_meas}")
-        i_meas = _finite("current_a", current_a)
-        i = i_meas if mean_current_a is None else _finite("mean_current_a", mean_current_a)
-        dt = _finite("dt_s", dt_s)
+        i_meas = finite("current_a", current_a)
+        i = i_meas if mean_current_a is None else finite("mean_current_a", mean_current_a)
+        dt = finite("dt_s", dt_s)
         if dt <= 0.0:
             raise ParameterError(f"dt_s must be > 0, got {dt}")
         x, p = self._x, self._p
@@ -440,102 +399,3 @@ class SocEstimator:
         self._p = 0.5 * (p + p.T)
         self._residual = y
         return self.estimate
-
-
-#: A first sample with |I| below this many C counts as rested for :func:`for_executor` [1/h]
-#: (assumption: 0.02 C, e.g. 0.1 A for the 5 Ah drone pack: avionics only).
-REST_C_RATE = 0.02
-
-
-def soc_from_loaded_voltage(pack: PackParams, voltage_v: float, current_a: float) -> float:
-    """SOC from one sample under load, ignoring the RC voltages: ``Voc(s) = V + I·R_series(s)``
-    solved by bisection [-] (a starting point only; the RC polarisation is unknown)."""
-    v = _finite("voltage_v", voltage_v)
-    i = _finite("current_a", current_a)
-    if v <= 0.0:
-        raise ParameterError(f"voltage_v must be > 0, got {v}")
-    lo, hi = 0.0, 1.0
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        if float(pack.voc_v(mid)) < v + i * float(pack.r_series_ohm(mid)):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
-class ExecutorSocEstimator:
-    """The estimator as the executor (``api.executor``) drives it.
-
-    ``update(dt_s, voltage_v, current_a)`` (note the order), ``soc`` and ``soc_std``. The filter
-    estimates the capacity and a resistance factor as well (a faded, aged battery that the plan
-    does not know), and ``soc`` is the *effective* SOC — the quantity the planner's ΔSOC table
-    is defined in, conservative after a load (it rises back during a rest).
-    """
-
-    name = "EKF on the ECM (SOC, RC voltages, capacity, resistance factor)"
-
-    def __init__(self, pack: PackParams, voltage_v: float, current_a: float) -> None:
-        i = _finite("current_a", current_a)
-        if abs(i) <= REST_C_RATE * pack.capacity_ah:
-            self.filter = SocEstimator.from_rest_voltage(
-                pack, voltage_v, estimate_capacity=True, estimate_resistance=True
-            )
-        else:
-            self.filter = SocEstimator(
-                pack,
-                initial_soc=soc_from_loaded_voltage(pack, voltage_v, i),
-                initial_sigma=0.05,  # assumption: the RC polarisation is unknown under load
-                estimate_capacity=True,
-                estimate_resistance=True,
-            )
-
-    #: ``update`` takes ``current_sigma_a`` (an inferred current's σ).
-    supports_current_sigma = True
-    #: ``update`` takes ``mean_current_a`` (the counted mean current over a telemetry gap).
-    supports_mean_current = True
-
-    def update(
-        self,
-        dt_s: float,
-        voltage_v: float,
-        current_a: float,
-        *,
-        current_sigma_a: float | None = None,
-        mean_current_a: float | None = None,
-        tail_s: float | None = None,
-    ) -> SocEstimate:
-        """One sample: interval since the previous one [s], voltage [V], current [A] (and,
-        over a gap, the mean current the autopilot counted, see :meth:`SocEstimator.update`)."""
-        return self.filter.update(
-            voltage_v,
-            current_a,
-            dt_s,
-            current_sigma_a=current_sigma_a,
-            mean_current_a=mean_current_a,
-            tail_s=tail_s,
-        )
-
-    @property
-    def estimate(self) -> SocEstimate:
-        return self.filter.estimate
-
-    @property
-    def soc(self) -> float:
-        """Effective SOC [-]."""
-        return self.filter.estimate.soc_eff
-
-    @property
-    def soc_std(self) -> float:
-        """Its standard deviation [-]."""
-        return self.filter.estimate.sigma
-
-    @property
-    def capacity_ah(self) -> float:
-        """Estimated capacity [A·h]."""
-        return self.filter.estimate.capacity_ah
-
-
-def for_executor(pack: PackParams, voltage_v: float, current_a: float) -> ExecutorSocEstimator:
-    """Factory used by ``api.executor``: an estimator started from the first sample."""
-    return ExecutorSocEstimator(pack, voltage_v, current_a)
