@@ -1,16 +1,13 @@
-"""One MAVLink connection to one vehicle: receive loop, GCS heartbeat, link clock.
+"""One MAVLink connection to one vehicle: open, reopen, close, send, link clock.
 
 ``VehicleLink(url)`` opens a connection string checked by :mod:`api.link.address`
 (``tcp:HOST:PORT``, ``tcpin:IP:PORT``, ``udpin:IP:PORT``, ``udpout:HOST:PORT``, a serial
 device ``/dev/ttyUSB0`` with ``baud=``); pymavlink never guesses what a string means. A TCP or
 serial link that drops is reopened by the receive thread (logged, never printed); a ``udpin``
 link without signing answers only the first peer it heard (or ``udp_peer``); with a
-``signing_key`` unsigned and wrongly signed packets are dropped and counted. One receive
-thread reads every message and hands it to (1) the telemetry state, (2) every active
-:class:`Subscription` whose filter matches, (3) message listeners — nothing is dropped by a
-``recv_match`` filter (mavlink.md section 7). A second thread sends our GCS HEARTBEAT at
-``heartbeat_hz`` so a vehicle listening on ``udpin`` learns where to send. The requests
-(commands, parameters, missions) are :class:`~api.link.requests.LinkRequests`.
+``signing_key`` unsigned and wrongly signed packets are dropped and counted. The receive and
+heartbeat threads, link events and subscriptions are :class:`~api.link.receive.LinkReceiver`;
+the requests (commands, parameters, missions) are :class:`~api.link.requests.LinkRequests`.
 
 Times are wall seconds multiplied by ``clock_scale``
 (1 for real vehicles; the simulator's speed-up for an accelerated ``sitl_mock``), so staleness
@@ -22,30 +19,26 @@ from __future__ import annotations
 import logging
 import os
 import threading
-import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
 
-from api.link import convert
 from api.link.address import Address, parse_connection, parse_peer
 from api.link.clock import LinkClock
 from api.link.errors import LinkError, LinkTimeout
+from api.link.receive import MAV_COMP_ID_AUTOPILOT1, LinkReceiver
 from api.link.requests import LinkRequests
 from api.link.subscription import LinkEvent, Subscription
 from api.link.telemetry import BatterySample, TelemetrySnapshot, TelemetryState
-from api.link.transport import LinkDropped, open_transport
+from api.link.transport import open_transport
 
 __all__ = ["DEFAULT_STREAMS_US", "LinkEvent", "Subscription", "VehicleLink"]
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
 
-MAV_TYPE_GCS = 6
-MAV_STATE_ACTIVE = 4
-MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 
@@ -53,7 +46,7 @@ MAV_CMD_REQUEST_MESSAGE = 512
 DEFAULT_STREAMS_US = {1: 1_000_000, 147: 1_000_000, 33: 500_000, 42: 1_000_000, 245: 1_000_000}
 
 
-class VehicleLink(LinkRequests):
+class VehicleLink(LinkReceiver, LinkRequests):
     """A MAVLink 2 link to one vehicle (autopilot component 1).
 
     Parameters
@@ -272,143 +265,6 @@ class VehicleLink(LinkRequests):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-    # ----------------------------------------------------------------- threads
-
-    def _send_heartbeat(self) -> None:
-        self.send(
-            "heartbeat_send", MAV_TYPE_GCS, convert.MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE
-        )
-
-    def _hb_loop(self) -> None:
-        period = 1.0 / self.heartbeat_hz
-        while not self._stop.wait(period):
-            try:
-                self._send_heartbeat()
-            except (LinkError, OSError) as exc:
-                log.debug("heartbeat send failed: %s", exc)
-            self._check_alive()
-
-    def _check_alive(self) -> None:
-        state = self.telemetry.link_state()
-        if self._alive and state in ("stale", "lost"):
-            self._alive = False
-            self._emit("heartbeat_lost", {"heartbeat_age_s": self.telemetry.age_s("HEARTBEAT")})
-
-    def _rx_loop(self) -> None:
-        while not self._stop.is_set():
-            conn = self._conn
-            if conn is None:
-                return
-            try:
-                msg = conn.recv_match(blocking=True, timeout=0.05)
-            except (LinkDropped, OSError) as exc:  # the vehicle side went away
-                if self._stop.is_set():
-                    return
-                if self.address.scheme in ("tcp", "serial"):
-                    self._reopen(exc)
-                else:
-                    log.debug("receive error on %s: %s", self.address.redacted(), exc)
-                    time.sleep(0.01)
-                continue
-            except ValueError as exc:  # a frame pymavlink could not take apart
-                log.debug("receive error: %s", exc)
-                continue
-            if msg is None:
-                self._check_alive()
-                continue
-            try:
-                self._dispatch(msg)
-            except Exception:  # a faulty listener must not kill the receive loop
-                log.exception("dispatch failed for %s", msg.get_type())
-
-    def _dispatch(self, msg: Any) -> None:
-        mtype = msg.get_type()
-        if mtype == "BAD_DATA":
-            return
-        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if mtype == "HEARTBEAT":
-            if src_comp != MAV_COMP_ID_AUTOPILOT1 or convert.autopilot_name(msg.autopilot) is None:
-                return  # another GCS, a camera, ...
-            if self.target_system is None:
-                self.target_system = src_sys
-                self.telemetry.system_id = src_sys
-        if self.target_system is None or src_sys != self.target_system:
-            return
-        if self.clock_scale != 1.0:
-            boot_ms = getattr(msg, "time_boot_ms", None)
-            if isinstance(boot_ms, int) and boot_ms > 0:
-                self.clock.sync(boot_ms * 1e-3, self.telemetry.shift_times)
-        prev = self.telemetry.heartbeat()
-        self.telemetry.update(mtype, msg)
-        if mtype == "HEARTBEAT":
-            self.telemetry.system_id = src_sys
-            self._first_hb.set()
-            hb = self.telemetry.heartbeat()
-            if not self._alive:
-                self._alive = True
-                if prev is not None:
-                    self._emit("heartbeat_restored", {})
-            if hb is not None and prev is not None:
-                if hb.mode != prev.mode:
-                    self._emit("mode", {"mode": hb.mode, "previous": prev.mode})
-                if hb.armed != prev.armed:
-                    self._emit("armed", {"armed": hb.armed})
-        elif mtype == "MISSION_ITEM_REACHED":
-            self._emit("item_reached", {"seq": int(msg.seq)})
-        elif mtype == "STATUSTEXT":
-            sev, text = convert.statustext_of(msg)
-            self._emit("statustext", {"severity": sev, "text": text})
-        with self._subs_lock:
-            subs = list(self._subs)
-            listeners = list(self._listeners)
-        for s in subs:
-            s.offer(mtype, msg)
-        for cb in listeners:
-            cb(mtype, msg)
-
-    def _emit(self, kind: str, data: dict[str, Any]) -> None:
-        ev = LinkEvent(self.now_s(), kind, data)
-        with self._subs_lock:
-            self._events.append(ev)
-            del self._events[:-1000]
-            cbs = list(self._event_cbs)
-        for cb in cbs:
-            try:
-                cb(ev)
-            except Exception:
-                log.exception("event callback failed")
-
-    # ----------------------------------------------------------------- plumbing
-
-    def subscribe(
-        self, types: Iterable[str], pred: Callable[[Any], bool] | None = None
-    ) -> Subscription:
-        """A :class:`Subscription` to the vehicle's messages of these types (and predicate)."""
-        sub = Subscription(self, types, pred or (lambda _m: True))
-        with self._subs_lock:
-            self._subs.append(sub)
-        return sub
-
-    def _unsubscribe(self, sub: Subscription) -> None:
-        with self._subs_lock:
-            if sub in self._subs:
-                self._subs.remove(sub)
-
-    def add_message_listener(self, cb: Callable[[str, Any], None]) -> None:
-        """Call ``cb(msg_type, msg)`` on the receive thread for every message from the vehicle."""
-        with self._subs_lock:
-            self._listeners.append(cb)
-
-    def on_event(self, cb: Callable[[LinkEvent], None]) -> None:
-        """Call ``cb(LinkEvent)`` for link events (heartbeat lost/restored, mode, armed, ...)."""
-        with self._subs_lock:
-            self._event_cbs.append(cb)
-
-    def events(self) -> list[LinkEvent]:
-        """The last link events (at most 1000), oldest first."""
-        with self._subs_lock:
-            return list(self._events)
 
     def send(self, method: str, *args: Any, **kwargs: Any) -> None:
         """Call ``conn.mav.<method>(...)`` under the send lock (thread-safe)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Iterable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from api.link import convert
 from api.link.errors import CommandDenied, CommandRejected, LinkError, LinkTimeout, ParamError
@@ -18,6 +18,7 @@ from api.link.telemetry import TelemetrySnapshot, TelemetryState
 from planner.mission import MissionItem
 
 if TYPE_CHECKING:
+    from api.link.connection import VehicleLink
     from api.link.subscription import Subscription
 
 log = logging.getLogger(__name__)
@@ -241,19 +242,21 @@ class LinkRequests:
         """Upload, then (by default) download and compare. See :mod:`api.link.mission`."""
         from api.link import mission
 
-        return mission.upload_and_verify(self, items, timeout_s=timeout_s, verify=verify)
+        return mission.upload_and_verify(
+            cast("VehicleLink", self), items, timeout_s=timeout_s, verify=verify
+        )
 
     def download_mission(self, timeout_s: float = 30.0) -> list[MissionItem]:
         """Download the vehicle's mission (ArduPilot includes home at seq 0)."""
         from api.link import mission
 
-        return mission.download(self, timeout_s=timeout_s)
+        return mission.download(cast("VehicleLink", self), timeout_s=timeout_s)
 
     def clear_mission(self, timeout_s: float = 10.0) -> None:
         """MISSION_CLEAR_ALL → MISSION_ACK."""
         from api.link import mission
 
-        mission.clear(self, timeout_s=timeout_s)
+        mission.clear(cast("VehicleLink", self), timeout_s=timeout_s)
 
 
 def _pid(msg: Any) -> str:
