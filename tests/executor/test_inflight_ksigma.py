@@ -15,20 +15,14 @@ import math
 from typing import Any
 
 import pytest
+from support.sitl_flight import fine_soc_table, fly_task
 
-from api.executor import ExecutionEvent, Executor
 from api.executor.projection import in_flight_rule, projection_sigma
-from api.link import VehicleLink
 from planner.safety import SafetyInputs, SafetyPolicy
 from planner.schedule import Task, plan
-from planner.table import DroneModel, TableAxes, build_table
-
-sitl_mock = pytest.importorskip("sitl_mock")
 
 pytestmark = pytest.mark.sitl
 
-SPEEDUP = 100.0
-HOME = (45.0, 7.6, 0.0)
 RESERVE = 0.10
 TASK = Task(1, 0.1, 900.0)
 #: The pre-task margin the start SOC is placed at [1]: positive (a GO) and smaller than what a
@@ -43,11 +37,7 @@ ASSUMED_SIGMA_EST = 0.01
 
 @pytest.fixture(scope="module")
 def table() -> Any:
-    ax = TableAxes.paper()
-    soc = tuple(round(0.02 * i, 10) for i in range(1, 51))
-    return build_table(
-        DroneModel.default(), TableAxes(ax.payload_kg, ax.distance_m, ax.speed_mps, soc)
-    )
+    return fine_soc_table()
 
 
 def _margin(table: Any, soc: float) -> float:
@@ -95,34 +85,11 @@ def test_heavier_airframe_rtl_by_k_sigma_while_plain_projection_would_continue(
     table: Any,
 ) -> None:
     soc0 = _start_soc(table)
-    cfg = sitl_mock.SimConfig(
-        autopilot="ardupilot", connect="tcpin:127.0.0.1:0", home_deg=HOME, speedup=SPEEDUP,
-        start_soc=soc0,
+    flight = fly_task(
+        table, TASK, soc0, reserve_soc=RESERVE,
+        on_mission=lambda veh: veh.inject(power_factor=POWER_FACTOR),  # heavier than declared
     )  # fmt: skip
-    events: list[ExecutionEvent] = []
-    with sitl_mock.SimVehicle(cfg) as veh:
-        link = VehicleLink(
-            veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
-        )
-        with link.connect(10.0):
-
-            def sink(ev: ExecutionEvent) -> None:
-                events.append(ev)
-                if ev.kind == "decision" and ev.decision == "GO":
-                    veh.set_payload(TASK.payload_kg)
-                if ev.kind == "mission":
-                    veh.inject(power_factor=POWER_FACTOR)  # the airframe is heavier than declared
-
-            ex = Executor(
-                [TASK], link, table, sink=sink, reserve_soc=RESERVE, policy="given",
-                stale_after_s=15.0, link_lost_after_s=20.0, rest_s=3.0,
-            )  # fmt: skip
-            ex.start()
-            finished = ex.join(timeout=120.0)
-            if not finished:
-                ex.abort("test timeout")
-                ex.join(5.0)
-            truth = veh.truth
+    events, finished, truth, ex = flight.events, flight.finished, flight.truth, flight.executor
     assert finished, [e.kind for e in events[-5:]]
     decision = next(e for e in events if e.kind == "decision")
     d = decision.data

@@ -19,18 +19,12 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
+from support.sitl_flight import fine_soc_table, fly_task
 
-from api.executor import ExecutionEvent, Executor
-from api.link import VehicleLink
 from planner.schedule import Task, plan
-from planner.table import DroneModel, TableAxes, build_table
-
-sitl_mock = pytest.importorskip("sitl_mock")
 
 pytestmark = pytest.mark.sitl
 
-SPEEDUP = 100.0
-HOME = (45.0, 7.6, 0.0)
 RESERVE = 0.10
 TASK = Task(1, 0.2, 500.0)
 #: Start SOC [1]: a GO on the model's pack whose flight, with R ×4, ends near SOC 0.38 and
@@ -42,45 +36,17 @@ R_FACTOR = 4.0
 
 @pytest.fixture(scope="module")
 def table() -> Any:
-    ax = TableAxes.paper()
-    soc = tuple(round(0.02 * i, 10) for i in range(1, 51))
-    return build_table(
-        DroneModel.default(), TableAxes(ax.payload_kg, ax.distance_m, ax.speed_mps, soc)
-    )
+    return fine_soc_table()
 
 
 def test_sag_after_take_off_is_acted_on_by_the_voltage_under_load(table: Any) -> None:
     row = plan([TASK], table, policy="given", initial_soc=START_SOC, reserve_soc=RESERVE).tasks[0]
     assert row.go and row.decision_detail.soc_end > RESERVE + 0.2  # premise: SOC is ample
-    cfg = sitl_mock.SimConfig(
-        autopilot="ardupilot", connect="tcpin:127.0.0.1:0", home_deg=HOME, speedup=SPEEDUP,
-        start_soc=START_SOC,
+    flight = fly_task(
+        table, TASK, START_SOC, reserve_soc=RESERVE, params={"BATT_LOW_VOLT": 0},
+        on_mission=lambda veh: veh.inject(resistance_factor=R_FACTOR),  # sags before take-off
     )  # fmt: skip
-    events: list[ExecutionEvent] = []
-    with sitl_mock.SimVehicle(cfg) as veh:
-        link = VehicleLink(
-            veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
-        )
-        with link.connect(10.0):
-            link.set_param("BATT_LOW_VOLT", 0)
-
-            def sink(ev: ExecutionEvent) -> None:
-                events.append(ev)
-                if ev.kind == "decision" and ev.decision == "GO":
-                    veh.set_payload(TASK.payload_kg)
-                if ev.kind == "mission":
-                    veh.inject(resistance_factor=R_FACTOR)  # the pack sags before take-off
-
-            ex = Executor(
-                [TASK], link, table, sink=sink, reserve_soc=RESERVE, policy="given",
-                stale_after_s=15.0, link_lost_after_s=20.0, rest_s=3.0,
-            )  # fmt: skip
-            ex.start()
-            finished = ex.join(timeout=120.0)
-            if not finished:
-                ex.abort("test timeout")
-                ex.join(5.0)
-            truth = veh.truth
+    events, finished, truth = flight.events, flight.finished, flight.truth
     assert finished, [e.kind for e in events[-5:]]
     decision = next(e for e in events if e.kind == "decision")
     assert decision.decision == "GO", decision.reason
