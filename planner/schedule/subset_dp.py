@@ -1,0 +1,224 @@
+"""The subset DP of the ``optimal`` and ``worst`` policies, one layer at a time.
+
+For layer k (subsets of k tasks) every transition ``(task j, subset S ∌ j)`` is one query, and
+all of a layer's queries go to the cost model together: one :meth:`TableEnds.ends` call on the
+ΔSOC table (:mod:`planner.schedule.task_ends`), else one ``best_end_soc`` call per task. The
+best (worst) of each new subset is then one sort: the same value and the same predecessor as
+the task-by-task loop of :func:`planner.schedule.order.subset_values` (of equal values the
+lowest task index, which that loop keeps because it only replaces a value by a strictly better
+one).
+
+:class:`SubsetDP` keeps the transitions (``worst`` reads the first failure from them), and
+answers for any group of the tasks in any listed order what the DP over that group alone
+would: the values of its subsets are the same numbers (a subset's value depends only on its
+own subsets), and the predecessors and ties are resolved in the group's order. So a plan's
+order, its sorties' feasible subsets and every first-fit trial of a sortie are read from one
+DP per start SOC.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from planner.errors import ParameterError
+from planner.schedule.cost import CostModel
+from planner.schedule.task_ends import table_ends
+from planner.schedule.tasks import Task
+from planner.types import FloatArray, IntArray
+
+__all__ = ["EXACT_LIMIT", "SubsetDP", "popcount", "step", "subset_dp"]
+
+#: Largest task count for which ``optimal`` and ``worst`` are exact (2ⁿ DP states).
+EXACT_LIMIT = 14
+
+Ends = Callable[[IntArray, FloatArray], FloatArray]
+
+
+def step(cost: CostModel, task: Task, soc: FloatArray) -> FloatArray:
+    """End SOC per start SOC; −inf where the task fails (cut-off or start outside the model)."""
+    end, hits = cost.best_end_soc(task.payload_kg, task.distance_m, soc)
+    bad = hits | ~np.isfinite(end)
+    return np.where(bad, -np.inf, end)
+
+
+def popcount(n: int) -> IntArray:
+    """Number of set bits of every mask below 2ⁿ."""
+    idx = np.arange(1 << n, dtype=np.int64)
+    pc = np.zeros(1 << n, dtype=np.int64)
+    for b in range(n):
+        pc += (idx >> b) & 1
+    return pc
+
+
+def _per_task_ends(cost: CostModel, tasks: Sequence[Task]) -> Ends:
+    """Queries answered by one ``best_end_soc`` call per task (any cost model)."""
+
+    def ends(q: IntArray, s: FloatArray) -> FloatArray:
+        out = np.full(s.shape[0], -np.inf)
+        for j in np.unique(q).tolist():
+            sel = np.flatnonzero(q == j)
+            task = tasks[j]
+            end, hits = cost.best_end_soc(task.payload_kg, task.distance_m, s[sel])
+            bad = hits | ~np.isfinite(end)
+            out[sel] = np.where(bad, -np.inf, end)
+        return out
+
+    return ends
+
+
+class SubsetDP:
+    """Best (``mode="max"``) or worst (``"min"``) end SOC of every subset of ``tasks`` from
+    ``soc0``; see :func:`subset_dp`.
+
+    Attributes
+    ----------
+    value : ndarray
+        Per subset mask (bit i = ``tasks[i]``): the highest (lowest) SOC after its tasks in
+        some order; −inf where it cannot be completed (max) or some order fails (min). [1]
+    last : ndarray
+        The task done last on that path (−1 for the empty set and unreached subsets).
+    """
+
+    def __init__(self, n: int, soc0: float, mode: str) -> None:
+        self.n, self.soc0, self.mode = n, soc0, mode
+        size = 1 << n
+        self.value: FloatArray = np.full(size, -np.inf if mode == "max" else np.inf)
+        self.value[0] = soc0
+        self.last: IntArray = np.full(size, -1, dtype=np.int64)
+        self.pc = popcount(n)
+        # the end SOC of every transition evaluated: ends_table[j, S] = e_j(value[S]) (−inf on
+        # failure), NaN where not evaluated
+        self.ends_table: FloatArray = np.full((n, size), np.nan)
+
+    def run(self, ends: Ends) -> None:
+        n, value, last = self.n, self.value, self.last
+        order = np.argsort(self.pc, kind="stable")
+        cuts = np.searchsorted(self.pc[order], np.arange(n + 2))
+        bits = np.arange(n, dtype=np.int64)
+        for k in range(n):
+            layer = order[cuts[k] : cuts[k + 1]]
+            if self.mode == "max":
+                layer = layer[np.isfinite(value[layer])]
+            if layer.size == 0:
+                break
+            free = ((layer[None, :] >> bits[:, None]) & 1) == 0  # (n, L): j not in S
+            jj, pos = np.nonzero(free)  # task-major, then layer order
+            src = layer[pos]
+            start = value[src]
+            end = np.full(src.shape[0], -np.inf)
+            live = np.flatnonzero(np.isfinite(start))
+            if live.size:
+                end[live] = ends(jj[live], start[live])
+            self.ends_table[jj, src] = end
+            dst = src | (np.int64(1) << jj)
+            if self.mode == "max":
+                cand = np.flatnonzero(end > -np.inf)
+                key = -end[cand]
+            else:
+                cand = np.arange(end.shape[0])
+                key = end
+            if cand.size == 0:
+                continue
+            srt = cand[np.lexsort((jj[cand], key, dst[cand]))]
+            d = dst[srt]
+            first = np.ones(d.shape[0], dtype=bool)
+            first[1:] = d[1:] != d[:-1]
+            pick = srt[first]
+            value[dst[pick]] = end[pick]
+            last[dst[pick]] = jj[pick]
+        if self.mode == "min":
+            value[np.isposinf(value)] = -np.inf
+
+    # ---- reading a group of the tasks ------------------------------------------------------
+
+    def group_masks(self, members: Sequence[int]) -> IntArray:
+        """The DP's mask of every subset of ``members`` (tasks listed in the group's order),
+        indexed by the group's own mask (bit b = ``members[b]``)."""
+        m = len(members)
+        pos = np.arange(1 << m, dtype=np.int64)
+        out = np.zeros(1 << m, dtype=np.int64)
+        for b, j in enumerate(members):
+            out |= ((pos >> b) & 1) << j
+        return out
+
+    def group_last(self, members: Sequence[int], mask: int) -> int:
+        """The group DP's predecessor of the subset ``mask`` (a DP mask): the first member, in
+        the group's order, whose transition reaches the subset's value; −1 if none."""
+        target = self.value[mask]
+        if not np.isfinite(target):
+            return -1
+        table = self.ends_table
+        for b, j in enumerate(members):
+            bit = 1 << j
+            if mask & bit and table[j, mask ^ bit] == target:
+                return b
+        return -1
+
+    def group_path(self, members: Sequence[int], mask: int) -> list[int]:
+        """Group positions, first to last, on the group DP's path to ``mask`` (a DP mask)."""
+        order: list[int] = []
+        while mask:
+            b = self.group_last(members, mask)
+            if b < 0:
+                raise ParameterError("subset DP: no path to that subset")
+            order.append(b)
+            mask ^= 1 << members[b]
+        order.reverse()
+        return order
+
+    def best_of(self, members: Sequence[int]) -> tuple[list[int], tuple[int, float]]:
+        """``optimal``'s answer for the group: the path (group positions) to its best
+        completable subset of the most tasks, and the key ``(k, s_k)``."""
+        full = 0
+        for j in members:
+            full |= 1 << j
+        if np.isfinite(self.value[full]):
+            return self.group_path(members, full), (len(members), float(self.value[full]))
+        gm = self.group_masks(members)
+        val = self.value[gm]
+        pc = popcount(len(members))
+        reach = np.isfinite(val)
+        best_k = int(pc[reach].max())
+        cand = np.flatnonzero(reach & (pc == best_k))
+        g = int(cand[np.argmax(val[cand])])
+        return self.group_path(members, int(gm[g])), (best_k, float(val[g]))
+
+    def worst_of(self, members: Sequence[int]) -> tuple[list[int], tuple[int, float]]:
+        """``worst``'s answer for the group (a ``"min"`` DP): the tasks up to and including the
+        earliest failure that can be forced (group positions), else the path to the lowest
+        final SOC; and the key ``(k, s_k)``."""
+        m = len(members)
+        gm = self.group_masks(members)
+        val = self.value[gm]
+        pc = popcount(m)
+        pos = np.arange(1 << m, dtype=np.int64)
+        table = self.ends_table
+        for k in range(m):
+            layer = pos[(pc == k) & np.isfinite(val)]
+            best: tuple[float, int, int] | None = None
+            for b, j in enumerate(members):
+                src = layer[((layer >> b) & 1) == 0]
+                if src.size == 0:
+                    continue
+                fails = table[j, gm[src]] == -np.inf
+                if fails.any():
+                    cand = src[fails]
+                    g = int(cand[np.argmin(val[cand])])
+                    if best is None or val[g] < best[0]:
+                        best = (float(val[g]), g, b)
+            if best is not None:
+                soc_k, g, b = best
+                return [*self.group_path(members, int(gm[g])), b], (k, soc_k)
+        full = int(gm[-1])
+        return self.group_path(members, full), (m, float(self.value[full]))
+
+
+def subset_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str = "max") -> SubsetDP:
+    """The layered subset DP of ``tasks`` from ``soc0`` (see the module docstring)."""
+    n = len(tasks)
+    dp = SubsetDP(n, float(soc0), mode)
+    fast = table_ends(cost, tasks)
+    dp.run(fast.ends if fast is not None else _per_task_ends(cost, tasks))
+    return dp

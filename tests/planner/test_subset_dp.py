@@ -1,0 +1,156 @@
+"""The layered subset DP and its batched table queries give the task-by-task answers (issue 17).
+
+References, computed independently of :mod:`planner.schedule.subset_dp`:
+
+- :func:`_reference_dp`: the DP as it was written before (one ``best_end_soc`` call per layer
+  and task, a subset's value replaced only by a strictly better one, tasks in index order);
+- :meth:`TableCostModel.best_end_soc` for the batched queries of :class:`TableEnds`;
+- for the group readers, the DP run on the group alone (its own task list and order).
+
+Values must be equal to 1e-12 (the batched queries evaluate the same interpolant with the same
+operations; only a refinement window's first scalar query in the model is answered by the blend
+of its points instead of its lines' envelope, which can pick a neighbouring point in a near-tie),
+and predecessors, orders and failure patterns identical.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planner.schedule import Task, optimal_order, worst_order
+from planner.schedule.subset_dp import SubsetDP, popcount, step, subset_dp
+from planner.schedule.table_cost import TableCostModel
+from planner.schedule.task_ends import TableEnds, table_ends
+from planner.table import DeltaSocTable
+
+TOL = 1e-12
+
+
+def _random_set(rng: random.Random, n: int) -> list[Task]:
+    weights = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+    return [
+        Task(str(i), rng.choice(weights), float(rng.randrange(100, 1001, 25))) for i in range(n)
+    ]
+
+
+def _reference_dp(cost: Any, tasks: list[Task], soc0: float, mode: str) -> tuple[Any, Any]:
+    """The subset DP task by task (the computation before the batched layers)."""
+    n = len(tasks)
+    size = 1 << n
+    value = np.full(size, -np.inf if mode == "max" else np.inf)
+    value[0] = soc0
+    last = np.full(size, -1, dtype=np.int64)
+    pc = popcount(n)
+    idx = np.arange(size, dtype=np.int64)
+    for k in range(n):
+        layer = idx[pc == k]
+        if mode == "max":
+            layer = layer[np.isfinite(value[layer])]
+        if layer.size == 0:
+            break
+        for j in range(n):
+            src = layer[((layer >> j) & 1) == 0]
+            start = value[src]
+            end = np.full(src.size, -np.inf)
+            live = np.isfinite(start)
+            if live.any():
+                end[live] = step(cost, tasks[j], start[live])
+            dst = src | (1 << j)
+            better = end > value[dst] if mode == "max" else end < value[dst]
+            value[dst[better]] = end[better]
+            last[dst[better]] = j
+    if mode == "min":
+        value[np.isposinf(value)] = -np.inf
+    return value, last
+
+
+def _same_values(a: Any, b: Any) -> None:
+    np.testing.assert_array_equal(np.isfinite(a), np.isfinite(b))
+    ok = np.isfinite(a)
+    np.testing.assert_allclose(a[ok], b[ok], rtol=0, atol=TOL)
+
+
+def test_batched_queries_match_best_end_soc(default_table: DeltaSocTable) -> None:
+    # All tasks' queries in one call, in random order, at random SOCs, exactly on the SOC
+    # nodes and outside the axis, twice (windows gathered, then reused).
+    cost = TableCostModel(default_table)
+    rng = np.random.default_rng(7)
+    tasks = [
+        Task(str(i), float(rng.uniform(0.1, 0.4)), float(rng.uniform(100, 1000))) for i in range(9)
+    ]
+    nodes = np.asarray(default_table.axes.soc)
+    socs = np.concatenate([rng.uniform(0.0, 1.0, 300), nodes, [1.2, -0.1, 0.05]])
+    q = rng.integers(0, len(tasks), socs.shape[0])
+    for _ in range(2):
+        got = TableEnds(cost, tasks).ends(q, socs)
+        want = np.empty_like(got)
+        for j, task in enumerate(tasks):
+            sel = q == j
+            want[sel] = step(cost, task, socs[sel])
+        _same_values(got, want)
+
+
+@pytest.mark.parametrize("mode", ["max", "min"])
+def test_dp_equals_the_task_by_task_dp(default_table: DeltaSocTable, mode: str) -> None:
+    # 24 random task sets of 1..12 tasks from random start SOCs: values, predecessors.
+    cost = TableCostModel(default_table)
+    rng = random.Random(11 if mode == "max" else 12)
+    for case in range(24):
+        tasks = _random_set(rng, 12 if case < 2 else rng.randint(1, 10))
+        soc0 = rng.choice([1.0, 0.6, 0.47, round(rng.uniform(0.15, 1.0), 3)])
+        dp = subset_dp(cost, tasks, soc0, mode)
+        value, last = _reference_dp(cost, tasks, soc0, mode)
+        _same_values(dp.value, value)
+        np.testing.assert_array_equal(dp.last, last)
+
+
+def test_per_task_path_equals_the_batched_path(default_table: DeltaSocTable) -> None:
+    # A cost model that is not exactly a TableCostModel takes one best_end_soc call per task.
+    class Other(TableCostModel):
+        pass
+
+    fast, other = TableCostModel(default_table), Other(default_table)
+    assert table_ends(other, [Task("a", 0.1, 100.0)]) is None
+    rng = random.Random(13)
+    for _ in range(6):
+        tasks = _random_set(rng, rng.randint(2, 9))
+        for mode in ("max", "min"):
+            a, b = subset_dp(fast, tasks, 0.8, mode), subset_dp(other, tasks, 0.8, mode)
+            _same_values(a.value, b.value)
+            np.testing.assert_array_equal(a.last, b.last)
+
+
+def _group_alone(dp: SubsetDP, cost: Any, tasks: list[Task], members: list[int]) -> None:
+    group = [tasks[j] for j in members]
+    if dp.mode == "max":
+        got, key = dp.best_of(members)
+        want = optimal_order(cost, group, dp.soc0)
+    else:
+        got, key = dp.worst_of(members)
+        want = worst_order(cost, group, dp.soc0)
+    assert key[0] == want.key[0]
+    assert abs(key[1] - want.key[1]) <= TOL
+    assert tuple(got) == want.order[: len(got)]
+
+
+@pytest.mark.parametrize("mode", ["max", "min"])
+def test_any_group_read_from_one_dp_is_the_groups_own_dp(
+    default_table: DeltaSocTable, mode: str
+) -> None:
+    # Groups of the tasks in any order (with equal tasks: ties resolved in the group's order),
+    # read from one DP over all of them, against the exact order of the group alone.
+    cost = TableCostModel(default_table)
+    rng = random.Random(21 if mode == "max" else 22)
+    for _ in range(8):
+        tasks = _random_set(rng, rng.randint(3, 10))
+        tasks.append(Task("twin", tasks[0].payload_kg, tasks[0].distance_m))
+        soc0 = rng.choice([1.0, 0.6, round(rng.uniform(0.2, 1.0), 3)])
+        dp = subset_dp(cost, tasks, soc0, mode)
+        for _ in range(6):
+            members = rng.sample(range(len(tasks)), rng.randint(1, len(tasks)))
+            _group_alone(dp, cost, tasks, members)
+        _group_alone(dp, cost, tasks, [len(tasks) - 1, 0])  # the twins, reversed
