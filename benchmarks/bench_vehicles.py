@@ -1,11 +1,12 @@
 """One service instance following many simulated vehicles: CPU and telemetry staleness.
 
 For each fleet size N (default 20, 50, 100): N ``sitl_mock`` vehicles (ArduPilot personality,
-its default telemetry intervals: HEARTBEAT, SYS_STATUS, BATTERY_STATUS, GPS_RAW_INT,
-MISSION_CURRENT, EXTENDED_SYS_STATE at 1 Hz, GLOBAL_POSITION_INT at 4 Hz, VFR_HUD at 2 Hz,
-SYSTEM_TIME at 0.2 Hz: ≈ 11 messages/s each) run in helper processes (25 per process, their
-CPU not counted), one ``socplan serve`` registers all of them over TCP, and for ``--seconds``
-this script polls ``GET /v1/vehicles/{id}`` for every vehicle once a second.
+which streams HEARTBEAT and what the service asks for on connect,
+:data:`api.link.connection.DEFAULT_STREAMS_US`: SYS_STATUS, BATTERY_STATUS, MISSION_CURRENT,
+EXTENDED_SYS_STATE at 1 Hz, GLOBAL_POSITION_INT at 2 Hz: ≈ 7 messages/s each) run in helper
+processes (25 per process, their CPU not counted), one ``socplan serve`` registers all of them
+over TCP, and for ``--seconds`` this script polls ``GET /v1/vehicles/{id}`` for every vehicle
+once a second.
 
 Figures: the service's CPU (user + system, % of one core, from ``/proc``), its thread count,
 and the *age* of each vehicle's newest GLOBAL_POSITION_INT and HEARTBEAT when polled. With a
@@ -189,9 +190,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="20,50,100")
     ap.add_argument("--seconds", type=float, default=20.0)
     args = ap.parse_args(argv)
+    sys.path.insert(0, str(ROOT))  # run from a source checkout
+    from api.link.connection import DEFAULT_STREAMS_US
+
+    pos_interval_s = DEFAULT_STREAMS_US[33] * 1e-6  # GLOBAL_POSITION_INT
     print("| vehicles | service CPU % of a core | threads | position age p50 / p99 / max s "
-          "(interval 0.25) | heartbeat age p99 / max s (interval 1.0) | GET p50 ms | "
-          "states |")  # fmt: skip
+          f"(interval {pos_interval_s:g}) | heartbeat age p99 / max s (interval 1.0) | "
+          "GET p50 ms | states |")  # fmt: skip
     print("|---|---|---|---|---|---|---|")
     load0 = os.getloadavg()[0]
     for n in (int(x) for x in args.sizes.split(",")):

@@ -32,7 +32,8 @@ from sitl_mock import mission as mis
 from sitl_mock.mission import MAX_ITEMS, MissionItem
 from sitl_mock.mission_protocol import MissionProtocol
 from sitl_mock.personality import Limits, Personality
-from sitl_mock.vehicle_state import ALWAYS_STREAMED, ON_GROUND, _asdict, _nan_to
+from sitl_mock.streams import ALWAYS_STREAMED
+from sitl_mock.vehicle_state import ON_GROUND, _asdict, _nan_to
 
 # ArduCopter mode numbers (ArduCopter/mode.h) -> (name, behaviour)
 AP_MODES: dict[int, tuple[str, str]] = {

@@ -7,13 +7,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_mock.streams import ALWAYS_STREAMED, DEFAULT_RATES_S, MIN_INTERVAL_S, ONE_SHOT
 from sitl_mock.vehicle_state import (
-    ALWAYS_STREAMED,
-    DEFAULT_RATES_S,
     FORCE_MAGIC,
-    MIN_INTERVAL_S,
     ON_GROUND,
-    ONE_SHOT,
     _nan_to,
 )
 

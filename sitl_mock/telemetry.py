@@ -6,8 +6,8 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_mock.streams import streamable
 from sitl_mock.vehicle_state import (
-    DEFAULT_RATES_S,
     ON_GROUND,
     SENSORS,
     UINT16_MAX,
@@ -19,11 +19,7 @@ class Telemetry:
 
     # ================================================================== telemetry
     def _streamable(self) -> set[int]:
-        return (
-            set(DEFAULT_RATES_S["px4"])
-            | set(DEFAULT_RATES_S["ardupilot"])
-            | {mavlink.MAVLINK_MSG_ID_HOME_POSITION}
-        )
+        return streamable()
 
     def _telemetry(self) -> None:
         t = self.sim_time_s

@@ -29,13 +29,11 @@ from sitl_mock.personality import Personality
 from sitl_mock.physics import Physics
 from sitl_mock.px4 import PX4
 from sitl_mock.storage import MissionStoreAndBattery
+from sitl_mock.streams import DEFAULT_RATES_S
 from sitl_mock.telemetry import Telemetry
 from sitl_mock.transport import open_transport
 from sitl_mock.truth import TruthLog, TruthSample
-from sitl_mock.vehicle_state import (
-    DEFAULT_RATES_S,
-    ON_GROUND,
-)
+from sitl_mock.vehicle_state import ON_GROUND
 
 log = logging.getLogger(__name__)
 

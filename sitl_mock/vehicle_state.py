@@ -1,4 +1,5 @@
-"""Constants shared by the vehicle modules: landed states, stream defaults, helpers."""
+"""Constants shared by the vehicle modules: landed states, sensor flags, helpers (the stream
+defaults are :mod:`sitl_mock.streams`)."""
 
 from __future__ import annotations
 
@@ -16,41 +17,6 @@ LANDING = mavlink.MAV_LANDED_STATE_LANDING
 
 FORCE_MAGIC = 21196
 UINT16_MAX = 65535
-
-#: Default telemetry intervals [simulated s] per personality (assumption: ArduPilot with
-#: typical GCS stream rates; PX4 "normal" mavlink mode, BATTERY_STATUS 0.5 Hz per its code).
-DEFAULT_RATES_S: dict[str, dict[int, float]] = {
-    "ardupilot": {
-        mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-        mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-        mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
-        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.25,
-        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
-        mavlink.MAVLINK_MSG_ID_VFR_HUD: 0.5,
-        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-        mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
-        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 5.0,
-    },
-    "px4": {
-        mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-        mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-        mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
-        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.2,
-        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
-        mavlink.MAVLINK_MSG_ID_VFR_HUD: 0.25,
-        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-        mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
-        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
-        mavlink.MAVLINK_MSG_ID_HOME_POSITION: 5.0,
-    },
-}
-ONE_SHOT = {
-    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-    mavlink.MAVLINK_MSG_ID_HOME_POSITION,
-}
-MIN_INTERVAL_S = 0.02
-#: Messages a stream stop request never stops.
-ALWAYS_STREAMED = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT})
 
 SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO

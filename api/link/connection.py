@@ -42,8 +42,15 @@ log.addHandler(logging.NullHandler())
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 
-#: Streams requested on connect: message id → interval [µs] (mavlink.md 5.3: 0.5–1 Hz battery).
-DEFAULT_STREAMS_US = {1: 1_000_000, 147: 1_000_000, 33: 500_000, 42: 1_000_000, 245: 1_000_000}
+#: Streams the service asks for on connect, the same for both autopilots: message id → interval
+#: [µs]. (What a simulated autopilot streams by default is ``sitl_mock.streams``.)
+DEFAULT_STREAMS_US = {
+    1: 1_000_000,  # SYS_STATUS 1 Hz (assumption: as the battery)
+    147: 1_000_000,  # BATTERY_STATUS 1 Hz (MAVLink: "around 0.5 Hz"; plan 0.5–1 Hz, mavlink.md 5.3)
+    33: 500_000,  # GLOBAL_POSITION_INT 2 Hz (assumption: the live position and the executor)
+    42: 1_000_000,  # MISSION_CURRENT 1 Hz (MAVLink: streamed "nominally at 1Hz")
+    245: 1_000_000,  # EXTENDED_SYS_STATE 1 Hz (what MAVSDK asks for on connect)
+}
 
 
 class VehicleLink(LinkReceiver, LinkRequests):

@@ -14,6 +14,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 from support.mission_items import Item, offset
 
+from sitl_mock.streams import requested_by_a_gcs
+
 __all__ = ["HOME", "Client", "Item", "delivery_items", "encode", "offset"]
 
 HOME = (45.0, 7.6, 250.0)
@@ -164,17 +166,9 @@ class Client:
         return hb
 
     def request_streams(self) -> None:
-        """Ask for the telemetry a ground station asks for (SET_MESSAGE_INTERVAL, no ACK wait)."""
-        for mid, interval_s in (
-            (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 1.0),
-            (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1.0),
-            (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 0.25),
-            (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, 1.0),
-            (mavlink.MAVLINK_MSG_ID_VFR_HUD, 0.5),
-            (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 1.0),
-            (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0),
-            (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 5.0),
-        ):
+        """Ask for the telemetry a ground station asks for (SET_MESSAGE_INTERVAL, no ACK wait):
+        the ArduPilot column of :data:`sitl_mock.streams.DEFAULT_RATES_S`."""
+        for mid, interval_s in requested_by_a_gcs("ardupilot").items():
             self.conn.mav.command_long_send(
                 self.target[0],
                 self.target[1],
