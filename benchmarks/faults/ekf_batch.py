@@ -24,17 +24,21 @@ import numpy as np
 
 from planner.battery import PackParams
 from planner.battery.estimator import (
+    CAPACITY_SIGMA_FRAC,
     CURRENT_SIGMA_FRAC,
     CURRENT_SIGMA_OFFSET_A,
+    INV_CAPACITY_WALK_FRAC_PER_SQRT_S,
+    LOADED_START_SIGMA,
+    RESISTANCE_SIGMA_FRAC,
+    RESISTANCE_WALK_PER_SQRT_S,
     REST_C_RATE,
+    REST_SIGMA_FLOOR,
     SOC_RANDOM_WALK_PER_SQRT_S,
     VOLTAGE_SIGMA_PER_CELL_V,
 )
+from planner.battery.estimator.initial import DSOC as _DSOC
 from planner.battery.parameters import KimQiaoRateCapacity
 
-_DSOC = 1e-4  # planner.battery.estimator._DSOC
-#: ExecutorSocEstimator's priors: capacity ± 20 %, resistance factor ± 30 %, 0.05 loaded start.
-CAPACITY_SIGMA_FRAC, RESISTANCE_SIGMA_FRAC, LOADED_SIGMA = 0.2, 0.3, 0.05
 IC, IR = 3, 4  # state indices of 1/Q and g
 
 
@@ -92,9 +96,9 @@ class BatchExecutorEkf:
         soc_r = _soc_from_rest_voltage(pack, v)
         lo, hi = np.maximum(soc_r - 0.01, 0.0), np.minimum(soc_r + 0.01, 1.0)
         slope = (np.asarray(pack.voc_v(hi)) - np.asarray(pack.voc_v(lo))) / (hi - lo)
-        sigma_r = np.maximum(vs / np.maximum(slope, 1e-6), 0.02)
+        sigma_r = np.maximum(vs / np.maximum(slope, 1e-6), REST_SIGMA_FLOOR)
         soc0 = np.where(rest, soc_r, _soc_from_loaded_voltage(pack, v, i))
-        sigma0 = np.where(rest, sigma_r, LOADED_SIGMA)
+        sigma0 = np.where(rest, sigma_r, LOADED_START_SIGMA)
         q_as = pack.capacity_ah * 3600.0
         m = 6 if clone else 5  # what-if: a 6th state, a frozen copy of the SOC (clone_soc)
         self.x = np.zeros((n, m))
@@ -143,8 +147,8 @@ class BatchExecutorEkf:
         qk[:, 0, 0] = (sigma_i * dt / q_as) ** 2 + SOC_RANDOM_WALK_PER_SQRT_S**2 * dt
         qk[:, 1, 1] = (sigma_i * g * g_ts) ** 2
         qk[:, 2, 2] = (sigma_i * g * g_tl) ** 2
-        qk[:, IC, IC] = (1e-6 * x[:, IC]) ** 2 * dt
-        qk[:, IR, IR] = (1e-4) ** 2 * dt
+        qk[:, IC, IC] = (INV_CAPACITY_WALK_FRAC_PER_SQRT_S * x[:, IC]) ** 2 * dt
+        qk[:, IR, IR] = RESISTANCE_WALK_PER_SQRT_S**2 * dt
         pn = f @ p @ f.transpose(0, 2, 1) + qk
         if self._rc_model is not None:
             decay, gain = self._rc_model.step_coefficients(dt)

@@ -30,24 +30,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.battery.estimator.defaults import (
+    CAPACITY_SIGMA_FRAC,
+    CURRENT_SIGMA_FRAC,
+    CURRENT_SIGMA_OFFSET_A,
+    INV_CAPACITY_WALK_FRAC_PER_SQRT_S,
+    RESISTANCE_SIGMA_FRAC,
+    RESISTANCE_WALK_PER_SQRT_S,
+    REST_SIGMA_FLOOR,
+    SOC_RANDOM_WALK_PER_SQRT_S,
+    VOLTAGE_SIGMA_PER_CELL_V,
+)
 from planner.battery.estimator.initial import DSOC, soc_from_rest_voltage
 from planner.battery.parameters import KimQiaoRateCapacity, PackParams, UsableCapacityTable
 from planner.battery.parameters.checks import finite
 from planner.errors import ParameterError
 from planner.types import FloatArray
-
-#: Default voltage-measurement noise per cell [V] (assumption: 10 mV per cell covers the
-#: MAVLink mV resolution, ADC noise and ECM model error).
-VOLTAGE_SIGMA_PER_CELL_V = 0.01
-
-#: Default current-sensor noise as a fraction of the reading plus an offset (assumption:
-#: typical hobby-grade hall/shunt sensors, 2 % and 0.1 A).
-CURRENT_SIGMA_FRAC = 0.02
-CURRENT_SIGMA_OFFSET_A = 0.1
-
-#: Default SOC random walk [1/√s] (assumption, tuned on the tests' faded-battery flight for a
-#: 2σ coverage ≈ 0.9): lets the filter follow model error such as an unknown capacity fade.
-SOC_RANDOM_WALK_PER_SQRT_S = 5e-4
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,9 +116,9 @@ class SocEstimator:
         initial_sigma: float = 0.1,
         capacity_ah: float | None = None,
         estimate_capacity: bool = False,
-        capacity_sigma_frac: float = 0.2,
+        capacity_sigma_frac: float = CAPACITY_SIGMA_FRAC,
         estimate_resistance: bool = False,
-        resistance_sigma_frac: float = 0.3,
+        resistance_sigma_frac: float = RESISTANCE_SIGMA_FRAC,
         voltage_sigma_v: float | None = None,
         current_sigma_frac: float = CURRENT_SIGMA_FRAC,
         current_sigma_offset_a: float = CURRENT_SIGMA_OFFSET_A,
@@ -193,9 +191,9 @@ class SocEstimator:
     ) -> SocEstimator:
         """Start from the voltage of a rested pack (OCV inverted; sigma from the OCV slope).
 
-        The starting sigma is the voltage noise divided by dVoc/dSOC there, but at least 0.02
-        (residual polarisation of a not fully rested pack; assumption), unless
-        ``initial_sigma`` is given. Other keyword arguments go to the constructor.
+        The starting sigma is the voltage noise divided by dVoc/dSOC there, but at least
+        :data:`~planner.battery.estimator.defaults.REST_SIGMA_FLOOR`, unless ``initial_sigma`` is
+        given. Other keyword arguments go to the constructor.
         """
         if "initial_soc" in kwargs:
             raise ParameterError("initial_soc: give either a rest voltage or an initial SOC")
@@ -205,7 +203,7 @@ class SocEstimator:
             vs_f = VOLTAGE_SIGMA_PER_CELL_V * pack.n_series if vs is None else float(vs)  # type: ignore[arg-type]
             lo, hi = max(soc - 0.01, 0.0), min(soc + 0.01, 1.0)
             slope = (float(pack.voc_v(hi)) - float(pack.voc_v(lo))) / (hi - lo)
-            kwargs["initial_sigma"] = max(vs_f / max(slope, 1e-6), 0.02)
+            kwargs["initial_sigma"] = max(vs_f / max(slope, 1e-6), REST_SIGMA_FLOOR)
         return cls(pack, initial_soc=soc, **kwargs)  # type: ignore[arg-type]
 
     # --- the filter ------------------------------------------------------------------------
@@ -295,9 +293,9 @@ class SocEstimator:
         qk[1, 1] = (sigma_i * g * g_ts) ** 2
         qk[2, 2] = (sigma_i * g * g_tl) ** 2
         if ic >= 0:
-            qk[ic, ic] = (1e-6 * x[ic]) ** 2 * dt  # slow random walk of 1/Q (assumption)
+            qk[ic, ic] = (INV_CAPACITY_WALK_FRAC_PER_SQRT_S * x[ic]) ** 2 * dt
         if ir >= 0:
-            qk[ir, ir] = (1e-4) ** 2 * dt  # slow random walk of the resistance factor
+            qk[ir, ir] = RESISTANCE_WALK_PER_SQRT_S**2 * dt
         p = f @ p @ f.T + qk
         # unavailable charge, deterministic from the measured current
         rc = self._rate_capacity

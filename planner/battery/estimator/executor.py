@@ -11,6 +11,10 @@ from planner.battery.parameters.checks import finite
 #: (assumption: 0.02 C, e.g. 0.1 A for the 5 Ah drone pack: avionics only).
 REST_C_RATE = 0.02
 
+#: Starting sigma of a filter started under load [-] (assumption: the RC polarisation is
+#: unknown under load).
+LOADED_START_SIGMA = 0.05
+
 
 class ExecutorSocEstimator:
     """The estimator as the executor (``api.executor``) drives it.
@@ -33,7 +37,7 @@ class ExecutorSocEstimator:
             self.filter = SocEstimator(
                 pack,
                 initial_soc=soc_from_loaded_voltage(pack, voltage_v, i),
-                initial_sigma=0.05,  # assumption: the RC polarisation is unknown under load
+                initial_sigma=LOADED_START_SIGMA,
                 estimate_capacity=True,
                 estimate_resistance=True,
             )
