@@ -30,17 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.battery.estimator.defaults import (
-    CAPACITY_SIGMA_FRAC,
-    CURRENT_SIGMA_FRAC,
-    CURRENT_SIGMA_OFFSET_A,
-    INV_CAPACITY_WALK_FRAC_PER_SQRT_S,
-    RESISTANCE_SIGMA_FRAC,
-    RESISTANCE_WALK_PER_SQRT_S,
-    REST_SIGMA_FLOOR,
-    SOC_RANDOM_WALK_PER_SQRT_S,
-    VOLTAGE_SIGMA_PER_CELL_V,
-)
+from planner.battery.estimator import defaults as dflt
 from planner.battery.estimator.initial import DSOC, soc_from_rest_voltage
 from planner.battery.parameters import KimQiaoRateCapacity, PackParams, UsableCapacityTable
 from planner.battery.parameters.checks import finite
@@ -116,13 +106,13 @@ class SocEstimator:
         initial_sigma: float = 0.1,
         capacity_ah: float | None = None,
         estimate_capacity: bool = False,
-        capacity_sigma_frac: float = CAPACITY_SIGMA_FRAC,
+        capacity_sigma_frac: float = dflt.CAPACITY_SIGMA_FRAC,
         estimate_resistance: bool = False,
-        resistance_sigma_frac: float = RESISTANCE_SIGMA_FRAC,
+        resistance_sigma_frac: float = dflt.RESISTANCE_SIGMA_FRAC,
         voltage_sigma_v: float | None = None,
-        current_sigma_frac: float = CURRENT_SIGMA_FRAC,
-        current_sigma_offset_a: float = CURRENT_SIGMA_OFFSET_A,
-        soc_random_walk_per_sqrt_s: float = SOC_RANDOM_WALK_PER_SQRT_S,
+        current_sigma_frac: float = dflt.CURRENT_SIGMA_FRAC,
+        current_sigma_offset_a: float = dflt.CURRENT_SIGMA_OFFSET_A,
+        soc_random_walk_per_sqrt_s: float = dflt.SOC_RANDOM_WALK_PER_SQRT_S,
         rate_capacity: bool = True,
     ) -> None:
         if not isinstance(pack, PackParams):
@@ -147,7 +137,7 @@ class SocEstimator:
         if estimate_resistance and not 0.0 < res_sigma < 1.0:
             raise ParameterError(f"resistance_sigma_frac must be in (0, 1), got {res_sigma}")
         vs = (
-            VOLTAGE_SIGMA_PER_CELL_V * pack.n_series
+            dflt.VOLTAGE_SIGMA_PER_CELL_V * pack.n_series
             if voltage_sigma_v is None
             else finite("voltage_sigma_v", voltage_sigma_v)
         )
@@ -200,10 +190,10 @@ class SocEstimator:
         soc = soc_from_rest_voltage(pack, voltage_v)
         if "initial_sigma" not in kwargs:
             vs = kwargs.get("voltage_sigma_v")
-            vs_f = VOLTAGE_SIGMA_PER_CELL_V * pack.n_series if vs is None else float(vs)  # type: ignore[arg-type]
+            vs_f = dflt.VOLTAGE_SIGMA_PER_CELL_V * pack.n_series if vs is None else float(vs)  # type: ignore[arg-type]
             lo, hi = max(soc - 0.01, 0.0), min(soc + 0.01, 1.0)
             slope = (float(pack.voc_v(hi)) - float(pack.voc_v(lo))) / (hi - lo)
-            kwargs["initial_sigma"] = max(vs_f / max(slope, 1e-6), REST_SIGMA_FLOOR)
+            kwargs["initial_sigma"] = max(vs_f / max(slope, 1e-6), dflt.REST_SIGMA_FLOOR)
         return cls(pack, initial_soc=soc, **kwargs)  # type: ignore[arg-type]
 
     # --- the filter ------------------------------------------------------------------------
@@ -293,9 +283,9 @@ class SocEstimator:
         qk[1, 1] = (sigma_i * g * g_ts) ** 2
         qk[2, 2] = (sigma_i * g * g_tl) ** 2
         if ic >= 0:
-            qk[ic, ic] = (INV_CAPACITY_WALK_FRAC_PER_SQRT_S * x[ic]) ** 2 * dt
+            qk[ic, ic] = (dflt.INV_CAPACITY_WALK_FRAC_PER_SQRT_S * x[ic]) ** 2 * dt
         if ir >= 0:
-            qk[ir, ir] = RESISTANCE_WALK_PER_SQRT_S**2 * dt
+            qk[ir, ir] = dflt.RESISTANCE_WALK_PER_SQRT_S**2 * dt
         p = f @ p @ f.T + qk
         # unavailable charge, deterministic from the measured current
         rc = self._rate_capacity
