@@ -29,7 +29,7 @@ from planner.errors import ParameterError
 from planner.schedule.cost import CostModel
 from planner.schedule.order_check import brute_force_order, check_monotonicity
 from planner.schedule.order_fixed import fixed_order_feasible, fixed_order_values
-from planner.schedule.subset_dp import EXACT_LIMIT, SubsetDP, subset_dp
+from planner.schedule.subset_dp import EXACT_LIMIT, SubsetDP, shared_dp, subset_dp
 from planner.schedule.subset_dp import step as _step  # noqa: F401 (kept for callers)
 from planner.schedule.tasks import Task
 from planner.types import FloatArray, IntArray
@@ -41,6 +41,7 @@ __all__ = [
     "brute_force_order",
     "chain_key",
     "check_monotonicity",
+    "exact_order_of",
     "fixed_order_feasible",
     "fixed_order_values",
     "hlf_order",
@@ -131,25 +132,32 @@ def _append_rest(order: list[int], tasks: Sequence[Task]) -> tuple[int, ...]:
     return tuple(order + [i for i in hlf_order(tasks) if i not in done])
 
 
-def optimal_order(
-    cost: CostModel, tasks: Sequence[Task], soc0: float, dp: SubsetDP | None = None
-) -> OrderResult:
+def exact_order_of(dp: SubsetDP, tasks: Sequence[Task], members: Sequence[int]) -> OrderResult:
+    """:func:`optimal_order` (a ``"max"`` ``dp``) or :func:`worst_order` (``"min"``) of the group
+    ``[tasks[j] for j in members]`` from ``dp.soc0``, read from ``dp``, a DP over ``tasks``: the
+    same answer as the group's own DP (:class:`SubsetDP`). Indices are into the group."""
+    group = [tasks[j] for j in members]
+    if dp.mode == "max":
+        path, key = dp.best_of(members)
+    else:
+        path, key = dp.worst_of(members)
+        if key[0] == len(members):
+            return OrderResult(tuple(path), "exact-dp", True, key)
+    return OrderResult(_append_rest(path, group), "exact-dp", True, key)
+
+
+def optimal_order(cost: CostModel, tasks: Sequence[Task], soc0: float) -> OrderResult:
     """The order with the largest key ``(k, s_k)``: all tasks done with the highest final SOC.
 
     Exact (DP over subsets) up to :data:`EXACT_LIMIT` tasks; beyond that a labelled heuristic:
     heaviest-longest-first improved by adjacent swaps (up to :data:`LOCAL_SEARCH_LIMIT` tasks),
     else plain heaviest-longest-first. If no order completes every task, the tasks of the best
-    completable subset come first and the rest follow heaviest-longest-first.
-
-    ``dp``: a ``"max"`` :class:`SubsetDP` from ``soc0`` over the tasks themselves, when the
-    caller has it (the answer is the same).
+    completable subset come first and the rest follow heaviest-longest-first. The DP is shared
+    with the plan's sorties (:func:`planner.schedule.subset_dp.shared_dp`).
     """
     n = len(tasks)
     if n <= EXACT_LIMIT:
-        if dp is None:
-            dp = subset_dp(cost, tasks, soc0, "max")
-        path, key = dp.best_of(range(n))
-        return OrderResult(_append_rest(path, tasks), "exact-dp", True, key)
+        return exact_order_of(shared_dp(cost, tasks, soc0, "max"), tasks, range(n))
     order = list(hlf_order(tasks))
     key = chain_key(cost, tasks, order, soc0)
     if n > LOCAL_SEARCH_LIMIT:
@@ -166,15 +174,12 @@ def optimal_order(
     return OrderResult(tuple(order), "hlf+adjacent-swaps (heuristic)", False, key)
 
 
-def worst_order(
-    cost: CostModel, tasks: Sequence[Task], soc0: float, dp: SubsetDP | None = None
-) -> OrderResult:
+def worst_order(cost: CostModel, tasks: Sequence[Task], soc0: float) -> OrderResult:
     """The order with the smallest key ``(k, s_k)`` (for analysis): the earliest failure, else
     the lowest final SOC.
 
     Exact up to :data:`EXACT_LIMIT` tasks (layered min-DP, failures detected layer by layer);
-    beyond that lightest-shortest-first (the reverse of HLF), labelled heuristic. ``dp``: a
-    ``"min"`` :class:`SubsetDP` from ``soc0`` over the tasks, when the caller has it.
+    beyond that lightest-shortest-first (the reverse of HLF), labelled heuristic.
     """
     n = len(tasks)
     if n > EXACT_LIMIT:
@@ -182,9 +187,4 @@ def worst_order(
         return OrderResult(
             order, "lightest-shortest-first (heuristic)", False, chain_key(cost, tasks, order, soc0)
         )
-    if dp is None:
-        dp = subset_dp(cost, tasks, soc0, "min")
-    path, key = dp.worst_of(range(n))
-    if key[0] < n:
-        return OrderResult(_append_rest(path, tasks), "exact-dp", True, key)
-    return OrderResult(tuple(path), "exact-dp", True, key)
+    return exact_order_of(shared_dp(cost, tasks, soc0, "min"), tasks, range(n))

@@ -15,7 +15,7 @@ import numpy as np
 
 from planner.errors import InfeasibleScheduleError
 from planner.schedule.cost import CostModel
-from planner.schedule.order import EXACT_LIMIT, hlf_order
+from planner.schedule.order import EXACT_LIMIT, exact_order_of, hlf_order
 from planner.schedule.plan import (
     SORTIE_EXACT_LIMIT,
     PlannedTask,
@@ -24,28 +24,34 @@ from planner.schedule.plan import (
     chain,
     chains,
 )
+from planner.schedule.subset_dp import shared_dp
 from planner.schedule.tasks import Task, TaskId
 
 __all__ = ["sorties_for"]
 
 
 def _feasible_subsets(
-    cost: CostModel, tasks: Sequence[Task], policy: str, soc0: float, reserve: float
+    cost: CostModel,
+    tasks: Sequence[Task],
+    members: Sequence[int],
+    policy: str,
+    soc0: float,
+    reserve: float,
 ) -> list[bool]:
-    """For every subset mask: is the subset all-GO from ``soc0`` when planned with ``policy``?"""
-    from planner.schedule.order import fixed_order_feasible, subset_values
+    """For every subset mask of the group ``[tasks[j] for j in members]`` (bit b =
+    ``members[b]``): is the subset all-GO from ``soc0`` when planned with ``policy``?"""
+    from planner.schedule.order import fixed_order_feasible
 
-    if policy == "optimal":
-        value, _ = subset_values(cost, tasks, soc0, "max")
-    elif policy == "worst":
-        value, _ = subset_values(cost, tasks, soc0, "min")
-    else:
-        rank = hlf_order(tasks) if policy == "hlf" else tuple(range(len(tasks)))
-        return fixed_order_feasible(cost, tasks, rank, soc0, reserve)
-    ok = value >= reserve  # −inf (failure) is never feasible; the SOC falls along a plan
-    result: list[bool] = ok.tolist()
-    result[0] = True
-    return result
+    if policy in ("optimal", "worst"):
+        dp = shared_dp(cost, tasks, soc0, "max" if policy == "optimal" else "min")
+        value = dp.value[dp.group_masks(members)]
+        ok = value >= reserve  # −inf (failure) is never feasible; the SOC falls along a plan
+        result: list[bool] = ok.tolist()
+        result[0] = True
+        return result
+    group = [tasks[j] for j in members]
+    rank = hlf_order(group) if policy == "hlf" else tuple(range(len(group)))
+    return fixed_order_feasible(cost, group, rank, soc0, reserve)
 
 
 def _exact_partition(
@@ -112,30 +118,35 @@ def sorties_for(
     if not servable:
         return (), "none", unservable
     sub = [tasks[i] for i in servable]
-    # orders the first-fit search found for its sorties, by (task ids, start SOC): the same
-    # computation as ordering the final sorties again
+    if n > EXACT_LIMIT:  # the shared DP is over the servable tasks alone (or not used)
+        tasks, servable = sub, list(range(len(sub)))
+    # the exact policies' orders of the sorties and of the first-fit trials are read from one
+    # subset DP per start SOC over all the tasks (shared with the plan's own order)
     known: dict[tuple[tuple[TaskId, ...], float], tuple[int, ...]] = {}
     if len(sub) <= min(SORTIE_EXACT_LIMIT, EXACT_LIMIT):
-        fresh = _feasible_subsets(cost, sub, policy, 1.0, reserve)
+        fresh = _feasible_subsets(cost, tasks, servable, policy, 1.0, reserve)
         current = (
-            fresh if initial == 1.0 else _feasible_subsets(cost, sub, policy, initial, reserve)
+            fresh
+            if initial == 1.0
+            else _feasible_subsets(cost, tasks, servable, policy, initial, reserve)
         )
         found = _exact_partition(len(sub), fresh, current)
         if found is None:  # cannot happen: every servable task fits a fresh battery alone
             raise InfeasibleScheduleError("no partition into sorties found")
-        groups = [[sub[b] for b in range(len(sub)) if m >> b & 1] for m in found[1]]
+        groups = [[servable[b] for b in range(len(sub)) if m >> b & 1] for m in found[1]]
         how = "exact"
     else:
-        groups = _first_fit(cost, sub, policy, initial, reserve, known)
+        groups = _first_fit(cost, tasks, servable, policy, initial, reserve, known)
         how = "first-fit (heuristic)"
     jobs, batteries = [], []
-    for k, group in enumerate(groups):
-        if not group:
+    for k, members in enumerate(groups):
+        if not members:
             continue
+        group = [tasks[j] for j in members]
         soc0 = initial if k == 0 else 1.0
         order = known.get((tuple(t.id for t in group), soc0))
         if order is None:
-            order = _order_for(cost, group, policy, soc0).order
+            order = _group_order(cost, tasks, members, policy, soc0)
         jobs.append((group, order, soc0))
         batteries.append("current" if k == 0 else "fresh")
     planned = chains(cost, jobs, reserve, 0.0, safety)  # one validity bound for all sorties
@@ -146,31 +157,47 @@ def sorties_for(
     return out, how, unservable
 
 
+def _group_order(
+    cost: CostModel, tasks: Sequence[Task], members: Sequence[int], policy: str, soc0: float
+) -> tuple[int, ...]:
+    """The policy's order of the group ``[tasks[j] for j in members]`` from ``soc0`` (indices
+    into the group); the exact policies read it from the shared DP over ``tasks``."""
+    if len(tasks) <= EXACT_LIMIT and policy in ("optimal", "worst"):
+        dp = shared_dp(cost, tasks, soc0, "max" if policy == "optimal" else "min")
+        return exact_order_of(dp, tasks, members).order
+    return _order_for(cost, [tasks[j] for j in members], policy, soc0).order
+
+
 def _first_fit(
     cost: CostModel,
     tasks: Sequence[Task],
+    servable: Sequence[int],
     policy: str,
     initial: float,
     reserve: float,
     known: dict[tuple[tuple[TaskId, ...], float], tuple[int, ...]],
-) -> list[list[Task]]:
-    """First-fit in the policy's rank order (given order for ``given``, HLF otherwise).
+) -> list[list[int]]:
+    """First-fit of the tasks ``servable`` (indices into ``tasks``) in the policy's rank order
+    (given order for ``given``, HLF otherwise); returns each sortie's task indices.
 
     Sortie 0 is the current battery (it may stay empty); every later one starts full. A task
     joins the first sortie that stays all-GO when planned with the policy. ``known`` gets the
     order found for each sortie as it grew (optimal / worst), by (task ids, start SOC).
     """
 
-    def sequence(group: list[Task], soc0: float) -> tuple[PlannedTask, ...]:
-        order = _order_for(cost, group, policy, soc0).order
+    def sequence(members: list[int], soc0: float) -> tuple[PlannedTask, ...]:
+        group = [tasks[j] for j in members]
+        order = _group_order(cost, tasks, members, policy, soc0)
         known[(tuple(t.id for t in group), soc0)] = order
         return chain(cost, group, order, soc0, reserve)
 
-    rank = range(len(tasks)) if policy == "given" else hlf_order(tasks)
-    groups: list[list[Task]] = [[]]
+    sub = [tasks[j] for j in servable]
+    rank = range(len(sub)) if policy == "given" else hlf_order(sub)
+    groups: list[list[int]] = [[]]
     ends: list[float] = [initial]
     bound = getattr(cost, "delta_lower_bound", None)  # optional: cheap rejects
-    for i in rank:
+    for r in rank:
+        i = servable[r]
         task = tasks[i]
         floor = bound(task.payload_kg, task.distance_m) if bound is not None else 0.0
         placed = False
@@ -187,23 +214,23 @@ def _first_fit(
                 fits = np.flatnonzero(~hits & (end >= reserve))
                 if fits.size:
                     g = int(cand[fits[0]])
-                    groups[g].append(task)
+                    groups[g].append(i)
                     ends[g] = float(end[fits[0]])
                     placed = True
         else:  # optimal / worst: re-plan the sortie with the task added
-            for g, group in enumerate(groups):
+            for g, members in enumerate(groups):
                 if ends[g] - floor < reserve:
                     continue
                 soc0 = initial if g == 0 else 1.0
-                rows = sequence([*group, task], soc0)
+                rows = sequence([*members, i], soc0)
                 if not all(row.go for row in rows):
                     continue
-                group.append(task)
+                members.append(i)
                 ends[g] = rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf
                 placed = True
                 break
         if not placed:
-            groups.append([task])
-            rows = sequence([task], 1.0)
+            groups.append([i])
+            rows = sequence([i], 1.0)
             ends.append(rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf)
     return groups

@@ -18,7 +18,9 @@ DP per start SOC.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +30,7 @@ from planner.schedule.task_ends import table_ends
 from planner.schedule.tasks import Task
 from planner.types import FloatArray, IntArray
 
-__all__ = ["EXACT_LIMIT", "SubsetDP", "popcount", "step", "subset_dp"]
+__all__ = ["EXACT_LIMIT", "SubsetDP", "popcount", "shared_dp", "step", "subset_dp"]
 
 #: Largest task count for which ``optimal`` and ``worst`` are exact (2ⁿ DP states).
 EXACT_LIMIT = 14
@@ -221,4 +223,37 @@ def subset_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str = "
     dp = SubsetDP(n, float(soc0), mode)
     fast = table_ends(cost, tasks)
     dp.run(fast.ends if fast is not None else _per_task_ends(cost, tasks))
+    return dp
+
+
+_RECENT = threading.local()  # per thread: the last few DPs, by the identity of their inputs
+_RECENT_SIZE = 4
+
+
+def shared_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str) -> SubsetDP:
+    """:func:`subset_dp`, shared by the callers of one plan: a plan's order and its sorties ask
+    for the DP of the same task list object from the same start SOC.
+
+    The last few DPs of this thread are kept with the very objects they were computed from
+    (the cost model, the task list and each of its frozen tasks, compared by identity: a new
+    request validates its tasks into new objects, so nothing is shared between requests; a list
+    changed in between is recomputed). The answer is the one of :func:`subset_dp`.
+    """
+    recent: list[Any] | None = getattr(_RECENT, "entries", None)
+    if recent is None:
+        recent = _RECENT.entries = []
+    for c, t, items, s0, m, hit in recent:
+        if (
+            c is cost
+            and t is tasks
+            and s0 == soc0
+            and m == mode
+            and len(items) == len(tasks)
+            and all(a is b for a, b in zip(items, tasks, strict=True))
+        ):
+            found: SubsetDP = hit
+            return found
+    dp = subset_dp(cost, tasks, soc0, mode)
+    recent.append((cost, tasks, tuple(tasks), float(soc0), mode, dp))
+    del recent[:-_RECENT_SIZE]
     return dp

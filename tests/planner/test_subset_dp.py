@@ -154,3 +154,62 @@ def test_any_group_read_from_one_dp_is_the_groups_own_dp(
             members = rng.sample(range(len(tasks)), rng.randint(1, len(tasks)))
             _group_alone(dp, cost, tasks, members)
         _group_alone(dp, cost, tasks, [len(tasks) - 1, 0])  # the twins, reversed
+
+
+def _old_feasible_subsets(
+    cost: Any, tasks: Any, members: Any, policy: str, soc0: float, reserve: float
+) -> list[bool]:
+    """Each sortie search's feasible subsets from a DP over the servable tasks alone."""
+    from planner.schedule.order import fixed_order_feasible, hlf_order
+
+    group = [tasks[j] for j in members]
+    if policy in ("optimal", "worst"):
+        value, _ = _reference_dp(cost, group, soc0, "max" if policy == "optimal" else "min")
+        out: list[bool] = (value >= reserve).tolist()
+        out[0] = True
+        return out
+    rank = hlf_order(group) if policy == "hlf" else tuple(range(len(group)))
+    return fixed_order_feasible(cost, group, rank, soc0, reserve)
+
+
+@pytest.mark.parametrize("seed", range(1, 5))
+def test_sorties_of_exact_policies_equal_one_dp_per_sortie(
+    default_table: DeltaSocTable, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Whole plan documents of the exact policies (8 to 12 tasks: exact partitions and
+    # first-fit sorties) on the executor's rule (k·σ, a consumption multiplier), against the
+    # computation before: point-by-point queries, every order and every sortie's feasible
+    # subsets from a DP of that sortie's own tasks (no DP shared within the plan).
+    from test_schedule_fast import DirectCost, _compare
+
+    from planner.safety import ConsumptionCorrection, SafetyInputs
+    from planner.schedule import plan
+    from planner.schedule import sorties as sorties_module
+    from planner.schedule.plan import _order_for
+
+    fast, direct = TableCostModel(default_table), DirectCost(default_table)
+    rng = random.Random(300 + seed)
+    for case in range(3):
+        n = rng.choice([8, 10, 11, 12])
+        tasks = _random_set(rng, n)
+        policy = rng.choice(["optimal", "worst"])
+        soc0 = rng.choice([0.6, 0.47, round(rng.uniform(0.3, 0.9), 3)])
+        mult = rng.choice([1.0, 1.12])
+        safety = SafetyInputs(
+            sigma_soc=rng.choice([0.0, 0.019]),
+            correction=ConsumptionCorrection(mult, 0.05 if mult != 1.0 else 0.1, int(mult != 1)),
+        )
+        kw: dict[str, Any] = {"policy": policy, "initial_soc": soc0, "reserve_soc": 0.1}
+        a = plan(tasks, fast, safety=safety, **kw)
+        assert a.sorties
+        with monkeypatch.context() as m:
+            m.setattr(sorties_module, "_feasible_subsets", _old_feasible_subsets)
+            m.setattr(
+                sorties_module,
+                "_group_order",
+                lambda cost, ts, members, pol, s0: (
+                    _order_for(cost, [ts[j] for j in members], pol, s0).order
+                ),
+            )
+            b = plan(tasks, direct, safety=safety, **kw)
+        _compare(a.to_dict(), b.to_dict(), f"case {case} ({n} tasks, {policy})")
