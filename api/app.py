@@ -228,6 +228,7 @@ def create_app(
     vehicles: Mapping[str, str | tuple[str, Mapping[str, Any]]] | None = None,
     ground_crews: Mapping[str, Callable[[float], None]] | None = None,
     on_shutdown: Callable[[], None] | None = None,
+    on_ready: Callable[[], None] | None = None,
     extra_state: Mapping[str, Any] | None = None,
     store: Store | None = None,
 ) -> FastAPI:
@@ -247,6 +248,9 @@ def create_app(
         ``vehicle_id → load(payload_kg)`` for simulated vehicles (see :class:`api.live.Fleet`).
     on_shutdown
         Called last when the app shuts down (the CLI stops its embedded simulator there).
+    on_ready
+        Called last in the start-up, before the first request (``socplan serve`` freezes the
+        start-up heap out of the garbage collector there: :func:`api.server.freeze_heap`).
     extra_state
         Put on ``app.state`` as is (e.g. ``sims`` for the embedded simulators' ground truth).
     store
@@ -293,6 +297,8 @@ def create_app(
             app.state.started_s,
             getattr(app.state.table, "content_hash", "?"),
         )
+        if on_ready is not None:
+            on_ready()
         try:
             yield
         finally:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import secrets
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Sequence
 from typing import Annotated, Any
 
 from fastapi import Depends, Request, Response
@@ -90,6 +90,22 @@ async def require_token_if_set(request: Request) -> None:
         check_token(request)
 
 
+def _check_if_set(request: Request) -> None:
+    if request.app.state.settings.plans_need_token:
+        check_token(request)
+
+
+def token_check(dependencies: Sequence[Any]) -> Callable[[Request], None] | None:
+    """The token check a route's ``dependencies`` ask for (``TokenDep``: always,
+    ``OptionalTokenDep``: when ``plans_need_token``), or None."""
+    deps = [dep.dependency for dep in dependencies]
+    if require_token in deps:
+        return check_token
+    if require_token_if_set in deps:
+        return _check_if_set
+    return None
+
+
 class GuardedRoute(APIRoute):
     """An ``APIRoute`` that checks the token before FastAPI reads and validates the body.
 
@@ -100,16 +116,8 @@ class GuardedRoute(APIRoute):
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
-        deps = [dep.dependency for dep in self.dependencies]
-        if require_token in deps:
-            check = check_token
-        elif require_token_if_set in deps:
-
-            def check(request: Request) -> None:
-                if request.app.state.settings.plans_need_token:
-                    check_token(request)
-
-        else:
+        check = token_check(self.dependencies)
+        if check is None:
             return handler
 
         async def guarded(request: Request) -> Response:

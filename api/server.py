@@ -1,4 +1,5 @@
-"""The HTTP server's own bounds (uvicorn): a header-read timeout and the connection limits.
+"""The HTTP server's own bounds (uvicorn): a header-read timeout and the connection limits;
+and the start-up heap frozen out of the garbage collector (:func:`freeze_heap`).
 
 uvicorn closes idle keep-alive connections (``timeout_keep_alive``) but waits for ever for
 the first request on a new connection: a thousand sockets that never finish their headers
@@ -8,7 +9,33 @@ complete request head within ``header_timeout_s`` of connecting.
 
 from __future__ import annotations
 
+import gc
+import logging
+import time
 from typing import Any
+
+logger = logging.getLogger(__name__)
+logger.addHandler(logging.NullHandler())
+
+
+def freeze_heap() -> None:
+    """Collect once, then move every object alive after the start-up into the collector's
+    permanent generation (``gc.freeze``), for the life of the process.
+
+    A started service holds some 240 000 objects the collector tracks (FastAPI, pydantic,
+    SQLAlchemy, numpy, numba, the table's query lists); none of them becomes garbage while it
+    serves, yet every full (generation-2) collection walks them all: 190 ms of CPU measured
+    (docs/scaling.md, "The request path (session 5)"), a stall of every request in flight.
+    Frozen, a full collection walks only what was made since. Called by ``socplan serve``
+    when the app is ready and by each work-pool process after its start; never in a process
+    that makes apps again and again (the tests): a frozen object is never freed.
+    """
+    t0 = time.perf_counter()
+    gc.collect()
+    gc.freeze()
+    logger.info(
+        "gc: %d objects frozen in %.0f ms", gc.get_freeze_count(), (time.perf_counter() - t0) * 1e3
+    )
 
 
 def _base_protocol() -> type[Any]:

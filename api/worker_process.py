@@ -70,6 +70,9 @@ def init_worker(table: Any, settings: Any, service_pid: int | None = None) -> No
         pass
     _WORKER.clear()
     _WORKER.update(table=table, settings=settings, tables={})
+    from api.server import freeze_heap
+
+    freeze_heap()  # the worker's own process: its start-up heap is never garbage
 
 
 def worker_table(airframe: str | None = None, pack: str | None = None) -> Any:

@@ -164,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
             vehicle = _start_sim(args)
             vehicles[SIM_VEHICLE_ID] = (vehicle.client_url, {"clock_scale": args.sim_speedup})
             sims[SIM_VEHICLE_ID] = vehicle
+        from api.server import freeze_heap
+
         app = create_app(
             settings,
             table=table,
@@ -171,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
             vehicles=vehicles,
             ground_crews={k: v.set_payload for k, v in sims.items()},
             on_shutdown=None if vehicle is None else vehicle.stop,
+            on_ready=freeze_heap,
             extra_state={"sims": sims},
             store=store,
         )

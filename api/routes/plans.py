@@ -22,6 +22,7 @@ from starlette.concurrency import run_in_threadpool
 
 from api.deps import GuardedRoute, OptionalTokenDep, StoreDep, TokenDep
 from api.errors import ConflictError, FieldError, NotFoundError
+from api.json_body_route import JsonBodyRoute
 from api.plan_quota import store_plan
 from api.schemas import Message, PlanList, PlanOut, PlanRequest
 from api.taskfile import (  # noqa: F401  (re-exported: go_no_go, deps)
@@ -62,16 +63,7 @@ def new_id() -> str:
     return uuid.uuid4().hex
 
 
-@router.post(
-    "/plans",
-    status_code=201,
-    response_model=PlanOut,
-    summary="Plan deliveries: order, speeds, SOC per task, go/no-go",
-    dependencies=[OptionalTokenDep],
-    responses={404: {"description": "No such vehicle", "model": Message}},
-    openapi_extra={"requestBody": {"content": {"application/json": {"example": TABLE_IX_REQUEST}}}},
-)
-async def create_plan(body: PlanRequest, request: Request) -> Any:
+async def create_plan(body: PlanRequest, request: Request) -> Response:
     """Order the tasks by ``policy``, pick each task's energy-best speed from the table, chain
     the SOC from ``initial_soc``, and decide GO/NO-GO per task on the executor's rule: GO only
     if ``soc_end − k·σ ≥ reserve_soc``, inside the models' validity envelope, and no battery
@@ -104,6 +96,22 @@ async def create_plan(body: PlanRequest, request: Request) -> Any:
         return _create_plan(body, ctx, store, request)
     result = await compute(request.app.state, plan_job, (body, ctx.safety, ctx.soc, ctx.table_path))
     return await run_in_threadpool(_store_plan, body, ctx.annotate(result), store, request)
+
+
+# The body is validated from its bytes when it is valid JSON (api.json_body_route); any other
+# body goes through FastAPI's own handler, which names the field and the reason.
+router.add_api_route(
+    "/plans",
+    create_plan,
+    methods=["POST"],
+    status_code=201,
+    response_model=PlanOut,
+    summary="Plan deliveries: order, speeds, SOC per task, go/no-go",
+    dependencies=[OptionalTokenDep],
+    responses={404: {"description": "No such vehicle", "model": Message}},
+    openapi_extra={"requestBody": {"content": {"application/json": {"example": TABLE_IX_REQUEST}}}},
+    route_class_override=JsonBodyRoute,
+)
 
 
 def plan_job(payload: tuple[PlanRequest, Any, float, str | None]) -> dict[str, Any]:
