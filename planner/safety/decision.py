@@ -64,6 +64,10 @@ class SafetyPolicy:
         Margin above the cut-off the minimum voltage under load must keep [V].
     enforce_voltage : bool
         NO-GO when the voltage under load is predicted below it (True) or only report it.
+    voltage_screen : bool
+        Try the closed-form lower bound of the voltage under load first
+        (:mod:`planner.safety.voltage_bound`: the same decisions, the ECM run only where the
+        bound does not clear the margin; False: always the ECM).
     """
 
     k_sigma: float = DEFAULT_K_SIGMA
@@ -71,6 +75,7 @@ class SafetyPolicy:
     enforce_validity: bool = True
     voltage_margin_v: float = VOLTAGE_MARGIN_V
     enforce_voltage: bool = True
+    voltage_screen: bool = True
 
     def __post_init__(self) -> None:
         for name in ("k_sigma", "model_error_abs_soc", "voltage_margin_v"):
@@ -226,6 +231,7 @@ class SafetyInputs:
             volt = route_voltage(
                 self.model, task, float(detail.speed_mps), float(detail.soc_start) - k * sigma,
                 corr.multiplier, self.resistance_factor, pol.voltage_margin_v,
+                screen=pol.voltage_screen,
             )  # fmt: skip
             if volt is not None and not volt.ok and pol.enforce_voltage:
                 go, reason = False, f"voltage: {volt.describe()}; {numbers}"

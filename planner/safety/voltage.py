@@ -41,6 +41,7 @@ from planner.battery.parameters import PackParams
 from planner.battery.simulate import BatteryState, simulate_power
 from planner.drone.profile import delivery_profile
 from planner.errors import InfeasibleError, ParameterError
+from planner.safety.voltage_bound import rested_voltage_bound
 
 __all__ = [
     "ANCHOR_MIN_C_RATE",
@@ -256,6 +257,9 @@ class VoltageForecast:
     multiplier, resistance_factor : the power and resistance factors used [1]
     soc_start : the SOC_eff the simulation started from [1]
     anchor_delta_v : the correction the vehicle's voltage under load gave (0: none) [V]
+    bound : ``min_voltage_v`` is the closed-form lower bound of
+        :mod:`planner.safety.voltage_bound` (the ECM was not run: the bound already clears
+        the cut-off plus the margin) and ``soc_end`` the lowest SOC_eff it allows
     """
 
     min_voltage_v: float
@@ -268,6 +272,7 @@ class VoltageForecast:
     resistance_factor: float
     soc_start: float
     anchor_delta_v: float = 0.0
+    bound: bool = False
 
     @property
     def headroom_v(self) -> float:
@@ -302,6 +307,9 @@ class VoltageForecast:
         limit = f"cut-off {self.cutoff_v:.2f} V + {self.margin_v:.2f} V margin"
         if self.hit_cutoff:
             return f"predicted to reach the cut-off under load in {where} ({limit}; {factors})"
+        if self.bound:  # a lower bound: printed rounded down
+            low = math.floor(self.min_voltage_v * 100.0) / 100.0
+            return f"≥ {low:.2f} V under load (closed-form bound) in {where}, {limit} ({factors})"
         return f"predicted {self.min_voltage_v:.2f} V under load in {where}, {limit} ({factors})"
 
 
@@ -313,19 +321,22 @@ def route_voltage(
     multiplier: float,
     resistance_factor: float,
     margin_v: float = VOLTAGE_MARGIN_V,
+    *,
+    screen: bool = True,
 ) -> VoltageForecast | None:
     """:func:`forecast_voltage` of a whole delivery (``task``: ``payload_kg``,
     ``distance_m``) at ``speed_mps`` on ``model`` (a :class:`planner.table.DroneModel`: its
     airframe, mission and pack) from a rested pack at ``soc_eff``; None when the model has no
-    profile for it (no airframe, an infeasible speed: the table then has no GO either)."""
+    profile for it (no airframe, an infeasible speed: the table then has no GO either).
+    ``screen``: try the closed-form bound first (``forecast_voltage``'s ``screen``)."""
     key = (id(model), float(getattr(task, "payload_kg", math.nan)),
            float(getattr(task, "distance_m", math.nan)), float(speed_mps), float(soc_eff),
-           float(multiplier), float(resistance_factor), float(margin_v))  # fmt: skip
+           float(multiplier), float(resistance_factor), float(margin_v), bool(screen))  # fmt: skip
     hit = _REMEMBERED.get(key)
     if hit is not None and hit[0] is model:
         return hit[1]
     found = _route_voltage(model, task, speed_mps, soc_eff, multiplier, resistance_factor,
-                           margin_v)  # fmt: skip
+                           margin_v, screen)  # fmt: skip
     if len(_REMEMBERED) >= _REMEMBER_MAX:
         _REMEMBERED.clear()
     _REMEMBERED[key] = (model, found)
@@ -346,6 +357,7 @@ def _route_voltage(
     multiplier: float,
     resistance_factor: float,
     margin_v: float,
+    screen: bool,
 ) -> VoltageForecast | None:
     try:
         prof = delivery_profile(
@@ -358,7 +370,7 @@ def _route_voltage(
         return None
     return forecast_voltage(
         pack, pieces_of(prof.segments), soc_eff, multiplier=multiplier,
-        resistance_factor=resistance_factor, margin_v=margin_v,
+        resistance_factor=resistance_factor, margin_v=margin_v, screen=screen,
     )  # fmt: skip
 
 
@@ -387,6 +399,7 @@ def forecast_voltage(
     margin_v: float = VOLTAGE_MARGIN_V,
     max_step_s: float = MAX_STEP_S,
     anchor: LoadAnchor | None = None,
+    screen: bool = False,
 ) -> VoltageForecast:
     """Simulate ``pieces`` (motor power × ``multiplier``) on ``pack`` with its resistances ×
     ``resistance_factor`` from ``soc_eff`` and report the minimum voltage (module docstring).
@@ -405,6 +418,11 @@ def forecast_voltage(
     max_step_s : longest step inside a piece [s]
     anchor : in flight, what the vehicle's voltage under load showed (:func:`load_anchor`):
         every step's voltage is corrected by it (:class:`LoadAnchor`); None: the model alone
+    screen : first try the closed-form lower bound
+        (:func:`planner.safety.voltage_bound.rested_voltage_bound`) where it applies (a rested
+        pack, no unavailable charge, no anchor, a margin ≥ 0): when it clears the cut-off plus
+        the margin the ECM is not run and the forecast says the bound (``bound``); the
+        decision is the one the ECM gives (tested)
     """
     for name, v in (("soc_eff", soc_eff), ("multiplier", multiplier),
                     ("resistance_factor", resistance_factor), ("margin_v", margin_v),
@@ -421,6 +439,13 @@ def forecast_voltage(
     if not pieces:
         return VoltageForecast(math.inf, "nothing left", cutoff, margin_v, False, s0,
                                float(multiplier), rf, s0)  # fmt: skip
+    if screen and not loaded and anchor is None and unavailable_soc <= 0.0 and margin_v >= 0.0:
+        b = rested_voltage_bound(
+            p, pieces, s0, float(multiplier), cutoff + float(margin_v), PROBE_STEP_S
+        )
+        if b is not None:
+            return VoltageForecast(b.min_voltage_v, b.where, cutoff, float(margin_v), False,
+                                   b.soc_low, float(multiplier), rf, s0, bound=True)  # fmt: skip
     power, dt, names = _grid(pieces, max_step_s)
     power = power * float(multiplier)
     unavail = min(max(float(unavailable_soc), 0.0), 1.0 - s0)

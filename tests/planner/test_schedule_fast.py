@@ -15,6 +15,7 @@ from __future__ import annotations
 import bisect
 import itertools
 import random
+import re
 from typing import Any
 
 import numpy as np
@@ -253,3 +254,62 @@ def test_first_fit_sorties_of_the_optimal_policy_keep_their_orders(
             assert sortie.order == [group[i].id for i in want]
         b = plan(tasks, direct, policy="optimal", initial_soc=soc0, reserve_soc=0.1)
         _compare(a.to_dict(), b.to_dict(), f"{n} tasks")
+
+
+#: The voltage sentence of a reason: the ECM's forecast or the closed-form bound's (the one
+#: documented difference between the two paths; everything else must be identical).
+_VOLTAGE_SENTENCE = re.compile(
+    r"(predicted \d+\.\d\d V under load|≥ \d+\.\d\d V under load \(closed-form bound\)) in "
+    r"[^,]+, cut-off"
+)
+
+
+def _unvoltaged(doc: Any) -> Any:
+    if isinstance(doc, dict):
+        return {k: _unvoltaged(v) for k, v in doc.items()}
+    if isinstance(doc, list):
+        return [_unvoltaged(v) for v in doc]
+    if isinstance(doc, str):
+        return _VOLTAGE_SENTENCE.sub("<voltage>, cut-off", doc)
+    return doc
+
+
+def test_voltage_screen_keeps_every_decision(default_table: DeltaSocTable) -> None:
+    # The service's rule with the closed-form voltage bound (the default) against the same rule
+    # running the ECM on every GO row: 40 random plans with sags (R x1-x5), heavy
+    # airframes (power x1-x2.5) and an estimator's sigma. Orders, decisions, sorties and every
+    # number identical; a reason differs only in its voltage sentence, and the screen must
+    # have answered for rows of these plans (and the ECM decided others).
+    from planner.safety import ConsumptionCorrection, SafetyInputs, SafetyPolicy
+    from planner.safety import voltage as voltage_module
+
+    rng = random.Random(300)
+    seen = {"bound": 0, "ecm": 0}
+    for case in range(40):
+        n = rng.randint(1, 9)
+        tasks = _random_set(rng, n)
+        policy = rng.choice(["hlf", "given", "optimal"] if n <= 6 else ["hlf", "given"])
+        soc0 = rng.choice([1.0, 0.47, round(rng.uniform(0.15, 1.0), 3)])
+        mult = rng.choice([1.0, 1.0, 1.12, rng.uniform(1.0, 2.5)])
+        rf = rng.choice([1.0, 1.0, 2.0, rng.uniform(1.0, 5.0)])
+        margin = rng.choice([0.2, 0.2, 0.0, 0.5])
+        sigma = rng.choice([0.0, 0.019])
+        docs = []
+        for screen in (True, False):
+            voltage_module._REMEMBERED.clear()
+            safety = SafetyInputs(
+                policy=SafetyPolicy(voltage_margin_v=margin, voltage_screen=screen),
+                sigma_soc=sigma,
+                correction=ConsumptionCorrection(mult, 0.05, int(mult != 1)),
+                resistance_factor=rf,
+            )
+            cost = TableCostModel(default_table)
+            p = plan(tasks, cost, policy=policy, initial_soc=soc0, reserve_soc=0.1, safety=safety)
+            docs.append(p.to_dict())
+            if screen:
+                for row in p.tasks:
+                    v = row.decision_detail.voltage
+                    if v is not None:
+                        seen["bound" if v.bound else "ecm"] += 1
+        _compare(_unvoltaged(docs[0]), _unvoltaged(docs[1]), f"case {case}")
+    assert seen["bound"] > 0 and seen["ecm"] > 0, seen

@@ -1,0 +1,209 @@
+"""A closed-form lower bound of the ECM forecast's minimum voltage under load (issue 17).
+
+:func:`planner.safety.voltage.forecast_voltage` steps the ECM along a route: tens of steps,
+each evaluating the cell's curves. Most rows of a plan clear the cut-off by volts; for them a
+bound that needs no simulation gives the same decision. This module computes it for a
+**rested** pack (the pre-task forecast: RC branches at 0, no unavailable charge, no anchor).
+
+The claim, for a route of constant-power pieces ``j`` (battery power ``P_j = m·P_motor/η``,
+duration ``d_j``), a target voltage ``V_T = V_cutoff + margin`` and a start SOC_eff ``s0``:
+if every step of the simulation so far drew its power at a terminal voltage ``≥ V_T`` then
+
+* every step's current is ``i = P/v ≤ P_j/V_T`` (``I_j``), so the charge drawn up to the
+  end of piece ``j`` is at most ``Σ_{j'≤j} P_j'·(d_j' + probe)/V_T``;
+* the unavailable charge is at most its steady state at the largest current so far
+  (Kim–Qiao: ``((1 − c)/c)·I/k'`` — each step is a convex combination of the old value and
+  that; a usable-capacity table: its largest loss at C-rates up to ``I/Q``);
+* so SOC_eff in piece ``j`` lies in ``[s_j, s0]`` with ``s_j = s0 − (charge + unavailable)/Q``;
+* each RC voltage is a convex combination of its old value and ``i·R_RC(SOC_eff)``, hence at
+  most ``max_{j'≤j} I_j' · R_RC,max`` (``R_RC,max``: the largest ``R_TS + R_TL`` on
+  ``[s_j, s0]``);
+* the step's voltage is the larger root of ``v² − e·v + R_0·P = 0`` with
+  ``e = OCV − V_TS − V_TL``, increasing in ``e`` and decreasing in ``R_0·P``, so it is at
+  least the larger root ``V_j`` of ``v² − e_j·v + R_0,max·P_j = 0`` with
+  ``e_j = OCV_min − max_{j'≤j} I_j'·R_RC,max`` (``OCV_min``, ``R_0,max`` on ``[s_j, s0]``).
+
+When every ``V_j ≥ V_T`` (plus :data:`BOUND_SLACK_V` for the floating point of both
+computations) and ``s_j > 0``, the hypothesis holds at every step by induction: the ECM
+reaches no cut-off, delivers every step's power and its minimum voltage is ``≥ min_j V_j ≥
+V_T`` — the same GO the simulation gives. Otherwise the bound says nothing and the ECM runs.
+
+The curves' ranges on an SOC interval are closed forms: a Chen fit
+``a0·e^(−a1·s) + (a2 + a3·s − a4·s² + a5·s³)`` is bounded by the exponential's values at the
+ends plus the cubic's values at the ends and its stationary points; a SOC table by its values
+at the ends and the knots inside. Pure computation.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from planner.battery.parameters import (
+    ChenExpFit,
+    KimQiaoRateCapacity,
+    PackParams,
+    SocTable,
+    UsableCapacityTable,
+)
+from planner.battery.parameters.cell import RESISTANCE_FLOOR_OHM
+
+__all__ = ["BOUND_SLACK_V", "VoltageBound", "curve_range", "rested_voltage_bound"]
+
+#: Room left for floating point between the bound and the simulation [V] (assumption: both
+#: are sums of a few dozen double-precision terms of ~10 V, each exact to ~1e-15 relative;
+#: 1 µV is nine orders of magnitude above that and far below any decision's resolution).
+BOUND_SLACK_V = 1e-6
+
+
+class _Piece(Protocol):
+    @property
+    def name(self) -> str: ...
+    @property
+    def power_w(self) -> float: ...
+    @property
+    def duration_s(self) -> float: ...
+
+
+@dataclass(frozen=True, slots=True)
+class VoltageBound:
+    """The bound: ``min_voltage_v`` [V], ``where`` (the piece it is lowest in) and
+    ``soc_low``, the lowest SOC_eff the route can reach under the hypothesis [1]."""
+
+    min_voltage_v: float
+    where: str
+    soc_low: float
+
+
+def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
+    """``np.interp`` of one number (linear, clamped at the ends) in plain floats."""
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[-1]:
+        return ys[-1]
+    k = bisect.bisect_right(xs, x)
+    x0, x1, y0, y1 = xs[k - 1], xs[k], ys[k - 1], ys[k]
+    return y0 + (y1 - y0) * (x - x0) / (x1 - x0)
+
+
+def curve_range(curve: object, lo: float, hi: float) -> tuple[float, float] | None:
+    """``(min, max)`` bounds of a cell curve on the SOC interval ``[lo, hi]`` (None: a curve
+    kind this module cannot bound)."""
+    if isinstance(curve, SocTable):
+        xs, ys = curve.soc, curve.values
+        a, b = bisect.bisect_right(xs, lo), bisect.bisect_left(xs, hi)
+        pts = [_interp(lo, xs, ys), _interp(hi, xs, ys), *ys[a:b]]  # the ends, the knots inside
+        return min(pts), max(pts)
+    if isinstance(curve, ChenExpFit):
+        e_lo = curve.a0 * math.exp(-curve.a1 * lo)
+        e_hi = curve.a0 * math.exp(-curve.a1 * hi)
+        a2, a3, a4, a5 = curve.a2, curve.a3, curve.a4, curve.a5
+
+        def cubic(s: float) -> float:
+            return a2 + s * (a3 + s * (-a4 + s * a5))
+
+        pts = [cubic(lo), cubic(hi)]
+        # stationary points of the cubic: a3 − 2·a4·s + 3·a5·s² = 0
+        if a5 != 0.0:
+            disc = 4.0 * a4 * a4 - 12.0 * a5 * a3
+            if disc >= 0.0:
+                r = math.sqrt(disc)
+                pts += [cubic(s) for s in ((2.0 * a4 - r) / (6.0 * a5),
+                                           (2.0 * a4 + r) / (6.0 * a5)) if lo < s < hi]  # fmt: skip
+        elif a4 != 0.0:
+            s = a3 / (2.0 * a4)
+            if lo < s < hi:
+                pts.append(cubic(s))
+        return min(e_lo, e_hi) + min(pts), max(e_lo, e_hi) + max(pts)
+    return None
+
+
+def _unavailable_max_as(pack: PackParams, current_a: float) -> float | None:
+    """Largest unavailable charge at currents up to ``current_a`` from a rested pack [A·s]."""
+    rc = pack.cell.rate_capacity
+    if rc is None:
+        return 0.0
+    if isinstance(rc, KimQiaoRateCapacity):
+        return (1.0 - rc.c) / rc.c * current_a / rc.k_per_s
+    if isinstance(rc, UsableCapacityTable):
+        r_max = current_a / pack.capacity_ah
+        xs, ys = rc.c_rate, rc.usable_frac
+        fr = [_interp(0.0, xs, ys), _interp(r_max, xs, ys)]
+        fr += [f for x, f in zip(xs, ys, strict=True) if x <= r_max]
+        return (1.0 - min(fr)) * pack.capacity_as
+    return None
+
+
+def rested_voltage_bound(
+    pack: PackParams,
+    pieces: Sequence[_Piece],
+    soc_eff: float,
+    multiplier: float,
+    target_v: float,
+    probe_s: float,
+) -> VoltageBound | None:
+    """The lower bound of the module docstring, or None when it cannot show that the ECM's
+    forecast from a rested pack at ``soc_eff`` stays at or above ``target_v`` [V] (then the
+    simulation must decide).
+
+    Parameters
+    ----------
+    pack : the pack the forecast runs on (resistances already scaled)
+    pieces : the route, in order (``power_w`` motor-side [W], ``duration_s`` [s])
+    soc_eff : start SOC_eff of a rested pack [1]
+    multiplier : motor-power factor [1]
+    target_v : the voltage every step must keep, ``V_cutoff + margin`` [V] (> 0)
+    probe_s : the forecast's probe step at the end of each piece [s]
+    """
+    cell = pack.cell
+    if target_v <= 0.0 or not pieces:
+        return None
+    s0 = min(max(float(soc_eff), 0.0), 1.0)
+    q = float(pack.capacity_as)
+    r_scale = pack.n_series / pack.n_parallel * (1.0 + pack.resistance_growth_frac)
+    floor_rc = float(cell.rc_soc_floor)
+    inv_eta = 1.0 / float(pack.converter_efficiency)
+    charge = 0.0
+    i_prev = 0.0  # largest current bound so far [A]
+    v_low, where = math.inf, ""
+    for piece in pieces:
+        d = float(piece.duration_s)
+        if d <= 0.0:
+            continue
+        p = float(piece.power_w) * float(multiplier) * inv_eta
+        if not (math.isfinite(p) and p >= 0.0):
+            return None  # regeneration or a bad number: not bounded here
+        i_j = p / target_v
+        i_prev = max(i_prev, i_j)
+        charge += p * (d + probe_s) / target_v
+        unavail = _unavailable_max_as(pack, i_prev)
+        if unavail is None:
+            return None
+        s_lo = s0 - (charge + unavail) / q
+        if not s_lo > 0.0:
+            return None
+        ocv = curve_range(cell.voc_v, s_lo, s0)
+        r0 = curve_range(cell.r_series_ohm, s_lo, s0)
+        a, b = min(max(s_lo, floor_rc), 1.0), min(max(s0, floor_rc), 1.0)
+        rts = curve_range(cell.r_ts_ohm, a, b)
+        rtl = curve_range(cell.r_tl_ohm, a, b)
+        if ocv is None or r0 is None or rts is None or rtl is None:
+            return None
+        ocv_min = pack.n_series * ocv[0]
+        r0_max = r_scale * max(r0[1], RESISTANCE_FLOOR_OHM)
+        rrc_max = r_scale * (max(rts[1], RESISTANCE_FLOOR_OHM) + max(rtl[1], RESISTANCE_FLOOR_OHM))
+        e = ocv_min - i_prev * rrc_max
+        disc = e * e - 4.0 * r0_max * p
+        if not (e > 0.0 and disc >= 0.0):
+            return None
+        v_j = 0.5 * (e + math.sqrt(disc))
+        if not v_j >= target_v + BOUND_SLACK_V:
+            return None
+        if p > 0.0 and v_j < v_low:
+            v_low, where = v_j, str(piece.name)
+    if not math.isfinite(v_low):
+        return None
+    return VoltageBound(v_low - BOUND_SLACK_V, where, s_lo)
