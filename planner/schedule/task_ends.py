@@ -35,6 +35,7 @@ import numpy as np
 
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
+from planner.schedule.task_ends_compiled import kernels
 from planner.schedule.tasks import Task
 from planner.types import BoolArray, FloatArray, IntArray
 
@@ -78,6 +79,8 @@ class _Flat:
         self.npairs = 0
         # per scan-envelope segment: key, winner's ΔSOC at both nodes, speed, window number
         self.seg_key = np.empty(0, dtype=np.complex128)
+        self.seg_t = np.empty(0)  # the keys' breakpoints, and where each pair's run starts
+        self.pair_start = np.zeros(1, dtype=np.int64)
         self.seg_f0 = np.empty(0)
         self.seg_f1 = np.empty(0)
         self.seg_v = np.empty(0)
@@ -86,6 +89,8 @@ class _Flat:
         # per refinement window: active flag; per window line-envelope segment: key, v, f0, f1
         self.win_active = np.empty(0, dtype=bool)
         self.win_key = np.empty(0, dtype=np.complex128)
+        self.win_t = np.empty(0)
+        self.win_start = np.zeros(1, dtype=np.int64)
         self.win_v = np.empty(0)
         self.win_f0 = np.empty(0)
         self.win_f1 = np.empty(0)
@@ -100,7 +105,7 @@ class _Flat:
         return r, self.curves[r]
 
     def add_pairs(self, q: IntArray, k: IntArray) -> None:
-        keys, f0s, f1s, vs = [], [], [], []
+        keys, f0s, f1s, vs, tss = [], [], [], [], []
         for code in np.unique(q * self.nk + k).tolist():
             qq, kk = divmod(int(code), self.nk)
             c = self.curves[qq]
@@ -109,12 +114,16 @@ class _Flat:
             self.npairs += 1
             self.pid[qq, kk] = pid
             keys.append(_keys(pid, ts))
+            tss.append(ts)
             f0s.append(c.scan_f[kk, js])
             f1s.append(c.scan_f[kk + 1, js])
             vs.append(c.scan_v[js])
             self.seg_of.extend((qq, kk, j) for j in js.tolist())
         added = sum(x.shape[0] for x in keys)
         self.seg_key = np.concatenate([self.seg_key, *keys])
+        self.seg_t = np.concatenate([self.seg_t, *tss])
+        runs = np.cumsum([x.shape[0] for x in tss], dtype=np.int64) + self.pair_start[-1]
+        self.pair_start = np.concatenate([self.pair_start, runs])
         self.seg_f0 = np.concatenate([self.seg_f0, *f0s])
         self.seg_f1 = np.concatenate([self.seg_f1, *f1s])
         self.seg_v = np.concatenate([self.seg_v, *vs])
@@ -136,8 +145,9 @@ class _Flat:
         return made if len(made.v) else None
 
     def add_windows(self, segs: IntArray) -> None:
-        keys, vs, f0s, f1s, active = [], [], [], [], []
+        keys, vs, f0s, f1s, active, starts = [], [], [], [], [], []
         wid = self.win_active.shape[0]
+        end = int(self.win_start[-1])
         for g in np.unique(segs).tolist():
             lines = self._window(int(g))
             self.seg_wid[g] = wid
@@ -147,9 +157,13 @@ class _Flat:
                 vs.append(lines.v_np)
                 f0s.append(lines.f0_np)
                 f1s.append(lines.f1_np)
+                end += len(lines.env_t)
+            starts.append(end)
             wid += 1
         self.win_active = np.concatenate([self.win_active, np.asarray(active, dtype=bool)])
         self.win_key = np.concatenate([self.win_key, *keys])
+        self.win_t = np.concatenate([self.win_t, *(x.imag for x in keys)])
+        self.win_start = np.concatenate([self.win_start, np.asarray(starts, dtype=np.int64)])
         self.win_v = np.concatenate([self.win_v, *vs])
         self.win_f0 = np.concatenate([self.win_f0, *f0s])
         self.win_f1 = np.concatenate([self.win_f1, *f1s])
@@ -174,8 +188,12 @@ class TableEnds:
     start outside the SOC axis): the answer of ``planner.schedule.subset_dp.step``.
     """
 
-    def __init__(self, cost: TableCostModel, tasks: Sequence[Task]) -> None:
+    def __init__(
+        self, cost: TableCostModel, tasks: Sequence[Task], compiled: bool | None = None
+    ) -> None:
         self._cost = cost
+        # numba's kernels (task_ends_compiled) unless ``compiled`` is False or numba is absent
+        self._kernels = kernels() if compiled is not False else None
         self._flat = flat = _flat(cost)
         with flat.lock:
             if flat.seg_key.shape[0] + flat.win_key.shape[0] > _FLAT_LIMIT:
@@ -225,13 +243,27 @@ class TableEnds:
             miss = pid < 0
             flat.add_pairs(qr[miss], k[miss])
             pid = flat.pid[qr, k]
-        seg = np.searchsorted(flat.seg_key, _keys(pid, fs), side="right") - 1
-        f_best = (1.0 - fs) * flat.seg_f0[seg] + fs * flat.seg_f1[seg]
-        v = flat.seg_v[seg].copy()
+        kern = self._kernels
+        if kern is not None:
+            seg = np.empty(pid.shape[0], dtype=np.int64)
+            kern[0](pid, fs, flat.pair_start, flat.seg_t, seg)
+        else:
+            seg = np.searchsorted(flat.seg_key, _keys(pid, fs), side="right") - 1
         wid = flat.seg_wid[seg]
         if (wid < 0).any():
             flat.add_windows(seg[wid < 0])
-            wid = flat.seg_wid[seg]
+        if kern is not None:
+            delta = np.empty(pid.shape[0])
+            hits = np.empty(pid.shape[0], dtype=bool)
+            kern[1](
+                q, k, fs, seg, flat.seg_f0, flat.seg_f1, flat.seg_v, flat.seg_wid,
+                flat.win_active, flat.win_start, flat.win_t, flat.win_v, flat.win_f0,
+                flat.win_f1, self._gv, self._u, self._m, self._cut, delta, hits,
+            )  # fmt: skip
+            return delta, hits
+        f_best = (1.0 - fs) * flat.seg_f0[seg] + fs * flat.seg_f1[seg]
+        v = flat.seg_v[seg].copy()
+        wid = flat.seg_wid[seg]
         act = np.flatnonzero(flat.win_active[wid])
         if act.size:
             t = fs[act]

@@ -213,3 +213,29 @@ def test_sorties_of_exact_policies_equal_one_dp_per_sortie(
             )
             b = plan(tasks, direct, safety=safety, **kw)
         _compare(a.to_dict(), b.to_dict(), f"case {case} ({n} tasks, {policy})")
+
+
+def test_compiled_queries_are_the_numpy_path_to_the_last_bit(default_table: DeltaSocTable) -> None:
+    # numba's kernels (the `fast` extra) against the numpy path, tolerance 0: the same
+    # operations in the same order; both gather their windows on their own copy of the model.
+    from planner.schedule.task_ends_compiled import kernels
+
+    if kernels() is None:
+        pytest.skip("numba is not installed (the `fast` extra): only the numpy path exists")
+    rng = np.random.default_rng(31)
+    tasks = [
+        Task(str(i), float(rng.uniform(0.1, 0.4)), float(rng.uniform(100, 1000))) for i in range(12)
+    ]
+    socs = np.concatenate([rng.uniform(0.0, 1.0, 2000), np.asarray(default_table.axes.soc)])
+    q = rng.integers(0, len(tasks), socs.shape[0])
+    numpy_cost, numba_cost = TableCostModel(default_table), TableCostModel(default_table)
+    for _ in range(2):
+        a = TableEnds(numpy_cost, tasks, compiled=False).ends(q, socs)
+        b = TableEnds(numba_cost, tasks).ends(q, socs)
+        np.testing.assert_array_equal(a, b)
+    for soc0, mode in ((1.0, "max"), (0.6, "min")):
+        dp = SubsetDP(len(tasks), soc0, mode)
+        dp.run(TableEnds(numpy_cost, tasks, compiled=False).ends)
+        other = subset_dp(numba_cost, tasks, soc0, mode)
+        np.testing.assert_array_equal(dp.value, other.value)
+        np.testing.assert_array_equal(dp.last, other.last)

@@ -1,0 +1,102 @@
+"""numba kernels of :mod:`planner.schedule.task_ends_compiled` (imported only when numba is
+installed; see that module for what they compute and why their answers are the numpy path's)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba  # type: ignore[import-untyped,unused-ignore]
+
+from planner.types import BoolArray, FloatArray, IntArray
+
+_njit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _jit(fn: F) -> F:
+    return cast(F, _njit(fn))
+
+
+@_jit
+def _last_at_or_below(ts: FloatArray, lo: int, hi: int, x: float) -> int:
+    """The last index in ``[lo, hi)`` with ``ts[i] <= x`` (``ts[lo] <= x`` is given)."""
+    a, b = lo, hi
+    while a < b:
+        mid = (a + b) // 2
+        if ts[mid] <= x:
+            a = mid + 1
+        else:
+            b = mid
+    return a - 1
+
+
+@_jit
+def segments(
+    pid: IntArray, fs: FloatArray, pair_start: IntArray, seg_t: FloatArray, out: IntArray
+) -> None:
+    for e in range(pid.shape[0]):
+        p = pid[e]
+        out[e] = _last_at_or_below(seg_t, pair_start[p], pair_start[p + 1], fs[e])
+
+
+@_jit
+def evaluate(
+    q: IntArray,
+    k: IntArray,
+    fs: FloatArray,
+    seg: IntArray,
+    seg_f0: FloatArray,
+    seg_f1: FloatArray,
+    seg_v: FloatArray,
+    seg_wid: IntArray,
+    win_active: BoolArray,
+    win_start: IntArray,
+    win_t: FloatArray,
+    win_v: FloatArray,
+    win_f0: FloatArray,
+    win_f1: FloatArray,
+    gv: FloatArray,
+    u: FloatArray,
+    m: FloatArray,
+    cut: BoolArray,
+    delta: FloatArray,
+    hits: BoolArray,
+) -> None:
+    last = gv.shape[0] - 2
+    for e in range(q.shape[0]):
+        g = seg[e]
+        x = fs[e]
+        f_best = (1.0 - x) * seg_f0[g] + x * seg_f1[g]
+        v = seg_v[g]
+        w = seg_wid[g]
+        if win_active[w]:
+            s2 = _last_at_or_below(win_t, win_start[w], win_start[w + 1], x)
+            f2p = (1.0 - x) * win_f0[s2] + x * win_f1[s2]
+            if f2p <= f_best:
+                v = win_v[s2]
+        # bracket(gv, v): the last speed node at or below v, clipped to the inner intervals
+        i = _last_at_or_below(gv, 0, gv.shape[0], v) if gv[0] <= v else -1
+        i = min(max(i, 0), last)
+        i1 = i + 1
+        t = (v - gv[i]) / (gv[i1] - gv[i])
+        qq, kk = q[e], k[e]
+        k1 = kk + 1
+        lo_w, hi_w = 1.0 - x, x
+        u0 = lo_w * u[qq, kk, i] + hi_w * u[qq, k1, i]
+        u1 = lo_w * u[qq, kk, i1] + hi_w * u[qq, k1, i1]
+        m0 = lo_w * m[qq, kk, i] + hi_w * m[qq, k1, i]
+        m1 = lo_w * m[qq, kk, i1] + hi_w * m[qq, k1, i1]
+        h = gv[i1] - gv[i]
+        t2 = t * t
+        t3 = t * t * t
+        out = (
+            (2 * t3 - 3 * t2 + 1) * u0
+            + (t3 - 2 * t2 + t) * h * m0
+            + (-2 * t3 + 3 * t2) * u1
+            + (t3 - t2) * h * m1
+        )
+        delta[e] = out / v
+        cut0 = cut[qq, kk, i] or cut[qq, k1, i]
+        cut1 = cut[qq, kk, i1] or cut[qq, k1, i1]
+        hits[e] = (cut0 and t < 1) or (cut1 and t > 0)
