@@ -35,7 +35,7 @@ from planner.errors import ParameterError
 from planner.safety.cost import CorrectedCostModel
 from planner.safety.learning import ConsumptionCorrection
 from planner.safety.validity import task_validities
-from planner.safety.voltage import VOLTAGE_MARGIN_V, route_voltage
+from planner.safety.voltage import VOLTAGE_MARGIN_V, route_pieces, route_voltage
 
 __all__ = ["DEFAULT_K_SIGMA", "MODEL_ERROR_ABS_SOC", "SafetyInputs", "SafetyPolicy"]
 
@@ -171,14 +171,37 @@ class SafetyInputs:
     def adjust_all(
         self, details: Sequence[Any], tasks: Sequence[Any], cumulative_delta_soc: Sequence[float]
     ) -> list[Any]:
-        """:meth:`adjust` every row of a plan (row ``i`` at position ``i``)."""
+        """:meth:`adjust` every row of a plan (row ``i`` at position ``i``); the validity and
+        the profile pieces of the voltage forecast computed for all rows at once."""
         validity = self.validities(details, tasks)
+        pieces = self.pieces(details, tasks)
         return [
-            self.adjust(d, t, i, c, validity=v)
-            for i, (d, t, c, v) in enumerate(
-                zip(details, tasks, cumulative_delta_soc, validity, strict=True)
+            self.adjust(d, t, i, c, validity=v, pieces=p)
+            for i, (d, t, c, v, p) in enumerate(
+                zip(details, tasks, cumulative_delta_soc, validity, pieces, strict=True)
             )
         ]
+
+    def pieces(self, details: Sequence[Any], tasks: Sequence[Any]) -> list[Any]:
+        """The profile pieces of every predicted row (:func:`route_pieces`: one segment table
+        for the plan; None where a row has none, its forecast then profiles it alone)."""
+        out: list[Any] = [None] * len(details)
+        if self.model is None:
+            return out
+        idx = [
+            i for i, d in enumerate(details) if d.soc_end is not None and d.speed_mps is not None
+        ]
+        if not idx:
+            return out
+        try:
+            ws = [float(tasks[i].payload_kg) for i in idx]
+            ds = [float(tasks[i].distance_m) for i in idx]
+        except (AttributeError, TypeError, ValueError):
+            return out
+        found = route_pieces(self.model, ws, ds, [float(details[i].speed_mps) for i in idx])
+        for i, p in zip(idx, found, strict=True):
+            out[i] = p
+        return out
 
     def adjust(
         self,
@@ -188,9 +211,11 @@ class SafetyInputs:
         cumulative_delta_soc: float,
         *,
         validity: Any = _UNSET,
+        pieces: Any = None,
     ) -> Any:
         """Apply the rule to one :class:`planner.schedule.Decision` of a plan row
-        (``validity``: precomputed by :meth:`validities`; default: computed here)."""
+        (``validity``: precomputed by :meth:`validities`; default: computed here; ``pieces``:
+        the row's profile pieces for the voltage forecast, from :meth:`pieces`)."""
         pol = self.policy
         k = pol.k_sigma
         corr = self.correction
@@ -231,7 +256,7 @@ class SafetyInputs:
             volt = route_voltage(
                 self.model, task, float(detail.speed_mps), float(detail.soc_start) - k * sigma,
                 corr.multiplier, self.resistance_factor, pol.voltage_margin_v,
-                screen=pol.voltage_screen,
+                screen=pol.voltage_screen, pieces=pieces,
             )  # fmt: skip
             if volt is not None and not volt.ok and pol.enforce_voltage:
                 go, reason = False, f"voltage: {volt.describe()}; {numbers}"

@@ -39,7 +39,7 @@ import numpy as np
 from planner.battery.ecm import battery_power_w, current_from_power
 from planner.battery.parameters import PackParams
 from planner.battery.simulate import BatteryState, simulate_power
-from planner.drone.profile import delivery_profile
+from planner.drone.profile import SEGMENT_NAMES, delivery_profile, segment_table
 from planner.errors import InfeasibleError, ParameterError
 from planner.safety.voltage_bound import rested_voltage_bound
 
@@ -56,6 +56,7 @@ __all__ = [
     "load_anchor",
     "measured_min_voltage",
     "pieces_of",
+    "route_pieces",
     "route_voltage",
     "scaled_pack",
 ]
@@ -323,12 +324,15 @@ def route_voltage(
     margin_v: float = VOLTAGE_MARGIN_V,
     *,
     screen: bool = True,
+    pieces: Sequence[Piece] | None = None,
 ) -> VoltageForecast | None:
     """:func:`forecast_voltage` of a whole delivery (``task``: ``payload_kg``,
     ``distance_m``) at ``speed_mps`` on ``model`` (a :class:`planner.table.DroneModel`: its
     airframe, mission and pack) from a rested pack at ``soc_eff``; None when the model has no
     profile for it (no airframe, an infeasible speed: the table then has no GO either).
-    ``screen``: try the closed-form bound first (``forecast_voltage``'s ``screen``)."""
+    ``screen``: try the closed-form bound first (``forecast_voltage``'s ``screen``);
+    ``pieces``: the delivery's profile already cut into pieces (:func:`route_pieces`), else
+    computed here."""
     key = (id(model), float(getattr(task, "payload_kg", math.nan)),
            float(getattr(task, "distance_m", math.nan)), float(speed_mps), float(soc_eff),
            float(multiplier), float(resistance_factor), float(margin_v), bool(screen))  # fmt: skip
@@ -336,7 +340,7 @@ def route_voltage(
     if hit is not None and hit[0] is model:
         return hit[1]
     found = _route_voltage(model, task, speed_mps, soc_eff, multiplier, resistance_factor,
-                           margin_v, screen)  # fmt: skip
+                           margin_v, screen, pieces)  # fmt: skip
     if len(_REMEMBERED) >= _REMEMBER_MAX:
         _REMEMBERED.clear()
     _REMEMBERED[key] = (model, found)
@@ -358,20 +362,55 @@ def _route_voltage(
     resistance_factor: float,
     margin_v: float,
     screen: bool,
+    pieces: Sequence[Piece] | None,
 ) -> VoltageForecast | None:
     try:
-        prof = delivery_profile(
-            getattr(model, "airframe"), float(getattr(task, "payload_kg")),  # noqa: B009
-            float(getattr(task, "distance_m")), float(speed_mps),  # noqa: B009
-            getattr(model, "mission"),  # noqa: B009
-        )  # fmt: skip
+        if pieces is None:
+            prof = delivery_profile(
+                getattr(model, "airframe"), float(getattr(task, "payload_kg")),  # noqa: B009
+                float(getattr(task, "distance_m")), float(speed_mps),  # noqa: B009
+                getattr(model, "mission"),  # noqa: B009
+            )  # fmt: skip
+            pieces = pieces_of(prof.segments)
         pack = getattr(model, "pack")  # noqa: B009
     except (AttributeError, TypeError, ValueError, InfeasibleError):
         return None
     return forecast_voltage(
-        pack, pieces_of(prof.segments), soc_eff, multiplier=multiplier,
+        pack, pieces, soc_eff, multiplier=multiplier,
         resistance_factor=resistance_factor, margin_v=margin_v, screen=screen,
     )  # fmt: skip
+
+
+def route_pieces(
+    model: object,
+    payloads_kg: Sequence[float],
+    distances_m: Sequence[float],
+    speeds_mps: Sequence[float],
+) -> list[list[Piece] | None]:
+    """The pieces of many deliveries at once (one :func:`planner.drone.profile.segment_table`
+    for all; the same numbers as :func:`pieces_of` of each :func:`delivery_profile`, tested):
+    None for a row with no profile (a segment beyond the airframe's rotor speed), and all
+    None when the model has no airframe or an input is invalid (each row is then profiled on
+    its own by :func:`route_voltage`)."""
+    n = len(payloads_kg)
+    try:
+        af = getattr(model, "airframe")  # noqa: B009
+        durations, powers, omegas, _feasible = segment_table(
+            af, np.asarray(payloads_kg, dtype=np.float64),
+            np.asarray(distances_m, dtype=np.float64),
+            np.asarray(speeds_mps, dtype=np.float64), getattr(model, "mission"),  # noqa: B009
+        )  # fmt: skip
+        limit = float(af.omega_max_rad_s)
+    except (AttributeError, TypeError, ValueError):
+        return [None] * n
+    over = np.asarray(((omegas > limit) & (durations > 0.0)).any(axis=1)).tolist()
+    dur, pw = durations.tolist(), powers.tolist()
+    return [
+        None if over[r] else
+        [Piece(name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
+         if d > 0.0]
+        for r in range(n)
+    ]  # fmt: skip
 
 
 def _grid(pieces: Sequence[Piece], max_step_s: float) -> tuple[np.ndarray, np.ndarray, list[str]]:

@@ -414,16 +414,20 @@ def chains(
     safety: Any = None,
 ) -> list[tuple[PlannedTask, ...]]:
     """:func:`chain` of several ``(tasks, order, initial_soc)`` at once: the safety rule's
-    validity bound is one vectorised call for all their rows."""
+    validity bound and the profiles of its voltage forecast are one vectorised call each for
+    all their rows."""
     preds = [_predict(cost, t, o, s, reserve_soc, ground_time_s) for t, o, s in jobs]
     if safety is not None:
         flat_d = [d for p in preds for d in p[1]]
         flat_t = [t for p in preds for t in p[0]]
         validity = safety.validities(flat_d, flat_t)
+        pieces = safety.pieces(flat_d, flat_t)
         k = 0
         for flown, details, cum, _ in preds:
             for j in range(len(details)):
-                details[j] = safety.adjust(details[j], flown[j], j, cum[j], validity=validity[k])
+                details[j] = safety.adjust(
+                    details[j], flown[j], j, cum[j], validity=validity[k], pieces=pieces[k]
+                )
                 k += 1
     out = []
     for flown, details, _, classics in preds:

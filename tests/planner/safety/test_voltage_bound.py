@@ -234,3 +234,27 @@ def test_bound_refuses_what_it_cannot_bound() -> None:
         rested_voltage_bound(pack, [Piece("long", 150.0, 1e6)], 0.9, 1.0, 9.2, PROBE_STEP_S) is None
     )
     assert math.isfinite(PROBE_STEP_S)
+
+
+def test_route_pieces_of_a_plan_are_each_delivery_profile_s() -> None:
+    # one segment table for all the rows of a plan: the same pieces, bit for bit, as each
+    # delivery's own profile, and None exactly where that profile is infeasible
+    from planner.safety.voltage import route_pieces
+
+    model = DroneModel.default()
+    rng = random.Random(23)
+    rows = [(rng.uniform(0.0, 0.6), rng.uniform(0.0, 3000.0), rng.uniform(1.0, 16.0))
+            for _ in range(300)]  # fmt: skip
+    got = route_pieces(model, *zip(*rows, strict=True))
+    infeasible = 0
+    for (w, d, v), pieces in zip(rows, got, strict=True):
+        try:
+            want = pieces_of(delivery_profile(model.airframe, w, d, v, model.mission).segments)
+        except InfeasibleError:
+            infeasible += 1
+            assert pieces is None, (w, d, v)
+            continue
+        assert pieces == want, (w, d, v)
+    assert 0 < infeasible < len(rows)
+    # a model without an airframe: nothing batched (each forecast profiles its row alone)
+    assert route_pieces(object(), [0.1], [100.0], [5.0]) == [None]
