@@ -27,6 +27,7 @@ import numpy as np
 from planner.errors import ParameterError
 from planner.schedule.cost import CostModel
 from planner.schedule.task_ends import table_ends
+from planner.schedule.task_ends_compiled import dp_kernels
 from planner.schedule.tasks import Task
 from planner.types import FloatArray, IntArray
 
@@ -94,10 +95,42 @@ class SubsetDP:
         # failure), NaN where not evaluated
         self.ends_table: FloatArray = np.full((n, size), np.nan)
 
-    def run(self, ends: Ends) -> None:
-        n, value, last = self.n, self.value, self.last
+    def run(self, ends: Ends, compiled: bool | None = None) -> None:
+        """Fill the DP, layer by layer; ``ends`` answers a layer's queries. With numba (the
+        ``fast`` extra, unless ``compiled`` is False) a layer's transitions are listed and
+        reduced by compiled loops (:mod:`planner.schedule.task_ends_compiled`) in the order of
+        the task-by-task loop, one transition at a time; else by numpy (one sort a layer)."""
+        n, value = self.n, self.value
         order = np.argsort(self.pc, kind="stable")
         cuts = np.searchsorted(self.pc[order], np.arange(n + 2))
+        kern = dp_kernels() if compiled is not False else None
+        if kern is None:
+            self._run_numpy(ends, order, cuts)
+        else:
+            list_fn, reduce_fn = kern
+            is_max = self.mode == "max"
+            size = int(max(cuts[k + 1] - cuts[k] for k in range(n))) * n if n else 0
+            jj = np.empty(size, dtype=np.int64)
+            src = np.empty(size, dtype=np.int64)
+            for k in range(n):
+                layer = order[cuts[k] : cuts[k + 1]]
+                c = int(list_fn(layer, value, n, is_max, jj, src))
+                if c == 0:
+                    if is_max:
+                        break
+                    continue
+                jk, sk = jj[:c], src[:c]
+                start = value[sk]
+                end = np.full(c, -np.inf)
+                live = np.flatnonzero(np.isfinite(start))
+                if live.size:
+                    end[live] = ends(jk[live], start[live])
+                reduce_fn(jk, sk, end, value, self.last, self.ends_table, is_max)
+        if self.mode == "min":
+            value[np.isposinf(value)] = -np.inf
+
+    def _run_numpy(self, ends: Ends, order: IntArray, cuts: IntArray) -> None:
+        n, value, last = self.n, self.value, self.last
         bits = np.arange(n, dtype=np.int64)
         for k in range(n):
             layer = order[cuts[k] : cuts[k + 1]]
@@ -130,8 +163,6 @@ class SubsetDP:
             pick = srt[first]
             value[dst[pick]] = end[pick]
             last[dst[pick]] = jj[pick]
-        if self.mode == "min":
-            value[np.isposinf(value)] = -np.inf
 
     # ---- reading a group of the tasks ------------------------------------------------------
 

@@ -16,44 +16,62 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from types import ModuleType
 
 import numpy as np
 
-__all__ = ["kernels"]
+__all__ = ["dp_kernels", "kernels"]
 
 
-_compiled: tuple[Callable[..., None], Callable[..., None]] | None = None
+_module: ModuleType | None = None
 _tried = False
 
 
-def kernels() -> tuple[Callable[..., None], Callable[..., None]] | None:
-    """The compiled ``(_segments, _evaluate)`` (compiled or loaded on first use), or None when
-    numba is not installed or ``SOCPLAN_NO_NUMBA`` is set."""
-    global _compiled, _tried
+def _load() -> ModuleType | None:
+    global _module, _tried
     if not _tried:
         _tried = True
         if os.environ.get("SOCPLAN_NO_NUMBA"):
             return None
         try:
-            from planner.schedule import _task_ends_kernels as kern
+            from planner.schedule import _schedule_kernels as kern
         except ImportError:  # numba is not installed
             return None
-        _compiled = (kern.segments, kern.evaluate)
-        _warm(_compiled)
-    return _compiled
+        _warm(kern)
+        _module = kern
+    return _module
 
 
-def _warm(fns: tuple[Callable[..., None], Callable[..., None]]) -> None:
-    """One call of each on the argument types used, so that compilation happens here."""
-    seg_fn, eval_fn = fns
+def kernels() -> tuple[Callable[..., None], Callable[..., None]] | None:
+    """The compiled query kernels ``(segments, evaluate)`` (compiled or loaded on first use),
+    or None when numba is not installed or ``SOCPLAN_NO_NUMBA`` is set."""
+    kern = _load()
+    return None if kern is None else (kern.segments, kern.evaluate)
+
+
+def dp_kernels() -> tuple[Callable[..., int], Callable[..., None]] | None:
+    """The compiled subset-DP layer kernels ``(layer_queries, reduce_layer)``, or None."""
+    kern = _load()
+    return None if kern is None else (kern.layer_queries, kern.reduce_layer)
+
+
+def _warm(kern: ModuleType) -> None:
+    """One call of each kernel on the argument types used, so that compilation happens here."""
     i1 = np.zeros(1, dtype=np.int64)
     f1 = np.full(1, 0.5)
     out = np.zeros(1, dtype=np.int64)
-    seg_fn(i1, f1, np.array([0, 1], dtype=np.int64), np.zeros(1), out)
+    kern.segments(i1, f1, np.array([0, 1], dtype=np.int64), np.zeros(1), out)
     gv = np.array([1.0, 2.0, 3.0])
     u = np.ones((1, 2, 3))
-    eval_fn(
+    kern.evaluate(
         i1, i1, f1, i1, f1, f1, f1 + 1.0, i1, np.zeros(1, dtype=np.bool_),
         np.array([0, 1], dtype=np.int64), np.zeros(1), f1, f1, f1, gv, u, u,
         np.zeros((1, 2, 3), dtype=np.bool_), np.zeros(1), np.zeros(1, dtype=np.bool_),
     )  # fmt: skip
+    value = np.array([0.5, -np.inf])
+    jj, src = np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64)
+    for finite_only in (True, False):
+        kern.layer_queries(i1, value, 1, finite_only, jj, src)
+    for is_max in (True, False):
+        kern.reduce_layer(i1, i1, f1, value.copy(), np.zeros(2, dtype=np.int64),
+                          np.zeros((1, 2)), is_max)  # fmt: skip

@@ -235,7 +235,8 @@ def test_compiled_queries_are_the_numpy_path_to_the_last_bit(default_table: Delt
         np.testing.assert_array_equal(a, b)
     for soc0, mode in ((1.0, "max"), (0.6, "min")):
         dp = SubsetDP(len(tasks), soc0, mode)
-        dp.run(TableEnds(numpy_cost, tasks, compiled=False).ends)
+        dp.run(TableEnds(numpy_cost, tasks, compiled=False).ends, compiled=False)
         other = subset_dp(numba_cost, tasks, soc0, mode)
         np.testing.assert_array_equal(dp.value, other.value)
         np.testing.assert_array_equal(dp.last, other.last)
+        np.testing.assert_array_equal(dp.ends_table, other.ends_table)

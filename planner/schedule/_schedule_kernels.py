@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numba  # type: ignore[import-untyped,unused-ignore]
+import numpy as np
 
 from planner.types import BoolArray, FloatArray, IntArray
 
@@ -100,3 +101,46 @@ def evaluate(
         cut0 = cut[qq, kk, i] or cut[qq, k1, i]
         cut1 = cut[qq, kk, i1] or cut[qq, k1, i1]
         hits[e] = (cut0 and t < 1) or (cut1 and t > 0)
+
+
+@_jit
+def layer_queries(
+    layer: IntArray, value: FloatArray, n: int, finite_only: bool, jj: IntArray, src: IntArray
+) -> int:
+    """The transitions ``(j, S)`` of one DP layer, task by task, then in layer order (the
+    order of the task-by-task loop); with ``finite_only`` the subsets of value −inf are left
+    out. Returns how many were written."""
+    c = 0
+    for j in range(n):
+        bit = np.int64(1) << j
+        for e in range(layer.shape[0]):
+            s = layer[e]
+            if s & bit:
+                continue
+            if finite_only and not np.isfinite(value[s]):
+                continue
+            jj[c] = j
+            src[c] = s
+            c += 1
+    return c
+
+
+@_jit
+def reduce_layer(
+    jj: IntArray,
+    src: IntArray,
+    end: FloatArray,
+    value: FloatArray,
+    last: IntArray,
+    ends_table: FloatArray,
+    is_max: bool,
+) -> None:
+    """Each transition in turn replaces its target's value by a strictly better one (the
+    task-by-task loop of the subset DP); every end SOC is kept in ``ends_table``."""
+    for e in range(jj.shape[0]):
+        j, s, x = jj[e], src[e], end[e]
+        ends_table[j, s] = x
+        d = s | (np.int64(1) << j)
+        if (x > value[d]) if is_max else (x < value[d]):
+            value[d] = x
+            last[d] = j
