@@ -26,6 +26,7 @@ GO only if, for the task at position ``i`` of a plan (0 = the next task)::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -183,24 +184,34 @@ class SafetyInputs:
         ]
 
     def pieces(self, details: Sequence[Any], tasks: Sequence[Any]) -> list[Any]:
-        """The profile pieces of every predicted row (:func:`route_pieces`: one segment table
-        for the plan; None where a row has none, its forecast then profiles it alone)."""
+        """The profile pieces of every predicted row, each as a function that returns them
+        (None where a row has no prediction): the first one called computes all rows at once
+        (:func:`route_pieces`: one segment table for the plan), so a plan whose forecasts are
+        all remembered computes none. A row with no batched pieces is profiled alone by its
+        forecast."""
         out: list[Any] = [None] * len(details)
         if self.model is None:
             return out
         idx = [
             i for i, d in enumerate(details) if d.soc_end is not None and d.speed_mps is not None
         ]
-        if not idx:
-            return out
-        try:
-            ws = [float(tasks[i].payload_kg) for i in idx]
-            ds = [float(tasks[i].distance_m) for i in idx]
-        except (AttributeError, TypeError, ValueError):
-            return out
-        found = route_pieces(self.model, ws, ds, [float(details[i].speed_mps) for i in idx])
-        for i, p in zip(idx, found, strict=True):
-            out[i] = p
+        batch: list[list[Any]] = []
+        model = self.model
+
+        def row(pos: int) -> Any:
+            if not batch:
+                try:
+                    ws = [float(tasks[i].payload_kg) for i in idx]
+                    ds = [float(tasks[i].distance_m) for i in idx]
+                    vs = [float(details[i].speed_mps) for i in idx]
+                except (AttributeError, TypeError, ValueError):
+                    batch.append([None] * len(idx))
+                else:
+                    batch.append(route_pieces(model, ws, ds, vs))
+            return batch[0][pos]
+
+        for pos, i in enumerate(idx):
+            out[i] = functools.partial(row, pos)
         return out
 
     def adjust(
@@ -215,7 +226,8 @@ class SafetyInputs:
     ) -> Any:
         """Apply the rule to one :class:`planner.schedule.Decision` of a plan row
         (``validity``: precomputed by :meth:`validities`; default: computed here; ``pieces``:
-        the row's profile pieces for the voltage forecast, from :meth:`pieces`)."""
+        the row's profile pieces for the voltage forecast, or a function returning them, from
+        :meth:`pieces`)."""
         pol = self.policy
         k = pol.k_sigma
         corr = self.correction

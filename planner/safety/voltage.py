@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -324,15 +324,16 @@ def route_voltage(
     margin_v: float = VOLTAGE_MARGIN_V,
     *,
     screen: bool = True,
-    pieces: Sequence[Piece] | None = None,
+    pieces: Sequence[Piece] | Callable[[], Sequence[Piece] | None] | None = None,
 ) -> VoltageForecast | None:
     """:func:`forecast_voltage` of a whole delivery (``task``: ``payload_kg``,
     ``distance_m``) at ``speed_mps`` on ``model`` (a :class:`planner.table.DroneModel`: its
     airframe, mission and pack) from a rested pack at ``soc_eff``; None when the model has no
     profile for it (no airframe, an infeasible speed: the table then has no GO either).
     ``screen``: try the closed-form bound first (``forecast_voltage``'s ``screen``);
-    ``pieces``: the delivery's profile already cut into pieces (:func:`route_pieces`), else
-    computed here."""
+    ``pieces``: the delivery's profile already cut into pieces (:func:`route_pieces`), or a
+    function returning them (called only when the forecast is not remembered), else computed
+    here."""
     key = (id(model), float(getattr(task, "payload_kg", math.nan)),
            float(getattr(task, "distance_m", math.nan)), float(speed_mps), float(soc_eff),
            float(multiplier), float(resistance_factor), float(margin_v), bool(screen))  # fmt: skip
@@ -362,8 +363,10 @@ def _route_voltage(
     resistance_factor: float,
     margin_v: float,
     screen: bool,
-    pieces: Sequence[Piece] | None,
+    pieces: Sequence[Piece] | Callable[[], Sequence[Piece] | None] | None,
 ) -> VoltageForecast | None:
+    if callable(pieces):
+        pieces = pieces()
     try:
         if pieces is None:
             prof = delivery_profile(

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.schedule import envelope_walk
 from planner.types import BoolArray, FloatArray, IntArray
 
 __all__ = [
@@ -144,6 +145,14 @@ def lower_envelope(a: FloatArray, b: FloatArray, ok: BoolArray) -> tuple[FloatAr
     """
     idx = np.flatnonzero(ok)
     a, b = a[idx], b[idx]
+    fast = envelope_walk.walk(a, b)  # the same walk compiled, where numba is installed
+    if fast is not None:
+        return fast[0], idx[fast[1]]
+    return _numpy_walk(a, b, idx)
+
+
+def _numpy_walk(a: FloatArray, b: FloatArray, idx: IntArray) -> tuple[FloatArray, IntArray]:
+    """:func:`lower_envelope`'s walk in numpy (lines ``a``, ``b`` at positions ``idx``)."""
     ts: list[float] = [0.0]
     js: list[int] = []
     first = np.flatnonzero(a == a.min())  # lowest at t = 0; of equals, the one falling fastest

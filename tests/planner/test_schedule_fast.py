@@ -313,3 +313,41 @@ def test_voltage_screen_keeps_every_decision(default_table: DeltaSocTable) -> No
                         seen["bound" if v.bound else "ecm"] += 1
         _compare(_unvoltaged(docs[0]), _unvoltaged(docs[1]), f"case {case}")
     assert seen["bound"] > 0 and seen["ecm"] > 0, seen
+
+
+def test_compiled_envelope_walk_is_the_numpy_walk_to_the_last_bit(
+    default_table: DeltaSocTable,
+) -> None:
+    # planner.schedule.envelope_walk (numba) against table_envelope._numpy_walk, tolerance 0:
+    # every SOC interval's scan envelope of 30 random tasks, and random line sets with many
+    # exact ties (small integer intercepts and slopes: equal values, equal crossings)
+    from planner.schedule import envelope_walk
+    from planner.schedule.table_envelope import _numpy_walk, allowed
+
+    if not envelope_walk.available():
+        pytest.skip("numba is not installed (the extra 'fast'): the numpy walk is the only one")
+    fast = TableCostModel(default_table)
+    rng = np.random.default_rng(41)
+    cases = []
+    for _ in range(30):
+        c = fast._curves(float(rng.uniform(0.1, 0.4)), float(rng.uniform(100, 1000)))
+        for kk in range(c.scan_f.shape[0] - 1):
+            ok = allowed(c.scan_bad[kk] | c.scan_bad[kk + 1])
+            idx = np.flatnonzero(ok)
+            cases.append((c.scan_f[kk][idx], (c.scan_f[kk + 1] - c.scan_f[kk])[idx], idx))
+    for _ in range(300):
+        n = int(rng.integers(1, 60))
+        a = rng.integers(0, 6, n).astype(np.float64) / 4.0
+        b = rng.integers(-8, 8, n).astype(np.float64) / 2.0
+        cases.append((a, b, np.arange(n) * 2))
+    steps = 0
+    for a, b, idx in cases:
+        got = envelope_walk.walk(a, b)
+        assert got is not None
+        ts, js = _numpy_walk(a, b, idx)
+        np.testing.assert_array_equal(got[0], ts)
+        np.testing.assert_array_equal(idx[got[1]], js)
+        steps += ts.shape[0]
+    assert steps > 2 * len(cases)  # the walks do cross lines
+    # lines that are not all finite: the numpy walk
+    assert envelope_walk.walk(np.array([0.0, np.inf]), np.array([0.0, -1.0])) is None
