@@ -58,22 +58,27 @@ async def get_fleet(request: Request) -> Fleet:
 
 def has_token(request: Request) -> bool:
     """True when the request carries the app's token (for answers that show more to it)."""
-    try:
-        check_token(request)
-    except Unauthorized:
-        return False
-    return True
+    return _token_problem(request) is None
 
 
-def check_token(request: Request) -> None:
-    """Raise :class:`~api.errors.Unauthorized` unless the request carries the app's token."""
+def _token_problem(request: Request) -> str | None:
+    """Why the request does not carry the app's token, or None when it does (no exception
+    raised: :func:`has_token` asks this of every stored plan's request)."""
     expected: str = request.app.state.token
     header = request.headers.get("authorization", "")
     scheme, _, supplied = header.partition(" ")
     if scheme.lower() != "bearer" or not supplied:
-        raise Unauthorized("missing bearer token (Authorization: Bearer <token>)")
+        return "missing bearer token (Authorization: Bearer <token>)"
     if not secrets.compare_digest(supplied.strip().encode(), expected.encode()):
-        raise Unauthorized("wrong bearer token")
+        return "wrong bearer token"
+    return None
+
+
+def check_token(request: Request) -> None:
+    """Raise :class:`~api.errors.Unauthorized` unless the request carries the app's token."""
+    problem = _token_problem(request)
+    if problem is not None:
+        raise Unauthorized(problem)
 
 
 async def require_token(

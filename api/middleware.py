@@ -146,15 +146,22 @@ class RateLimit:
         self.burst = max(burst, 1)
         self.loopback = loopback
         self._buckets: dict[str, tuple[float, float]] = {}  # client -> (tokens, time)
+        self._loopback: dict[str, bool] = {}  # client address -> is loopback (parsed once)
         self._lock = threading.Lock()
 
     def _exempt(self, client: str) -> bool:
         if self.loopback:
             return False
-        try:
-            return ipaddress.ip_address(client).is_loopback
-        except ValueError:
-            return client in ("testclient", "")
+        exempt = self._loopback.get(client)
+        if exempt is None:
+            try:
+                exempt = ipaddress.ip_address(client).is_loopback
+            except ValueError:
+                exempt = client in ("testclient", "")
+            if len(self._loopback) >= 10_000:  # bounded memory: forget them all at once
+                self._loopback.clear()
+            self._loopback[client] = exempt
+        return exempt
 
     def _take(self, client: str) -> float:
         """0 when the request may go, else the seconds until a token is back."""

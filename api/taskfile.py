@@ -94,6 +94,21 @@ def _axis_range(values: Any) -> tuple[float, float]:
     return min(seq), max(seq)
 
 
+#: The payload and distance ranges of the tables seen, by the identity of their axes (a
+#: table's axes are immutable): (axes, payload range, distance range). Bounded: cleared past 64.
+_RANGES: dict[int, tuple[Any, tuple[float, float], tuple[float, float]]] = {}
+
+
+def _table_ranges(table: Any) -> tuple[tuple[float, float], tuple[float, float]]:
+    axes = table.axes
+    got = _RANGES.get(id(axes))
+    if got is None or got[0] is not axes:
+        if len(_RANGES) >= 64:
+            _RANGES.clear()
+        got = _RANGES[id(axes)] = (axes, _axis_range(axes.payload_kg), _axis_range(axes.distance_m))
+    return got[1], got[2]
+
+
 def check_in_table(
     table: Any,
     prefix: tuple[str | int, ...],
@@ -102,8 +117,7 @@ def check_in_table(
     distance_field: str = "distance_m",
 ) -> None:
     """Raise :class:`FieldError` when a task's payload or distance is outside the table grid."""
-    p_lo, p_hi = _axis_range(table.axes.payload_kg)
-    d_lo, d_hi = _axis_range(table.axes.distance_m)
+    (p_lo, p_hi), (d_lo, d_hi) = _table_ranges(table)
     if not p_lo <= payload_kg <= p_hi:
         raise FieldError(
             (*prefix, "payload_kg"),

@@ -248,3 +248,17 @@ def test_list_pages_have_a_byte_cap_and_a_next_offset(
     assert len(rest["data"]) == 2 and rest["next_offset"] == 4
     ex = client.get("/v1/executions?limit=10").json()
     assert ex == {"data": [], "count": 0, "next_offset": None}
+
+
+def test_rate_limit_remembers_which_clients_are_loopback() -> None:
+    """The loopback exemption is parsed once per address (api.middleware.RateLimit) and
+    stays right for each: loopback v4/v6 exempt, others limited, bad strings not exempt."""
+    from api.middleware import RateLimit
+
+    limit = RateLimit(app=None, per_s=1.0, burst=1)  # type: ignore[arg-type]
+    for _ in range(2):
+        assert limit._exempt("127.0.0.1") and limit._exempt("::1")
+        assert limit._exempt("testclient")
+        assert not limit._exempt("192.0.2.7") and not limit._exempt("2001:db8::1")
+        assert not limit._exempt("not-an-address")
+    assert not RateLimit(app=None, per_s=1.0, burst=1, loopback=True)._exempt("127.0.0.1")  # type: ignore[arg-type]

@@ -90,3 +90,22 @@ def test_bad_files_are_refused_by_both(
     r = client.post("/v1/plans", json=document)
     assert r.status_code == 422, r.text
     assert r.json()["detail"][0]["field"] == field
+
+
+def test_table_ranges_are_each_tables_own() -> None:
+    """The ranges are remembered per table (api.taskfile._table_ranges): two tables of other
+    grids, asked in turn, each keep their own."""
+    from types import SimpleNamespace
+
+    from api.errors import FieldError
+    from api.taskfile import check_in_table
+
+    small = SimpleNamespace(axes=SimpleNamespace(payload_kg=(0.0, 0.2), distance_m=(10.0, 100.0)))
+    large = SimpleNamespace(axes=SimpleNamespace(payload_kg=(0.0, 1.0), distance_m=(10.0, 900.0)))
+    for _ in range(2):
+        check_in_table(large, ("body",), 0.5, 500.0)
+        with pytest.raises(FieldError, match=r"outside the table \(0–0.2 kg\)"):
+            check_in_table(small, ("body",), 0.5, 50.0)
+        with pytest.raises(FieldError, match=r"outside the table \(10–100 m\)"):
+            check_in_table(small, ("body",), 0.1, 500.0)
+        check_in_table(small, ("body",), 0.1, 50.0)
