@@ -204,9 +204,10 @@ class TableEnds:
         self._gs = cost._gs
         self._gv = cost._gv
         self._low, self._high = float(self._gs[0]), float(self._gs[-1])
-        self._u = np.stack([c.u for c in self._c])  # (n, K, V)
-        self._m = np.stack([c.m for c in self._c])
-        self._cut = np.stack([c.cut for c in self._c])
+        # (n, K, V), C order (the kernels index them element by element)
+        self._u = np.ascontiguousarray(np.stack([c.u for c in self._c]))
+        self._m = np.ascontiguousarray(np.stack([c.m for c in self._c]))
+        self._cut = np.ascontiguousarray(np.stack([c.cut for c in self._c]))
 
     # ---- queries ---------------------------------------------------------------------------
 

@@ -221,7 +221,7 @@ def test_compiled_queries_are_the_numpy_path_to_the_last_bit(default_table: Delt
     from planner.schedule.task_ends_compiled import kernels
 
     if kernels() is None:
-        pytest.skip("numba is not installed (the `fast` extra): only the numpy path exists")
+        pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
     rng = np.random.default_rng(31)
     tasks = [
         Task(str(i), float(rng.uniform(0.1, 0.4)), float(rng.uniform(100, 1000))) for i in range(12)
