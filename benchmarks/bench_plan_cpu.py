@@ -20,9 +20,15 @@ measurement on git ref REF (a temporary worktree) in a second process, the two i
 round by round (the machine's load hits both alike), and prints the ratio before/after.
 The table is built once into a temporary data directory shared by both.
 
+The exact policies' subset DP uses numba's kernels when the ``fast`` extra is installed
+(:mod:`planner.schedule.task_ends_compiled`; the line under the table says which);
+``--no-numba`` measures both processes on the numpy path (``SOCPLAN_NO_NUMBA=1``). The
+kernels' compilation or cache load happens in the warm-up plan, outside the figures.
+
 Run::
 
     python benchmarks/bench_plan_cpu.py [--baseline-ref REF] [--rounds 5] [--repeat 50] [--quick]
+                                        [--no-numba]
 """
 
 from __future__ import annotations
@@ -120,6 +126,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--repeat", type=int, default=50, help="plans per round (hlf bodies)")
     ap.add_argument("--quick", action="store_true", help="3 rounds of 10 plans")
+    ap.add_argument("--no-numba", action="store_true", help="the numpy path of the subset DP")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
@@ -127,6 +134,8 @@ def main() -> None:
         return
     if args.quick:
         args.rounds, args.repeat = 3, 10
+    if args.no_numba:
+        os.environ["SOCPLAN_NO_NUMBA"] = "1"
     with tempfile.TemporaryDirectory(prefix="bench_plan_cpu_") as tmp:
         runners: list[Runner] = []
         base = Path(tmp) / "baseline"
@@ -165,6 +174,16 @@ def main() -> None:
         if len(meds) > 1:
             row += f"   {meds[0] / meds[1]:5.2f}×"
         print(row)
+    print(f"subset DP of this checkout: {_engine()}")
+
+
+def _engine() -> str:
+    sys.path.insert(0, str(ROOT))
+    try:
+        from planner.schedule.task_ends_compiled import kernels
+    except ImportError:
+        return "task-by-task (no planner.schedule.task_ends_compiled)"
+    return "numba kernels" if kernels() is not None else "numpy path"
 
 
 if __name__ == "__main__":
