@@ -180,10 +180,10 @@ def main() -> None:
 def _engine() -> str:
     sys.path.insert(0, str(ROOT))
     try:
-        from planner.schedule.task_ends_compiled import kernels
+        from planner.schedule.task_ends_compiled import ends_kernels
     except ImportError:
         return "task-by-task (no planner.schedule.task_ends_compiled)"
-    return "numba kernels" if kernels() is not None else "numpy path"
+    return "numba kernels" if ends_kernels() is not None else "numpy path"
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ DP per start SOC.
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -46,13 +47,19 @@ def step(cost: CostModel, task: Task, soc: FloatArray) -> FloatArray:
     return np.where(bad, -np.inf, end)
 
 
-def popcount(n: int) -> IntArray:
-    """Number of set bits of every mask below 2ⁿ."""
+@functools.cache
+def _popcount(n: int) -> IntArray:
     idx = np.arange(1 << n, dtype=np.int64)
     pc = np.zeros(1 << n, dtype=np.int64)
     for b in range(n):
         pc += (idx >> b) & 1
+    pc.flags.writeable = False
     return pc
+
+
+def popcount(n: int) -> IntArray:
+    """Number of set bits of every mask below 2ⁿ (read-only, made once per n)."""
+    return _popcount(n)
 
 
 def _per_task_ends(cost: CostModel, tasks: Sequence[Task]) -> Ends:

@@ -35,7 +35,7 @@ import numpy as np
 
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
-from planner.schedule.task_ends_compiled import kernels
+from planner.schedule.task_ends_compiled import ends_kernels
 from planner.schedule.tasks import Task
 from planner.types import BoolArray, FloatArray, IntArray
 
@@ -193,7 +193,7 @@ class TableEnds:
     ) -> None:
         self._cost = cost
         # numba's kernels (task_ends_compiled) unless ``compiled`` is False or numba is absent
-        self._kernels = kernels() if compiled is not False else None
+        self._whole = ends_kernels() if compiled is not False else None
         self._flat = flat = _flat(cost)
         with flat.lock:
             if flat.seg_key.shape[0] + flat.win_key.shape[0] > _FLAT_LIMIT:
@@ -213,6 +213,8 @@ class TableEnds:
 
     def ends(self, q: IntArray, s: FloatArray) -> FloatArray:
         """End SOC of task ``q[i]`` from start SOC ``s[i]``; −inf where it fails. [1]"""
+        if self._whole is not None:
+            return self._ends_compiled(q, s)
         out = np.full(s.shape[0], -np.inf)
         inside = np.flatnonzero((s >= self._low) & (s <= self._high))
         if inside.size == 0:
@@ -234,6 +236,42 @@ class TableEnds:
         out[inside] = np.where(bad, -np.inf, end)
         return out
 
+    def _ends_compiled(self, q: IntArray, s: FloatArray) -> FloatArray:
+        """:meth:`ends` with numba's kernels: locate every query, gather what is missing,
+        answer the queries on a SOC node from the model, the others in compiled code."""
+        assert self._whole is not None
+        locate, end_socs = self._whole
+        n = s.shape[0]
+        out = np.empty(n)
+        k = np.empty(n, dtype=np.int64)
+        fs = np.empty(n)
+        seg = np.empty(n, dtype=np.int64)
+        status = np.empty(n, dtype=np.int64)
+        flat = self._flat
+        with flat.lock:
+            while True:  # twice at most: the missing pairs are gathered, then found
+                locate(q, s, self._rows, self._gs, flat.pid, flat.pair_start, flat.seg_t,
+                       flat.seg_wid, k, fs, seg, status)  # fmt: skip
+                miss = status == 3
+                if not miss.any():
+                    break
+                flat.add_pairs(self._rows[q[miss]], k[miss])
+            need = np.flatnonzero(status == 4)
+            if need.size:
+                flat.add_windows(seg[need])
+                status[need] = 0
+            end_socs(
+                status, s, q, k, fs, seg, flat.seg_f0, flat.seg_f1, flat.seg_v, flat.seg_wid,
+                flat.win_active, flat.win_start, flat.win_t, flat.win_v, flat.win_f0,
+                flat.win_f1, self._gv, self._u, self._m, self._cut, out,
+            )  # fmt: skip
+        for r in np.flatnonzero(status == 2).tolist():
+            node = int(k[r]) + int(fs[r] >= 1.0)
+            _, d, h = self._cost._node(self._c[int(q[r])], node)
+            end = float(s[r]) - d
+            out[r] = -np.inf if h or not np.isfinite(end) else end
+        return out
+
     def _inner(self, q: IntArray, k: IntArray, fs: FloatArray) -> tuple[FloatArray, BoolArray]:
         """(ΔSOC, cut-off) strictly inside SOC intervals: ``TableCostModel._inner_speeds`` and
         ``_at_speeds`` for all the tasks at once."""
@@ -244,24 +282,10 @@ class TableEnds:
             miss = pid < 0
             flat.add_pairs(qr[miss], k[miss])
             pid = flat.pid[qr, k]
-        kern = self._kernels
-        if kern is not None:
-            seg = np.empty(pid.shape[0], dtype=np.int64)
-            kern[0](pid, fs, flat.pair_start, flat.seg_t, seg)
-        else:
-            seg = np.searchsorted(flat.seg_key, _keys(pid, fs), side="right") - 1
+        seg = np.searchsorted(flat.seg_key, _keys(pid, fs), side="right") - 1
         wid = flat.seg_wid[seg]
         if (wid < 0).any():
             flat.add_windows(seg[wid < 0])
-        if kern is not None:
-            delta = np.empty(pid.shape[0])
-            hits = np.empty(pid.shape[0], dtype=bool)
-            kern[1](
-                q, k, fs, seg, flat.seg_f0, flat.seg_f1, flat.seg_v, flat.seg_wid,
-                flat.win_active, flat.win_start, flat.win_t, flat.win_v, flat.win_f0,
-                flat.win_f1, self._gv, self._u, self._m, self._cut, delta, hits,
-            )  # fmt: skip
-            return delta, hits
         f_best = (1.0 - fs) * flat.seg_f0[seg] + fs * flat.seg_f1[seg]
         v = flat.seg_v[seg].copy()
         wid = flat.seg_wid[seg]

@@ -2,13 +2,14 @@
 extra ``fast``).
 
 The same floating-point operations in the same order as the numpy path of
-:meth:`TableEnds._inner`, one query at a time, compiled without ``fastmath`` (IEEE arithmetic,
-no reassociation, no contraction into fused multiply-adds), so the answers are the numpy path's
-to the last bit (``tests/planner/test_subset_dp.py`` compares them with tolerance 0). The
-sorted-key searches become a bisection inside each (task, interval) pair's and each window's
-own run of breakpoints: the last breakpoint at or below the query, as ``searchsorted(...,
-side="right") - 1`` over the ``(number, breakpoint)`` keys. Without numba (or with
-``SOCPLAN_NO_NUMBA=1``) the numpy path is used. The compiled code is cached on disk
+:meth:`TableEnds.ends` (``bracket``, scan segment, refinement, interpolant), one query at a
+time, compiled without ``fastmath`` (IEEE arithmetic, no reassociation, no contraction into
+fused multiply-adds), so the answers are the numpy path's to the last bit
+(``tests/planner/test_subset_dp.py`` compares them with tolerance 0).
+The sorted-key searches become a bisection inside each (task, interval) pair's and each
+window's own run of breakpoints: the last breakpoint at or below the query, as
+``searchsorted(..., side="right") - 1`` over the ``(number, breakpoint)`` keys. Without numba
+(or with ``SOCPLAN_NO_NUMBA=1``) the numpy path is used. The compiled code is cached on disk
 (``cache=True``).
 """
 
@@ -20,7 +21,7 @@ from types import ModuleType
 
 import numpy as np
 
-__all__ = ["dp_kernels", "kernels"]
+__all__ = ["dp_kernels", "ends_kernels"]
 
 
 _module: ModuleType | None = None
@@ -42,11 +43,10 @@ def _load() -> ModuleType | None:
     return _module
 
 
-def kernels() -> tuple[Callable[..., None], Callable[..., None]] | None:
-    """The compiled query kernels ``(segments, evaluate)`` (compiled or loaded on first use),
-    or None when numba is not installed or ``SOCPLAN_NO_NUMBA`` is set."""
+def ends_kernels() -> tuple[Callable[..., None], Callable[..., None]] | None:
+    """The compiled whole-query kernels ``(locate, end_socs)``, or None."""
     kern = _load()
-    return None if kern is None else (kern.segments, kern.evaluate)
+    return None if kern is None else (kern.locate, kern.end_socs)
 
 
 def dp_kernels() -> tuple[Callable[..., int], Callable[..., None]] | None:
@@ -60,13 +60,16 @@ def _warm(kern: ModuleType) -> None:
     i1 = np.zeros(1, dtype=np.int64)
     f1 = np.full(1, 0.5)
     out = np.zeros(1, dtype=np.int64)
-    kern.segments(i1, f1, np.array([0, 1], dtype=np.int64), np.zeros(1), out)
     gv = np.array([1.0, 2.0, 3.0])
     u = np.ones((1, 2, 3))
-    kern.evaluate(
-        i1, i1, f1, i1, f1, f1, f1 + 1.0, i1, np.zeros(1, dtype=np.bool_),
+    gs = np.array([0.0, 0.5, 1.0])
+    st = np.zeros(1, dtype=np.int64)
+    kern.locate(i1, f1, i1, gs, np.zeros((1, 2), dtype=np.int64), np.array([0, 1], dtype=np.int64),
+                np.zeros(1), i1, out, np.zeros(1), out.copy(), st)  # fmt: skip
+    kern.end_socs(
+        st, f1, i1, i1, f1, i1, f1, f1, f1 + 1.0, i1, np.zeros(1, dtype=np.bool_),
         np.array([0, 1], dtype=np.int64), np.zeros(1), f1, f1, f1, gv, u, u,
-        np.zeros((1, 2, 3), dtype=np.bool_), np.zeros(1), np.zeros(1, dtype=np.bool_),
+        np.zeros((1, 2, 3), dtype=np.bool_), np.zeros(1),
     )  # fmt: skip
     value = np.array([0.5, -np.inf])
     jj, src = np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64)

@@ -218,9 +218,9 @@ def test_sorties_of_exact_policies_equal_one_dp_per_sortie(
 def test_compiled_queries_are_the_numpy_path_to_the_last_bit(default_table: DeltaSocTable) -> None:
     # numba's kernels (the `fast` extra) against the numpy path, tolerance 0: the same
     # operations in the same order; both gather their windows on their own copy of the model.
-    from planner.schedule.task_ends_compiled import kernels
+    from planner.schedule.task_ends_compiled import ends_kernels
 
-    if kernels() is None:
+    if ends_kernels() is None:
         pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
     rng = np.random.default_rng(31)
     tasks = [
