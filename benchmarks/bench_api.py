@@ -14,14 +14,17 @@ IX from SOC 0.47, docs/examples/table_ix.json: NO-GO tasks and sortie advice), a
 Targets (issue 17): ≤ 2 ms server CPU per plan of ≤ 12 tasks with sorties; p99 ≤ 20 ms at
 200 req/s.
 
-``--baseline-ref REF`` first runs the service of git ref REF (from a temporary worktree), then
+``--baseline-ref REF`` also runs the service of git ref REF (from a temporary worktree) beside
 this checkout's, with the same client, machine and hello-world figures: the "before" and "after"
-of a change in one run. ``--repo PATH`` runs the service from another checkout instead of this
-one. Server CPU counts the service process and its work-pool processes (``api.workers``).
+of a change in one run. Both services are up at once and each phase runs on one, then the other;
+``--rounds N`` repeats the whole sequence N times and prints medians (and the CPU's min–max), so
+that a change of the shared machine's load falls on both alike. ``--repo PATH`` runs the service
+from another checkout instead of this one. Server CPU counts the service process and its
+work-pool processes (``api.workers``).
 
 Run::
 
-    python benchmarks/bench_api.py [--rate 200] [--duration 10] [--baseline-ref REF]
+    python benchmarks/bench_api.py [--rate 200] [--duration 10] [--rounds 3] [--baseline-ref REF]
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -124,32 +128,45 @@ def start_hello(port: int) -> subprocess.Popen[str]:
 def row(name: str, r: dict[str, Any]) -> str:
     return (
         f"| {name} | {r['requests']} | {r['rps']:.0f} | {r['p50_ms']:.1f} | {r['p99_ms']:.1f} | "
-        f"{r['max_ms']:.0f} | {r['cpu_ms']:.2f} | {json.dumps(r['codes'])} |"
+        f"{r['max_ms']:.0f} | {r['cpu_ms']:.2f} | {r['cpu_min_ms']:.2f}–{r['cpu_max_ms']:.2f} | "
+        f"{json.dumps(r['codes'])} |"
     )
 
 
-def run_service(
-    args: argparse.Namespace,
-    label: str,
-    port: int,
-    proc: subprocess.Popen[str],
-    results: dict[str, dict[str, Any]],
-) -> None:
-    """The health and plan phases of one service (``label`` prefixes the phase names)."""
+def prepare_service(args: argparse.Namespace, port: int, proc: subprocess.Popen[str]) -> None:
+    """Wait for a service, warm its prepared task curves, fill its store (``--max-kept``)."""
     base = f"http://127.0.0.1:{port}"
     wait_up(f"{base}/v1/health", proc, 600)
     for name in args.bodies.split(","):  # warm the prepared task curves
         httpx.post(f"{base}/v1/plans", json=BODIES[name], timeout=60)
     if args.max_kept > 0:  # fill the store to its limit: every timed plan then removes one
         fill_store(f"{base}/v1/plans", args.max_kept)
-    settle(proc.pid)
-    results[f"{label} GET /v1/health"] = hey_phase(
-        f"{base}/v1/health", None, args.rate, args.duration, args.connections, proc.pid
-    )
+
+
+def phases(args: argparse.Namespace) -> list[tuple[str, str, Any]]:
+    """(phase name, path, body) of one service, in order: health, then each body."""
+    out: list[tuple[str, str, Any]] = [("GET /v1/health", "/v1/health", None)]
     for name in args.bodies.split(","):
-        results[f"{label} POST /v1/plans {name}"] = hey_phase(
-            f"{base}/v1/plans", BODIES[name], args.rate, args.duration, args.connections, proc.pid
-        )
+        out.append((f"POST /v1/plans {name}", "/v1/plans", BODIES[name]))
+    return out
+
+
+def median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One phase's figures over its rounds: the median of each, the CPU's min and max, the
+    answers and status codes summed."""
+    out: dict[str, Any] = {}
+    for key in ("rps", "p50_ms", "p99_ms", "max_ms", "cpu_ms"):
+        out[key] = statistics.median(r[key] for r in runs)
+    out["cpu_min_ms"] = min(r["cpu_ms"] for r in runs)
+    out["cpu_max_ms"] = max(r["cpu_ms"] for r in runs)
+    out["requests"] = sum(r["requests"] for r in runs)
+    codes: dict[str, int] = {}
+    for r in runs:
+        for code, n in r["codes"].items():
+            codes[code] = codes.get(code, 0) + n
+    out["codes"] = codes
+    out["rounds"] = len(runs)
+    return out
 
 
 def fill_store(url: str, n: int) -> None:
@@ -174,6 +191,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--bodies", default=",".join(BODIES), help="comma-separated body names")
     ap.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="repeat every phase this many times; within a round each phase runs on every "
+        "service in turn (before, after), so a change of the machine's load hits both alike; "
+        "the table gives medians and the CPU's spread",
+    )
+    ap.add_argument(
         "--max-kept",
         type=int,
         default=0,
@@ -187,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         print("bench_api: needs `hey` (apt-get install -y hey)", file=sys.stderr)
         return 2
     env = {"SOCPLAN_PLANS_MAX_KEPT": str(args.max_kept)} if args.max_kept > 0 else {}
-    results: dict[str, dict[str, Any]] = {}
+    runs: dict[str, list[dict[str, Any]]] = {}
     load0 = load_average()
     with tempfile.TemporaryDirectory() as tmp:
         services: list[tuple[str, Path]] = []
@@ -201,42 +226,56 @@ def main(argv: list[str] | None = None) -> int:
         services.append(("after" if services else "socplan", args.repo.resolve()))
         hport = free_port()
         hello = start_hello(hport)
+        procs: list[tuple[str, int, subprocess.Popen[str]]] = []
         try:
             wait_up(f"http://127.0.0.1:{hport}/hello", hello, 60)
             hello_url = f"http://127.0.0.1:{hport}/hello"
-            results["hello GET"] = hey_phase(
-                hello_url, None, args.rate, args.duration, args.connections, hello.pid
-            )
-            results["hello POST (Table IX body)"] = hey_phase(
-                hello_url, BODIES["all-go"], args.rate, args.duration, args.connections, hello.pid
-            )
-            for k, (label, repo) in enumerate(services):
+            for k, (label, repo) in enumerate(services):  # all up at once: rounds interleave
                 data = Path(tmp) / f"data-{k}"
                 data.mkdir()
                 for table in (Path(tmp) / f"data-{k - 1}").glob("*.npz"):
                     shutil.copy(table, data)  # the same table: built once per run
                 sport = free_port()
-                socplan = start_socplan(repo, data, sport, env)
-                try:
-                    run_service(args, label, sport, socplan, results)
-                finally:
-                    stop(socplan)
+                procs.append((label, sport, start_socplan(repo, data, sport, env)))
+                prepare_service(args, sport, procs[-1][2])
+            for _, _, proc in procs:
+                settle(proc.pid)
+            for _ in range(args.rounds):
+                for name, body in (("hello GET", None), ("hello POST (Table IX body)", "all-go")):
+                    runs.setdefault(name, []).append(
+                        hey_phase(hello_url, body and BODIES[body], args.rate, args.duration,
+                                  args.connections, hello.pid)
+                    )  # fmt: skip
+                for name, path, body in phases(args):
+                    for label, sport, proc in procs:
+                        runs.setdefault(f"{label} {name}", []).append(
+                            hey_phase(f"http://127.0.0.1:{sport}{path}", body, args.rate,
+                                      args.duration, args.connections, proc.pid)
+                        )  # fmt: skip
         finally:
+            for _, _, proc in procs:
+                stop(proc)
             stop(hello)
             if args.baseline_ref is not None:
                 subprocess.run(
                     ["git", "-C", str(ROOT), "worktree", "remove", "--force",
                      str(Path(tmp) / "baseline")], capture_output=True,
                 )  # fmt: skip
+    results = {name: median_of(r) for name, r in runs.items()}
     load1 = load_average()
     print(
         f"hey -c {args.connections}, {args.rate:g} req/s offered, {args.duration:g} s per phase; "
         f"service from {args.repo}"
         + (f", before: git ref {args.baseline_ref}" if args.baseline_ref else "")
         + (f"; store full at plans_max_kept {args.max_kept}" if args.max_kept > 0 else "")
+        + f"; {args.rounds} round(s), the phases of the services interleaved in each; figures "
+        "are medians over the rounds, CPU with its min–max"
     )
-    print("| phase | answered | req/s | p50 ms | p99 ms | max ms | server CPU ms/req | codes |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| phase | answered | req/s | p50 ms | p99 ms | max ms | server CPU ms/req "
+        "| CPU min–max | codes |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
         print(row(name, r))
     print(
