@@ -41,7 +41,7 @@ from planner.battery.parameters import PackParams
 from planner.battery.simulate import BatteryState, simulate_power
 from planner.drone.profile import SEGMENT_NAMES, delivery_profile, segment_table
 from planner.errors import InfeasibleError, ParameterError
-from planner.safety.voltage_bound import rested_voltage_bound
+from planner.safety.voltage_bound import rested_voltage_bound, rested_voltage_upper
 
 __all__ = [
     "ANCHOR_MIN_C_RATE",
@@ -258,9 +258,12 @@ class VoltageForecast:
     multiplier, resistance_factor : the power and resistance factors used [1]
     soc_start : the SOC_eff the simulation started from [1]
     anchor_delta_v : the correction the vehicle's voltage under load gave (0: none) [V]
-    bound : ``min_voltage_v`` is the closed-form lower bound of
+    bound : ``"lower"``: ``min_voltage_v`` is the closed-form lower bound of
         :mod:`planner.safety.voltage_bound` (the ECM was not run: the bound already clears
-        the cut-off plus the margin) and ``soc_end`` the lowest SOC_eff it allows
+        the cut-off plus the margin) and ``soc_end`` the lowest SOC_eff it allows;
+        ``"upper"``: ``min_voltage_v`` is an upper bound already below the cut-off plus the
+        margin (or the cut-off, ``hit_cutoff``, when the bound shows the pack cannot carry
+        the route) and ``soc_end`` the highest SOC_eff it allows; ``""``: the ECM's forecast
     """
 
     min_voltage_v: float
@@ -273,7 +276,7 @@ class VoltageForecast:
     resistance_factor: float
     soc_start: float
     anchor_delta_v: float = 0.0
-    bound: bool = False
+    bound: str = ""
 
     @property
     def headroom_v(self) -> float:
@@ -307,10 +310,14 @@ class VoltageForecast:
         where = SEGMENT_WORDS.get(self.where, self.where)
         limit = f"cut-off {self.cutoff_v:.2f} V + {self.margin_v:.2f} V margin"
         if self.hit_cutoff:
-            return f"predicted to reach the cut-off under load in {where} ({limit}; {factors})"
-        if self.bound:  # a lower bound: printed rounded down
+            how = " (closed-form bound)" if self.bound else ""
+            return f"predicted to reach the cut-off under load{how} in {where} ({limit}; {factors})"
+        if self.bound == "lower":  # printed rounded down
             low = math.floor(self.min_voltage_v * 100.0) / 100.0
             return f"≥ {low:.2f} V under load (closed-form bound) in {where}, {limit} ({factors})"
+        if self.bound == "upper":  # printed rounded up
+            high = math.ceil(self.min_voltage_v * 100.0) / 100.0
+            return f"≤ {high:.2f} V under load (closed-form bound) in {where}, {limit} ({factors})"
         return f"predicted {self.min_voltage_v:.2f} V under load in {where}, {limit} ({factors})"
 
 
@@ -460,11 +467,11 @@ def forecast_voltage(
     max_step_s : longest step inside a piece [s]
     anchor : in flight, what the vehicle's voltage under load showed (:func:`load_anchor`):
         every step's voltage is corrected by it (:class:`LoadAnchor`); None: the model alone
-    screen : first try the closed-form lower bound
-        (:func:`planner.safety.voltage_bound.rested_voltage_bound`) where it applies (a rested
-        pack, no unavailable charge, no anchor, a margin ≥ 0): when it clears the cut-off plus
-        the margin the ECM is not run and the forecast says the bound (``bound``); the
-        decision is the one the ECM gives (tested)
+    screen : first try the closed-form bounds of :mod:`planner.safety.voltage_bound` where
+        they apply (a rested pack, no unavailable charge, no anchor, a margin ≥ 0): when the
+        lower bound clears the cut-off plus the margin, or the upper bound is already below
+        it, the ECM is not run and the forecast says the bound (``bound``); the decision is
+        the one the ECM gives (tested)
     """
     for name, v in (("soc_eff", soc_eff), ("multiplier", multiplier),
                     ("resistance_factor", resistance_factor), ("margin_v", margin_v),
@@ -487,7 +494,13 @@ def forecast_voltage(
         )
         if b is not None:
             return VoltageForecast(b.min_voltage_v, b.where, cutoff, float(margin_v), False,
-                                   b.soc_low, float(multiplier), rf, s0, bound=True)  # fmt: skip
+                                   b.soc_low, float(multiplier), rf, s0, bound="lower")  # fmt: skip
+        u = rested_voltage_upper(p, pieces, s0, float(multiplier))
+        if u is not None and u.min_voltage_v < cutoff + float(margin_v):
+            hit = u.min_voltage_v < cutoff  # the ECM stops there (or cannot deliver the power)
+            return VoltageForecast(cutoff if hit else u.min_voltage_v,
+                                   u.where, cutoff, float(margin_v), hit, u.soc_low,
+                                   float(multiplier), rf, s0, bound="upper")  # fmt: skip
     power, dt, names = _grid(pieces, max_step_s)
     power = power * float(multiplier)
     unavail = min(max(float(unavailable_soc), 0.0), 1.0 - s0)

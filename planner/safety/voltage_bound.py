@@ -49,9 +49,15 @@ from planner.battery.parameters import (
     SocTable,
     UsableCapacityTable,
 )
-from planner.battery.parameters.cell import RESISTANCE_FLOOR_OHM
+from planner.battery.parameters.cell import CAPACITANCE_FLOOR_F, RESISTANCE_FLOOR_OHM
 
-__all__ = ["BOUND_SLACK_V", "VoltageBound", "curve_range", "rested_voltage_bound"]
+__all__ = [
+    "BOUND_SLACK_V",
+    "VoltageBound",
+    "curve_range",
+    "rested_voltage_bound",
+    "rested_voltage_upper",
+]
 
 #: Room left for floating point between the bound and the simulation [V] (assumption: both
 #: are sums of a few dozen double-precision terms of ~10 V, each exact to ~1e-15 relative;
@@ -207,3 +213,83 @@ def rested_voltage_bound(
     if not math.isfinite(v_low):
         return None
     return VoltageBound(v_low - BOUND_SLACK_V, where, s_lo)
+
+
+def rested_voltage_upper(
+    pack: PackParams,
+    pieces: Sequence[_Piece],
+    soc_eff: float,
+    multiplier: float,
+) -> VoltageBound | None:
+    """An upper bound of the ECM forecast's minimum voltage from a rested pack at
+    ``soc_eff`` (None: not bounded here). ``soc_low`` is then the highest SOC_eff the route can
+    be at when it ends [1]; ``min_voltage_v`` −inf means the power cannot be delivered at all.
+
+    Every step's voltage is at most ``V_max``, the largest OCV on ``[0, s0]``, so each draws at
+    least ``P/V_max``: the SOC_eff at the end of piece ``j`` is at most ``s_j = s0 −
+    Σ_{j'≤j} P_j'·d_j'/(V_max·Q)`` (the unavailable charge only lowers it). Within the piece
+    each RC voltage starts ≥ 0 and moves towards ``i·R ≥ (P_j/V_max)·R_min`` with a decay at
+    most ``e^(−dt/τ_max)`` per step, so at its end it is at least
+    ``(P_j/V_max)·R_min·(1 − e^(−d_j/τ_max))`` (``R_min``, ``τ_max = R_max·C_max`` on the SOC
+    interval). The probe step at the piece's end then has ``e ≤ OCV_max − V_TS − V_TL`` and
+    ``R_0 ≥ R_0,min`` on ``[0, s_j]``, and its voltage is at most the larger root of
+    ``v² − e·v + R_0,min·P_j = 0`` (no real root: the power cannot be delivered there).
+    The ECM's minimum over the steps that draw power is at most the lowest of these (if it
+    stops earlier, it reached the cut-off).
+    """
+    cell = pack.cell
+    s0 = min(max(float(soc_eff), 0.0), 1.0)
+    q = float(pack.capacity_as)
+    r_scale = pack.n_series / pack.n_parallel * (1.0 + pack.resistance_growth_frac)
+    c_scale = pack.n_parallel / pack.n_series / (1.0 + pack.resistance_growth_frac)
+    floor_rc = float(cell.rc_soc_floor)
+    inv_eta = 1.0 / float(pack.converter_efficiency)
+    top = curve_range(cell.voc_v, 0.0, s0)
+    if top is None or not pieces:
+        return None
+    v_max = pack.n_series * top[1]
+    if not v_max > 0.0:
+        return None
+    energy = 0.0
+    v_high, where, s_hi = math.inf, "", s0
+    for piece in pieces:
+        d = float(piece.duration_s)
+        if d <= 0.0:
+            continue
+        p = float(piece.power_w) * float(multiplier) * inv_eta
+        if not (math.isfinite(p) and p >= 0.0):
+            return None
+        energy += p * d
+        s_hi = s0 - energy / (v_max * q)
+        if p == 0.0:
+            continue
+        if not s_hi > 0.0:  # the route can empty the pack: the forecast stops (cut-off)
+            return VoltageBound(-math.inf, str(piece.name), 0.0)
+        ocv = curve_range(cell.voc_v, 0.0, s_hi)
+        r0 = curve_range(cell.r_series_ohm, 0.0, s_hi)
+        a, b = floor_rc, max(s_hi, floor_rc)
+        ranges = [curve_range(c, a, b) for c in (cell.r_ts_ohm, cell.c_ts_f, cell.r_tl_ohm,
+                                                  cell.c_tl_f)]  # fmt: skip
+        if ocv is None or r0 is None or any(x is None for x in ranges):
+            return None
+        (rts_lo, rts_hi), (_, cts_hi), (rtl_lo, rtl_hi), (_, ctl_hi) = (
+            x for x in ranges if x is not None
+        )
+        i_lo = p / v_max
+        rc = 0.0
+        for r_lo, r_hi, c_hi in ((rts_lo, rts_hi, cts_hi), (rtl_lo, rtl_hi, ctl_hi)):
+            tau = (
+                r_scale * max(r_hi, RESISTANCE_FLOOR_OHM) * c_scale * max(c_hi, CAPACITANCE_FLOOR_F)
+            )
+            rc += i_lo * r_scale * max(r_lo, RESISTANCE_FLOOR_OHM) * -math.expm1(-d / tau)
+        e = pack.n_series * ocv[1] - rc
+        r0_min = r_scale * max(r0[0], RESISTANCE_FLOOR_OHM)
+        disc = e * e - 4.0 * r0_min * p
+        if not (e > 0.0 and disc >= 0.0):
+            return VoltageBound(-math.inf, str(piece.name), s_hi)
+        v_j = 0.5 * (e + math.sqrt(disc))
+        if v_j < v_high:
+            v_high, where = v_j, str(piece.name)
+    if not math.isfinite(v_high):
+        return None
+    return VoltageBound(v_high + BOUND_SLACK_V, where, s_hi)

@@ -258,10 +258,7 @@ def test_first_fit_sorties_of_the_optimal_policy_keep_their_orders(
 
 #: The voltage sentence of a reason: the ECM's forecast or the closed-form bound's (the one
 #: documented difference between the two paths; everything else must be identical).
-_VOLTAGE_SENTENCE = re.compile(
-    r"(predicted \d+\.\d\d V under load|≥ \d+\.\d\d V under load \(closed-form bound\)) in "
-    r"[^,]+, cut-off"
-)
+_VOLTAGE_SENTENCE = re.compile(r"(?:predicted|[≥≤]) [^;]*?under load.*?from SOC \d+\.\d{3}\)")
 
 
 def _unvoltaged(doc: Any) -> Any:
@@ -270,7 +267,7 @@ def _unvoltaged(doc: Any) -> Any:
     if isinstance(doc, list):
         return [_unvoltaged(v) for v in doc]
     if isinstance(doc, str):
-        return _VOLTAGE_SENTENCE.sub("<voltage>, cut-off", doc)
+        return _VOLTAGE_SENTENCE.sub("<voltage>", doc)
     return doc
 
 
@@ -284,7 +281,7 @@ def test_voltage_screen_keeps_every_decision(default_table: DeltaSocTable) -> No
     from planner.safety import voltage as voltage_module
 
     rng = random.Random(300)
-    seen = {"bound": 0, "ecm": 0}
+    seen = {"lower": 0, "upper": 0, "ecm": 0}
     for case in range(40):
         n = rng.randint(1, 9)
         tasks = _random_set(rng, n)
@@ -310,9 +307,9 @@ def test_voltage_screen_keeps_every_decision(default_table: DeltaSocTable) -> No
                 for row in p.tasks:
                     v = row.decision_detail.voltage
                     if v is not None:
-                        seen["bound" if v.bound else "ecm"] += 1
+                        seen[v.bound or "ecm"] += 1
         _compare(_unvoltaged(docs[0]), _unvoltaged(docs[1]), f"case {case}")
-    assert seen["bound"] > 0 and seen["ecm"] > 0, seen
+    assert min(seen.values()) > 0, seen
 
 
 def test_compiled_envelope_walk_is_the_numpy_walk_to_the_last_bit(

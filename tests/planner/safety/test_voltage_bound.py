@@ -1,8 +1,10 @@
-"""The closed-form lower bound of the voltage under load (planner.safety.voltage_bound)
-against the ECM forecast it stands in for (planner.safety.voltage.forecast_voltage).
+"""The closed-form bounds of the voltage under load (planner.safety.voltage_bound) against the
+ECM forecast they stand in for (planner.safety.voltage.forecast_voltage).
 
-The bound must never be optimistic: wherever it answers, the ECM simulation of the same route
-reaches no cut-off and its minimum voltage is at or above the bound — checked with tolerance 0
+The lower bound must never be optimistic: wherever it answers, the ECM simulation of the same
+route reaches no cut-off and its minimum voltage is at or above the bound; the upper bound is
+at or above the ECM's minimum (a cut-off where it is below the cut-off) — checked with
+tolerance 0
 on random routes (constant-power pieces up to 4C per cell, 1 s to 10 min each), on five packs
 (two SOC-table cells, the Chen fit cell, a 96S TEV pack; Kim–Qiao, usable-capacity table and no
 rate-capacity term), power multipliers ×1–×3, resistance factors ×1–×6, margins 0–0.5 V,
@@ -37,7 +39,7 @@ from planner.safety.voltage import (
     pieces_of,
     scaled_pack,
 )
-from planner.safety.voltage_bound import curve_range, rested_voltage_bound
+from planner.safety.voltage_bound import curve_range, rested_voltage_bound, rested_voltage_upper
 from planner.table import DroneModel
 
 
@@ -87,7 +89,7 @@ def _route(rng: random.Random, pack: PackParams) -> list[Piece]:
 def test_bound_is_never_above_the_ecm_minimum(name: str) -> None:
     pack = PACKS[name]
     rng = random.Random(sum(map(ord, name)))
-    answered = 0
+    answered = caught = not_ok = 0
     runs = 80
     for case in range(runs):
         pieces = _route(rng, pack)
@@ -108,6 +110,17 @@ def test_bound_is_never_above_the_ecm_minimum(name: str) -> None:
         b = rested_voltage_bound(
             scaled_pack(pack, rf), pieces, soc, mult, pack.v_cutoff_v + margin, PROBE_STEP_S
         )
+        u = rested_voltage_upper(scaled_pack(pack, rf), pieces, soc, mult)
+        if u is not None:  # the upper bound: at or above the ECM's minimum
+            if not ecm.hit_cutoff:
+                assert ecm.min_voltage_v <= u.min_voltage_v, (case, u, ecm)
+                assert ecm.soc_end <= u.soc_low, (case, u, ecm)
+            if u.min_voltage_v < pack.v_cutoff_v:
+                assert ecm.hit_cutoff, (case, u, ecm)
+            if u.min_voltage_v < pack.v_cutoff_v + margin:  # the screen's NO-GO
+                assert not ecm.ok, (case, u, ecm)
+                caught += 1
+        not_ok += not ecm.ok
         if b is None:
             continue
         answered += 1
@@ -119,6 +132,9 @@ def test_bound_is_never_above_the_ecm_minimum(name: str) -> None:
     # the bound is a screen, not a formality: it answers for a good part of these routes
     # (measured 22–46 of 80 per pack)
     assert answered >= runs // 5, answered
+    # the upper bound decides most of the routes the ECM says NO-GO to (measured 19–38 of
+    # 24–44 per pack)
+    assert caught >= not_ok // 2, (caught, not_ok)
 
 
 def test_bound_on_delivery_profiles_of_the_default_model() -> None:
@@ -159,7 +175,7 @@ def test_screened_forecast_says_the_bound_and_decides_as_the_ecm() -> None:
     pieces = pieces_of(delivery_profile(model.airframe, 0.2, 800.0, 10.0, model.mission).segments)
     ecm = forecast_voltage(model.pack, pieces, 0.8)
     scr = forecast_voltage(model.pack, pieces, 0.8, screen=True)
-    assert scr.bound and not ecm.bound
+    assert scr.bound == "lower" and not ecm.bound
     assert scr.ok == ecm.ok and scr.min_voltage_v <= ecm.min_voltage_v
     text = scr.describe()
     assert "(closed-form bound)" in text and "V under load" in text
@@ -170,7 +186,16 @@ def test_screened_forecast_says_the_bound_and_decides_as_the_ecm() -> None:
     low = forecast_voltage(
         model.pack, pieces, 0.8, resistance_factor=6.0, multiplier=3.0, screen=True
     )
-    assert not low.bound and not low.ok
+    assert not low.ok and low.bound != "lower"
+    # the upper bound's NO-GO, printed rounded up, and the ECM's NO-GO of the same route
+    sag = forecast_voltage(model.pack, pieces, 0.3, resistance_factor=4.0, screen=True)
+    assert sag.bound == "upper" and not sag.ok, sag
+    assert not forecast_voltage(model.pack, pieces, 0.3, resistance_factor=4.0).ok
+    text = sag.describe()
+    assert "(closed-form bound)" in text
+    if not sag.hit_cutoff:
+        shown = float(text.split("≤ ")[1].split(" V")[0])
+        assert shown - 0.01 < sag.min_voltage_v <= shown
 
 
 def test_screen_is_not_used_where_it_cannot_bound() -> None:
