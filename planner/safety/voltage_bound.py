@@ -31,7 +31,11 @@ V_T`` — the same GO the simulation gives. Otherwise the bound says nothing and
 The curves' ranges on an SOC interval are closed forms: a Chen fit
 ``a0·e^(−a1·s) + (a2 + a3·s − a4·s² + a5·s³)`` is bounded by the exponential's values at the
 ends plus the cubic's values at the ends and its stationary points; a SOC table by its values
-at the ends and the knots inside. Pure computation.
+at the ends and the knots inside.
+
+:func:`rested_voltage_upper` is the mirror image: an upper bound of the same minimum (every
+step draws at least ``P/V_max``), so that a route certainly below the cut-off plus the margin
+is a NO-GO without the simulation. Pure computation.
 """
 
 from __future__ import annotations
