@@ -5,14 +5,16 @@ step compares the current line with every steeper one (some 800 per SOC interval
 never seen) in a handful of numpy calls, and a task's envelopes take some 10–30 steps. This
 is the same walk in scalar loops — the same subtraction, division and comparisons per line,
 in IEEE arithmetic (numba without ``fastmath``) — so it gives the same breakpoints and
-lines to the last bit (tested against the numpy walk). Without numba, or for lines that
-are not all finite, the numpy walk runs. The compiled code is cached on disk (numba's
-``cache=True``); the first call in a process compiles or loads it.
+lines to the last bit (tested against the numpy walk). Without numba (or with
+``SOCPLAN_NO_NUMBA=1``), or for lines that are not all finite, the numpy walk runs. The
+compiled code is cached on disk (numba's ``cache=True``); the first call in a process
+compiles or loads it.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -72,6 +74,8 @@ def _load() -> Callable[..., int] | None:
     global _compiled, _tried
     if not _tried:
         _tried = True
+        if os.environ.get("SOCPLAN_NO_NUMBA"):
+            return None
         try:
             import numba  # type: ignore[import-untyped,unused-ignore]
         except ImportError:

@@ -322,7 +322,7 @@ def test_compiled_envelope_walk_is_the_numpy_walk_to_the_last_bit(
     from planner.schedule.table_envelope import _numpy_walk, allowed
 
     if not envelope_walk.available():
-        pytest.skip("numba is not installed (the extra 'fast'): the numpy walk is the only one")
+        pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
     fast = TableCostModel(default_table)
     rng = np.random.default_rng(41)
     cases = []
