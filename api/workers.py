@@ -68,6 +68,7 @@ PRELOAD = (
     "api.taskfile",
     "planner.car",
     "planner.schedule",
+    "planner.schedule.kernels_preload",  # numba's exact-order kernels, once for all workers
     "planner.fleet",
 )
 

@@ -16,6 +16,7 @@ window's own run of breakpoints: the last breakpoint at or below the query, as
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from types import ModuleType
 
@@ -38,7 +39,15 @@ def _load() -> ModuleType | None:
             from planner.schedule import _schedule_kernels as kern
         except ImportError:  # numba is not installed
             return None
-        _warm(kern)
+        try:
+            _warm(kern)
+        except Exception as exc:  # a numba that cannot compile them: the numpy path, said once
+            warnings.warn(
+                f"planner.schedule: numba kernels unavailable ({exc!r}); the numpy path is used",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
         _module = kern
     return _module
 
