@@ -106,3 +106,33 @@ def test_sim_config_file_sets_the_simulated_vehicle(
         proc.wait(timeout=10)
         if proc.stdout is not None:
             proc.stdout.close()
+
+
+def test_serve_freezes_its_start_up_heap_once_ready(
+    tmp_path: Path, default_table_file: Path
+) -> None:
+    """``socplan serve`` calls :func:`api.server.freeze_heap` when the app is ready: its log
+    says how many objects were frozen, after "ready" and before the first request is served."""
+    import httpx
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SOCPLAN_")}
+    env |= {"PYTHONPATH": str(ROOT), "SOCPLAN_TABLE_PATH": str(default_table_file)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "api", "serve", "--port", "0", "--data-dir", str(tmp_path / "d"),
+         "--log-level", "info"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None and proc.stderr is not None
+        url = proc.stdout.readline().split()[3]  # "socplan: serving on URL (docs: /docs)"
+        # the first request is served after the freeze: its log line is written by then
+        assert httpx.get(f"{url}/v1/health", timeout=10).status_code == 200
+    finally:
+        proc.kill()
+        _, err = proc.communicate(timeout=10)
+    lines = err.splitlines()
+    ready = next(i for i, line in enumerate(lines) if "api.app: ready in" in line)
+    frozen = next(i for i, line in enumerate(lines) if "objects frozen" in line)
+    assert frozen > ready
+    count = int(lines[frozen].split("gc: ")[1].split()[0])
+    assert count > 50_000, lines[frozen]  # the whole start-up heap, not a handful
