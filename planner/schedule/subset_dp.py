@@ -264,8 +264,9 @@ def subset_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str = "
     return dp
 
 
-_RECENT = threading.local()  # per thread: the last few DPs, by the identity of their inputs
-_RECENT_SIZE = 4
+_RECENT = threading.local()  # per thread: the DPs of the last task list, by identity
+#: DPs kept per thread (assumption: a plan asks for two, from its SOC and from a full battery).
+_RECENT_SIZE = 2
 
 
 def shared_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str) -> SubsetDP:
@@ -292,6 +293,7 @@ def shared_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str) ->
             found: SubsetDP = hit
             return found
     dp = subset_dp(cost, tasks, soc0, mode)
+    # only the DPs of this task list stay (an earlier request's are dropped, not kept alive)
+    recent[:] = [e for e in recent if e[1] is tasks][-(_RECENT_SIZE - 1) :]
     recent.append((cost, tasks, tuple(tasks), float(soc0), mode, dp))
-    del recent[:-_RECENT_SIZE]
     return dp
