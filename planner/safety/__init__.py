@@ -13,7 +13,9 @@ with its reasons; the planner, the REST go/no-go and the executor use it alike:
 * :mod:`planner.safety.state` — a vehicle's stored safety document → those inputs, the same
   way for the executor and the REST go/no-go;
 * :mod:`planner.safety.voltage` — the minimum voltage under load along a route on the ECM
-  (the learned power, the resistance seen) against the cut-off plus a margin;
+  (the learned power, the resistance seen) against the cut-off plus a margin; the vehicle's
+  own voltage under load as an anchor in :mod:`planner.safety.voltage_anchor`, the route's
+  constant-power pieces in :mod:`planner.safety.voltage_pieces` (both re-exported by it);
 * :mod:`planner.safety.options` — in flight: go on, RTL with the parcel or stay at the
   destination, compared by their predicted end SOC and voltage;
 * :mod:`planner.safety.anomaly` — a battery unlike its model (resistance, capacity) from the

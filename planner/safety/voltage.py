@@ -25,6 +25,10 @@ Start state: a rested pack (pre-task) or, in flight, the estimate's charge and u
 charge with the RC branches at their steady state for the first piece's current (their
 largest value under that load; assumption: conservative, the estimator's RC states are not
 reported). Pure computation.
+
+The anchor (what the vehicle's own voltage under load says) is in
+:mod:`planner.safety.voltage_anchor`, the route's pieces in :mod:`planner.safety.voltage_pieces`;
+both are re-exported here.
 """
 
 from __future__ import annotations
@@ -39,15 +43,27 @@ import numpy as np
 from planner.battery.ecm import battery_power_w, current_from_power
 from planner.battery.parameters import PackParams
 from planner.battery.simulate import BatteryState, simulate_power
-from planner.drone.profile import SEGMENT_NAMES, delivery_profile, segment_table
+from planner.drone.profile import delivery_profile
 from planner.errors import InfeasibleError, ParameterError
+from planner.safety.voltage_anchor import (
+    ANCHOR_MAX_CREDIT_PER_CELL_V,
+    ANCHOR_MIN_C_RATE,
+    MIN_RESISTANCE_MULTIPLE,
+    LoadAnchor,
+    load_anchor,
+    measured_min_voltage,
+)
+from planner.safety.voltage_anchor import rc_resistances as _rc_resistances
 from planner.safety.voltage_bound import rested_voltage_bound, rested_voltage_upper
+from planner.safety.voltage_pieces import SEGMENT_WORDS, Piece, pieces_of, route_pieces
 
 __all__ = [
+    "ANCHOR_MAX_CREDIT_PER_CELL_V",
     "ANCHOR_MIN_C_RATE",
     "MAX_STEP_S",
     "MIN_RESISTANCE_MULTIPLE",
     "PROBE_STEP_S",
+    "SEGMENT_WORDS",
     "VOLTAGE_MARGIN_V",
     "LoadAnchor",
     "Piece",
@@ -72,165 +88,6 @@ VOLTAGE_MARGIN_V = 0.2
 MAX_STEP_S = 10.0
 #: Length of the probe step at the end of each piece [s] (the voltage at the piece's end).
 PROBE_STEP_S = 1e-3
-
-
-#: Smallest measured current, as a C-rate of the pack model, at which the voltage under load
-#: the vehicle shows anchors the forecast [1/h] (assumption: below it the drop is too small
-#: against the voltage sensor's noise to say anything about the resistance).
-ANCHOR_MIN_C_RATE = 0.5
-#: Smallest multiple of the model's resistances a vehicle's own scale may take [1]
-#: (assumption: a pack with a twentieth of its model's resistance is a sample error).
-MIN_RESISTANCE_MULTIPLE = 0.05
-#: Largest credit the anchor may give, per cell [V] (assumption: 0.5 V per cell is more than
-#: a healthy pack's whole drop under load; the forecast's cut-off is lowered by at most this).
-ANCHOR_MAX_CREDIT_PER_CELL_V = 0.5
-
-
-@dataclass(frozen=True, slots=True)
-class LoadAnchor:
-    """What the vehicle's own voltage under load says of the model's drop (in flight).
-
-    ``delta_v`` [V]: the measured voltage minus the model's at the measured current
-    ``current_a`` [A] and the live SOC. Positive only by as much as the model's voltage with
-    *no* RC drop built up (its highest) is below the measurement: the model certainly
-    overstates the drop by that much. Negative only by as much as the measurement is below
-    the model's voltage with both RC branches at their steady state (its lowest): the pack
-    certainly sags more than its model. Zero in between (the model is not contradicted).
-
-    How :func:`forecast_voltage` uses it: a negative ``delta_v`` is charged to every step
-    drawing ``i`` [A] as ``delta_v·max(1, i/current_a)``; a positive one means the model's
-    drop is not this vehicle's, and the forecast is extrapolated from the sample itself
-    (:func:`measured_min_voltage`).
-    """
-
-    delta_v: float
-    current_a: float
-    measured_v: float
-
-    def describe(self) -> str:
-        sign = "above" if self.delta_v >= 0.0 else "below"
-        return (
-            f"the vehicle showed {self.measured_v:.2f} V at {self.current_a:.1f} A, "
-            f"{abs(self.delta_v):.2f} V {sign} the model"
-        )
-
-
-def load_anchor(
-    pack: PackParams,
-    soc_eff: float,
-    voltage_v: float | None,
-    current_a: float | None,
-    resistance_factor: float = 1.0,
-) -> LoadAnchor | None:
-    """The :class:`LoadAnchor` of one telemetry sample taken under load (None: no voltage,
-    no current — PX4 SIH reports none — or too little current to tell).
-
-    Parameters
-    ----------
-    pack : the vehicle's pack model
-    soc_eff : the live SOC_eff [1]
-    voltage_v, current_a : the sample's pack voltage [V] and current (> 0 discharging) [A]
-    resistance_factor : the resistance already assumed (× nominal, < 1 taken as 1) [1]
-    """
-    if voltage_v is None or current_a is None:
-        return None
-    v, i = float(voltage_v), float(current_a)
-    if not (math.isfinite(v) and math.isfinite(i) and v > 0.0):
-        return None
-    if i < ANCHOR_MIN_C_RATE * float(pack.capacity_ah):
-        return None
-    rf = max(float(resistance_factor), 1.0)
-    s = min(max(float(soc_eff), 0.0), 1.0)
-    voc = float(pack.voc_v(s))
-    r_s = float(pack.r_series_ohm(s)) * rf
-    r_ts, r_tl = _rc_resistances(pack, s)
-    if v >= voc:  # no drop at all under load: the SOC estimate, not the pack, is off
-        return None
-    highest = voc - i * r_s
-    lowest = voc - i * (r_s + (r_ts + r_tl) * rf)
-    if v > highest:
-        cap = ANCHOR_MAX_CREDIT_PER_CELL_V * int(pack.n_series)
-        return LoadAnchor(min(v - highest, cap), i, v)
-    if v < lowest:
-        return LoadAnchor(v - lowest, i, v)
-    return LoadAnchor(0.0, i, v)
-
-
-def measured_min_voltage(
-    pack: PackParams, pieces: Sequence[Piece], soc_eff: float, anchor: LoadAnchor
-) -> tuple[float, str, float]:
-    """The route's minimum voltage on this vehicle's own scale, when its voltage under load
-    (``anchor``) is above anything the model gives at that current.
-
-    The sample bounds the vehicle's resistance: its whole drop ``OCV(SOC) − V`` is at least
-    its series part, so with every resistance a common multiple ``g`` of the model's (as a
-    sag scales them), ``g ≤ (OCV(SOC) − V) / (I · R_series)`` (< 1 here). Each piece then
-    draws the sample's battery power ``V·I`` × its motor power over the first piece's, at
-    the steady state of that largest ``g`` (every RC branch fully built:
-    ``V = OCV(SOC) − I·g·(R_s + R_TS + R_TL)``, the current solved from the power), at the
-    SOC the charge drawn so far leaves (the end of each piece, its lowest).
-    Returns (minimum voltage [V] — the cut-off when the power cannot be delivered —, where,
-    SOC_eff at the end [1])."""
-    q = float(pack.capacity_as)
-    s = min(max(float(soc_eff), 0.0), 1.0)
-    voc0 = float(pack.voc_v(s))
-    g = max(voc0 - anchor.measured_v, 0.0) / (anchor.current_a * float(pack.r_series_ohm(s)))
-    p_now = anchor.measured_v * anchor.current_a
-    p0 = max(pieces[0].power_w, 1e-9)
-    v_min, where = math.inf, pieces[0].name
-    for piece in pieces:
-        p_batt = p_now * max(piece.power_w, 0.0) / p0
-        if p_batt <= 0.0:
-            continue
-        for first in (True, False):  # at the piece's start SOC, then at its end SOC
-            r_ts, r_tl = _rc_resistances(pack, s)
-            r = max(g, MIN_RESISTANCE_MULTIPLE) * (float(pack.r_series_ohm(s)) + r_ts + r_tl)
-            e = float(pack.voc_v(s))
-            i, ok = current_from_power(p_batt, e, r)
-            if not bool(ok):
-                return float(pack.v_cutoff_v), piece.name, s
-            v = e - float(i) * r
-            if v < v_min:
-                v_min, where = v, piece.name
-            if first:
-                s = max(s - float(i) * piece.duration_s / q, 0.0)
-    return v_min, where, s
-
-
-#: Profile segment names in words (for reasons and events).
-SEGMENT_WORDS = {
-    "takeoff_loaded": "the climb at base",
-    "cruise_out": "the cruise out",
-    "land_loaded": "the descent at the destination",
-    "dwell": "the dwell",
-    "takeoff_empty": "the climb at the destination",
-    "cruise_back": "the cruise back",
-    "land_empty": "the descent at base",
-    "rtl_climb": "the climb back to cruise height (RTL, with the parcel)",
-    "rtl_cruise": "the cruise back with the parcel (RTL)",
-    "rtl_descent": "the descent at base with the parcel (RTL)",
-}
-
-
-@dataclass(frozen=True, slots=True)
-class Piece:
-    """A constant motor power over a time: ``name`` (the profile segment), ``power_w`` [W],
-    ``duration_s`` [s]."""
-
-    name: str
-    power_w: float
-    duration_s: float
-
-
-def pieces_of(segments: Sequence[object]) -> list[Piece]:
-    """The pieces of a :func:`planner.drone.profile.delivery_profile`'s segments (those
-    with a duration)."""
-    out = []
-    for s in segments:
-        d = float(getattr(s, "duration_s"))  # noqa: B009
-        if d > 0.0:
-            out.append(Piece(str(getattr(s, "name")), float(getattr(s, "power_w")), d))  # noqa: B009
-    return out
 
 
 def scaled_pack(pack: PackParams, resistance_factor: float) -> PackParams:
@@ -391,38 +248,6 @@ def _route_voltage(
     )  # fmt: skip
 
 
-def route_pieces(
-    model: object,
-    payloads_kg: Sequence[float],
-    distances_m: Sequence[float],
-    speeds_mps: Sequence[float],
-) -> list[list[Piece] | None]:
-    """The pieces of many deliveries at once (one :func:`planner.drone.profile.segment_table`
-    for all; the same numbers as :func:`pieces_of` of each :func:`delivery_profile`, tested):
-    None for a row with no profile (a segment beyond the airframe's rotor speed), and all
-    None when the model has no airframe or an input is invalid (each row is then profiled on
-    its own by :func:`route_voltage`)."""
-    n = len(payloads_kg)
-    try:
-        af = getattr(model, "airframe")  # noqa: B009
-        durations, powers, omegas, _feasible = segment_table(
-            af, np.asarray(payloads_kg, dtype=np.float64),
-            np.asarray(distances_m, dtype=np.float64),
-            np.asarray(speeds_mps, dtype=np.float64), getattr(model, "mission"),  # noqa: B009
-        )  # fmt: skip
-        limit = float(af.omega_max_rad_s)
-    except (AttributeError, TypeError, ValueError):
-        return [None] * n
-    over = np.asarray(((omegas > limit) & (durations > 0.0)).any(axis=1)).tolist()
-    dur, pw = durations.tolist(), powers.tolist()
-    return [
-        None if over[r] else
-        [Piece(name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
-         if d > 0.0]
-        for r in range(n)
-    ]  # fmt: skip
-
-
 def _grid(pieces: Sequence[Piece], max_step_s: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
     powers: list[float] = []
     dts: list[float] = []
@@ -557,9 +382,3 @@ def _start_state(pack: PackParams, soc_eff: float, unavail: float, motor_w: floa
     return BatteryState(
         np.array([soc]), np.array([unavail * q]), np.array([i_a * r_ts]), np.array([i_a * r_tl])
     )
-
-
-def _rc_resistances(pack: PackParams, soc: float) -> tuple[float, float]:
-    """The pack's two RC branch resistances at ``soc`` as numbers [Ω]."""
-    r_ts, _c_ts, r_tl, _c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in pack.rc(soc))
-    return r_ts, r_tl

@@ -1,0 +1,87 @@
+"""A route as pieces of constant motor power (the input of the voltage forecast, issue 13).
+
+:class:`Piece`: a profile segment's name, motor power and duration; :func:`pieces_of` cuts one
+:func:`planner.drone.profile.delivery_profile` into pieces, :func:`route_pieces` many
+deliveries at once (one :func:`planner.drone.profile.segment_table`). :data:`SEGMENT_WORDS`:
+the segment names in words for reasons and events. Re-exported by
+:mod:`planner.safety.voltage`. Pure computation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.drone.profile import SEGMENT_NAMES, segment_table
+
+__all__ = ["SEGMENT_WORDS", "Piece", "pieces_of", "route_pieces"]
+
+
+#: Profile segment names in words (for reasons and events).
+SEGMENT_WORDS = {
+    "takeoff_loaded": "the climb at base",
+    "cruise_out": "the cruise out",
+    "land_loaded": "the descent at the destination",
+    "dwell": "the dwell",
+    "takeoff_empty": "the climb at the destination",
+    "cruise_back": "the cruise back",
+    "land_empty": "the descent at base",
+    "rtl_climb": "the climb back to cruise height (RTL, with the parcel)",
+    "rtl_cruise": "the cruise back with the parcel (RTL)",
+    "rtl_descent": "the descent at base with the parcel (RTL)",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Piece:
+    """A constant motor power over a time: ``name`` (the profile segment), ``power_w`` [W],
+    ``duration_s`` [s]."""
+
+    name: str
+    power_w: float
+    duration_s: float
+
+
+def pieces_of(segments: Sequence[object]) -> list[Piece]:
+    """The pieces of a :func:`planner.drone.profile.delivery_profile`'s segments (those
+    with a duration)."""
+    out = []
+    for s in segments:
+        d = float(getattr(s, "duration_s"))  # noqa: B009
+        if d > 0.0:
+            out.append(Piece(str(getattr(s, "name")), float(getattr(s, "power_w")), d))  # noqa: B009
+    return out
+
+
+def route_pieces(
+    model: object,
+    payloads_kg: Sequence[float],
+    distances_m: Sequence[float],
+    speeds_mps: Sequence[float],
+) -> list[list[Piece] | None]:
+    """The pieces of many deliveries at once (one :func:`planner.drone.profile.segment_table`
+    for all; the same numbers as :func:`pieces_of` of each :func:`delivery_profile`, tested):
+    None for a row with no profile (a segment beyond the airframe's rotor speed), and all
+    None when the model has no airframe or an input is invalid (each row is then profiled on
+    its own by :func:`planner.safety.voltage.route_voltage`)."""
+    n = len(payloads_kg)
+    try:
+        af = getattr(model, "airframe")  # noqa: B009
+        durations, powers, omegas, _feasible = segment_table(
+            af, np.asarray(payloads_kg, dtype=np.float64),
+            np.asarray(distances_m, dtype=np.float64),
+            np.asarray(speeds_mps, dtype=np.float64), getattr(model, "mission"),  # noqa: B009
+        )  # fmt: skip
+        limit = float(af.omega_max_rad_s)
+    except (AttributeError, TypeError, ValueError):
+        return [None] * n
+    over = np.asarray(((omegas > limit) & (durations > 0.0)).any(axis=1)).tolist()
+    dur, pw = durations.tolist(), powers.tolist()
+    return [
+        None if over[r] else
+        [Piece(name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
+         if d > 0.0]
+        for r in range(n)
+    ]  # fmt: skip
