@@ -79,7 +79,15 @@ def test_descent_capped_and_items_reached_repeatedly(px4: Vehicle) -> None:
         # controller overshoots it for a moment (1.8 m/s seen against 1.5) - still far from 3
         assert max(rates) <= cap * 1.25, max(rates)
         assert max(rates) >= cap * 0.8, max(rates)
-        reached = Counter(link.obs.items_reached(since=t0))
+        # PX4 re-sends each ITEM_REACHED for a while after the item: the land item's copies
+        # follow the disarm (one copy seen at disarm on the real SIH, 7-11 for the others), so
+        # wait a bounded 5 vehicle-seconds for them before counting
+        deadline = time.monotonic() + link.wall_for(5.0)
+        while True:
+            reached = Counter(link.obs.items_reached(since=t0))
+            if all(n >= 2 for n in reached.values()) or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
         assert set(reached) >= {0, 1}
         assert all(n >= 2 for n in reached.values()), reached
     finally:

@@ -9,16 +9,16 @@ not from anything the executor says.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from support.sitl_flight import HOME, SPEEDUP, fine_soc_table, fly
 
 from api.executor import ExecutionEvent, Executor
 from api.link import MissionRejected, VehicleLink
 from planner.mission import build_delivery_mission, planned_speeds_mps
 from planner.schedule import Task, plan
-from planner.table import DroneModel, TableAxes, build_table
 
 sitl_mock = pytest.importorskip("sitl_mock")
 SimConfig = sitl_mock.SimConfig
@@ -26,8 +26,6 @@ SimVehicle = sitl_mock.SimVehicle
 
 pytestmark = pytest.mark.sitl
 
-SPEEDUP = 100.0
-HOME = (45.0, 7.6, 0.0)
 RESERVE = 0.10
 #: Table IX scenario as the paper states it (Section VI-D, Fig 12): classic "15 % left" against
 #: the battery-aware model running flat during the last task — decided on cut-off, no reserve.
@@ -68,11 +66,7 @@ IX_TIMEOUT_S = 400.0
 def table() -> Any:
     # Same airframe and pack as the mock's defaults ("ardrone2", "ecker3s1p"); Algorithm 1's
     # grid but SOC every 0.02 (not 0.1), so the cut-off flag is resolved near empty.
-    ax = TableAxes.paper()
-    soc = tuple(round(0.02 * i, 10) for i in range(1, 51))
-    return build_table(
-        DroneModel.default(), TableAxes(ax.payload_kg, ax.distance_m, ax.speed_mps, soc)
-    )
+    return fine_soc_table()
 
 
 def _delta(table: Any, task: Task, soc: float) -> float:
@@ -86,15 +80,30 @@ def _delta(table: Any, task: Task, soc: float) -> float:
 @pytest.fixture(scope="module")
 def baseline(table: Any) -> tuple[Executor, Any, list[ExecutionEvent]]:
     """Table IX from a full, healthy battery (HLF, reserve 0.10, ArduPilot)."""
-    return _run(table, TABLE_IX, start_soc=1.0, reserve=RESERVE, timeout_s=IX_TIMEOUT_S)
+    return _healthy(_run(table, TABLE_IX, start_soc=1.0, reserve=RESERVE, timeout_s=IX_TIMEOUT_S))
 
 
 @pytest.fixture(scope="module")
 def baseline_px4(table: Any) -> tuple[Executor, Any, list[ExecutionEvent]]:
     """The same with the PX4 personality (its own landing speeds and mission pattern)."""
-    return _run(
-        table, TABLE_IX, autopilot="px4", start_soc=1.0, reserve=RESERVE, timeout_s=IX_TIMEOUT_S
+    return _healthy(
+        _run(
+            table, TABLE_IX, autopilot="px4", start_soc=1.0, reserve=RESERVE, timeout_s=IX_TIMEOUT_S
+        )
     )
+
+
+def _healthy(
+    run: tuple[Executor, Any, list[ExecutionEvent]],
+) -> tuple[Executor, Any, list[ExecutionEvent]]:
+    """The baseline's own claim, checked in the fixture: a healthy full pack flies all six
+    Table IX tasks in HLF order (at reserve 0.10 the last one starts near SOC 0.46, far above
+    it). Checked here rather than by its users so that a failure is the fixture's: the
+    rerun of a test on a loaded machine (tests/conftest.py) then flies the baseline again
+    instead of reusing a failed one, and the message tells the whole execution."""
+    ex, _truth, events = run
+    assert ex.state == "done" and ex.flown == HLF_IX, _story(ex, events)
+    return run
 
 
 def _mock_ratios(table: Any, run: tuple[Executor, Any, list[ExecutionEvent]]) -> dict[Any, float]:
@@ -109,7 +118,7 @@ def _mock_ratios(table: Any, run: tuple[Executor, Any, list[ExecutionEvent]]) ->
     ex, _truth, events = run
     # before each decision (not the one-off "no battery current" notice, which has no SOC)
     before = [e.data["soc"] for e in _of(events, "estimate") if "soc" in e.data]
-    assert ex.flown[:5] == HLF_IX[:5], ex.flown
+    assert ex.flown[:5] == HLF_IX[:5], _story(ex, events)
     by_id = {t.id: t for t in TABLE_IX}
     return {
         tid: (before[k] - before[k + 1]) / _delta(table, by_id[tid], before[k])
@@ -156,51 +165,27 @@ def _run(
     table: Any,
     tasks: list[Task],
     *,
-    autopilot: str = "ardupilot",
     start_soc: float = 1.0,
-    fade: float = 0.0,
-    on_event: Callable[[ExecutionEvent, Any], None] | None = None,
     timeout_s: float = 60.0,
     reserve: float = RESERVE,
-    link_setup: Callable[[VehicleLink], None] | None = None,
     **kw: Any,
 ) -> tuple[Executor, Any, list[ExecutionEvent]]:
-    cfg = SimConfig(
-        autopilot=autopilot,
-        connect="tcpin:127.0.0.1:0",
-        home_deg=HOME,
-        speedup=SPEEDUP,
-        start_soc=start_soc,
-        capacity_fade_frac=fade,
-    )
-    events: list[ExecutionEvent] = []
-    # Windows in vehicle seconds, wide enough for scheduler jitter at 100× (0.01 s wall ≈ 1 s).
-    kw = {"stale_after_s": 15.0, "link_lost_after_s": 20.0, "rest_s": 3.0} | kw
-    with SimVehicle(cfg) as veh:
-        link = VehicleLink(
-            veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
-        )
-        with link.connect(10.0):
-            if link_setup is not None:
-                link_setup(link)
-            payloads = {t.id: t.payload_kg for t in tasks}
+    """``tasks`` flown in HLF order on a fresh mock (:func:`support.sitl_flight.fly`)."""
+    f = fly(table, tasks, start_soc, reserve_soc=reserve, timeout_s=timeout_s, **kw)
+    assert f.finished, f"executor did not finish; last events {[e.kind for e in f.events[-5:]]}"
+    return f.executor, f.truth, f.events
 
-            def sink(ev: ExecutionEvent) -> None:
-                events.append(ev)
-                if ev.kind == "decision" and ev.decision in ("GO", "FORCED"):
-                    veh.set_payload(payloads[ev.task_id])  # the ground crew loads the parcel
-                if on_event is not None:
-                    on_event(ev, veh)
 
-            ex = Executor(tasks, link, table, sink=sink, reserve_soc=reserve, policy="hlf", **kw)
-            ex.start()
-            finished = ex.join(timeout=timeout_s)
-            if not finished:
-                ex.abort("test timeout")
-                ex.join(5.0)
-            truth = veh.truth
-    assert finished, f"executor did not finish; last events {[e.kind for e in events[-5:]]}"
-    return ex, truth, events
+def _story(ex: Executor, events: list[ExecutionEvent]) -> str:
+    """What an execution did, in one line per event that is not telemetry: for the message of
+    a failed assertion (a run on a loaded CI machine cannot be re-run by hand)."""
+    lines = [f"flown {ex.flown} skipped {ex.skipped} state {ex.state} error {ex.error}"]
+    lines += [
+        f"{e.kind} task={e.task_id} {e.decision or ''} {e.reason or ''}"
+        for e in events
+        if e.kind not in ("estimate", "progress", "telemetry", "param")
+    ]
+    return "\n".join(lines)
 
 
 def _of(events: list[ExecutionEvent], kind: str) -> list[ExecutionEvent]:

@@ -1,10 +1,10 @@
-"""One task flown by the executor against an accelerated sitl_mock ArduPilot, for the in-flight
-rule tests (``tests/executor/test_inflight_*.py``): the table they plan on, the vehicle, the
-link and the executor, every wait bounded."""
+"""Tasks flown by the executor against an accelerated sitl_mock, for the executor's flight
+tests (``tests/executor/test_executor_sitl.py``, ``test_inflight_*.py``): the table they plan
+on, the vehicle, the link and the executor, every wait bounded."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,6 +41,64 @@ class Flight:
     truth: Any
 
 
+def fly(
+    table: Any,
+    tasks: Sequence[Task],
+    start_soc: float,
+    *,
+    reserve_soc: float,
+    autopilot: str = "ardupilot",
+    policy: str = "hlf",
+    fade: float = 0.0,
+    on_event: Callable[[ExecutionEvent, Any], None] | None = None,
+    link_setup: Callable[[VehicleLink], None] | None = None,
+    timeout_s: float = 120.0,
+    **executor_kw: Any,
+) -> Flight:
+    """Fly ``tasks`` from ``start_soc`` [1] on a fresh mock vehicle (``autopilot``'s
+    personality, capacity faded by ``fade`` [1]).
+
+    ``link_setup(link)`` runs once connected (e.g. to set parameters); the ground crew loads
+    each task's payload on its GO (or FORCED); ``on_event(event, vehicle)`` sees every event.
+    Executor windows in vehicle seconds, wide enough for scheduler jitter at 100× (0.01 s wall
+    ≈ 1 s): stale after 15 s, link lost after 20 s, rest 3 s, unless ``executor_kw`` says
+    otherwise. A run that does not finish in ``timeout_s`` [wall s] is aborted.
+    """
+    sitl_mock = pytest.importorskip("sitl_mock")
+    cfg = sitl_mock.SimConfig(
+        autopilot=autopilot, connect="tcpin:127.0.0.1:0", home_deg=HOME, speedup=SPEEDUP,
+        start_soc=start_soc, capacity_fade_frac=fade,
+    )  # fmt: skip
+    events: list[ExecutionEvent] = []
+    kw = {"stale_after_s": 15.0, "link_lost_after_s": 20.0, "rest_s": 3.0} | executor_kw
+    payloads = {t.id: t.payload_kg for t in tasks}
+    with sitl_mock.SimVehicle(cfg) as veh:
+        link = VehicleLink(
+            veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
+        )
+        with link.connect(10.0):
+            if link_setup is not None:
+                link_setup(link)
+
+            def sink(ev: ExecutionEvent) -> None:
+                events.append(ev)
+                if ev.kind == "decision" and ev.decision in ("GO", "FORCED"):
+                    veh.set_payload(payloads[ev.task_id])
+                if on_event is not None:
+                    on_event(ev, veh)
+
+            ex = Executor(
+                list(tasks), link, table, sink=sink, reserve_soc=reserve_soc, policy=policy, **kw
+            )
+            ex.start()
+            finished = ex.join(timeout=timeout_s)
+            if not finished:
+                ex.abort("test timeout")
+                ex.join(5.0)
+            truth = veh.truth
+    return Flight(events, finished, ex, truth)
+
+
 def fly_task(
     table: Any,
     task: Task,
@@ -51,41 +109,21 @@ def fly_task(
     params: Mapping[str, float] | None = None,
     timeout_s: float = 120.0,
 ) -> Flight:
-    """Fly ``task`` from ``start_soc`` [1] (policy ``given``) on a fresh mock vehicle.
+    """Fly one ``task`` from ``start_soc`` [1] (policy ``given``) on a fresh mock ArduPilot.
 
-    ``params`` are set on the vehicle first (e.g. ``BATT_LOW_VOLT: 0``); the task's payload is
-    loaded on its GO and ``on_mission(vehicle)`` runs once the mission is uploaded (where a test
-    injects its fault). A run that does not finish in ``timeout_s`` [wall s] is aborted.
+    ``params`` are set on the vehicle first (e.g. ``BATT_LOW_VOLT: 0``); ``on_mission(vehicle)``
+    runs once the mission is uploaded (where a test injects its fault).
     """
-    sitl_mock = pytest.importorskip("sitl_mock")
-    cfg = sitl_mock.SimConfig(
-        autopilot="ardupilot", connect="tcpin:127.0.0.1:0", home_deg=HOME, speedup=SPEEDUP,
-        start_soc=start_soc,
+
+    def setup(link: VehicleLink) -> None:
+        for name, value in (params or {}).items():
+            link.set_param(name, value)
+
+    def on_event(ev: ExecutionEvent, veh: Any) -> None:
+        if ev.kind == "mission":
+            on_mission(veh)
+
+    return fly(
+        table, [task], start_soc, reserve_soc=reserve_soc, policy="given",
+        on_event=on_event, link_setup=setup, timeout_s=timeout_s,
     )  # fmt: skip
-    events: list[ExecutionEvent] = []
-    with sitl_mock.SimVehicle(cfg) as veh:
-        link = VehicleLink(
-            veh.client_url, clock_scale=SPEEDUP, retry_timeout_s=0.2, stale_after_s=20.0
-        )
-        with link.connect(10.0):
-            for name, value in (params or {}).items():
-                link.set_param(name, value)
-
-            def sink(ev: ExecutionEvent) -> None:
-                events.append(ev)
-                if ev.kind == "decision" and ev.decision == "GO":
-                    veh.set_payload(task.payload_kg)
-                if ev.kind == "mission":
-                    on_mission(veh)
-
-            ex = Executor(
-                [task], link, table, sink=sink, reserve_soc=reserve_soc, policy="given",
-                stale_after_s=15.0, link_lost_after_s=20.0, rest_s=3.0,
-            )  # fmt: skip
-            ex.start()
-            finished = ex.join(timeout=timeout_s)
-            if not finished:
-                ex.abort("test timeout")
-                ex.join(5.0)
-            truth = veh.truth
-    return Flight(events, finished, ex, truth)
