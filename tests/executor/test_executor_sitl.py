@@ -356,11 +356,17 @@ def test_link_drop_mid_flight_detected(table: Any, autopilot: str) -> None:
         if ev.kind == "takeoff":
             veh.inject(link_drop_s=80.0)
 
+    # The executor's give-up (link_lost_timeout_s, 120 s by default) is not what is tested
+    # here, and through a silence an accelerated mock's clock is extrapolated at the rate it
+    # ran before it: on a loaded machine the mock slows down inside the 80 s drop and the
+    # executor counted 121 s of it in one of three runs flown alone at load 5. So the
+    # give-up is set far beyond the drop; detection (20 s) and restoration are what is checked.
     ex, _truth, events = _run(
         table,
         [Task(1, 0.2, 300.0)],
         autopilot=autopilot,
         on_event=on_event,
+        link_lost_timeout_s=900.0,
     )
     lost, back = _of(events, "link_lost"), _of(events, "link_restored")
     assert lost and back and back[0].time_s > lost[0].time_s
