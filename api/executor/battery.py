@@ -53,6 +53,25 @@ def interval_current(
     return mean, counted
 
 
+def counted_charge(consumed_ah: float, prev_consumed_ah: float) -> float | None:
+    """The charge the autopilot counted between two samples [A·s] (``BATTERY_STATUS
+    .current_consumed``, integrated at the autopilot's own rate), or None when either count is
+    missing (NaN) or the count went down (a reboot).
+
+    Summed over a flight the differences telescope: the flight's charge is then the count at
+    landing minus the count at take-off, within the count's 1 mAh resolution, whatever the
+    samples' own times say. The times matter when they are not the vehicle's: a ground station
+    that stalls stamps a burst of samples at once, and an accelerated simulator's clock,
+    extrapolated through a stall of the simulator, runs ahead and then holds still while the
+    vehicle catches up, so that those samples' intervals read ~0 s (seen on a loaded machine:
+    a flight's charge ∫I dt came out 0.62× the count, which read as a 38 % fade)."""
+    if not (math.isfinite(consumed_ah) and math.isfinite(prev_consumed_ah)):
+        return None
+    if consumed_ah < prev_consumed_ah:
+        return None
+    return (consumed_ah - prev_consumed_ah) * 3600.0
+
+
 def flight_charge(t0_s: Any, t1_s: Any, t_land_s: Any, mean_current_a: Any, current_a: Any) -> Any:
     """The part of a sample interval's charge drawn in flight [A·s].
 
@@ -206,7 +225,10 @@ class BatteryMixin:
                             # the gap ends on the ground: its last part at the sample's current
                             extra["tail_s"] = s.time_s - t_land
                     self._estimator.update(dt, s.voltage_v, current, **extra)
-                    self._on_battery_sample(s, dt, current, mean)  # type: ignore[attr-defined]
+                    counted_as = counted_charge(
+                        consumed, getattr(self, "_est_consumed_ah", math.nan)
+                    )
+                    self._on_battery_sample(s, dt, current, mean, counted_as)  # type: ignore[attr-defined]
             self._est_t = s.time_s
             self._est_consumed_ah = consumed
 

@@ -2,8 +2,10 @@
 
 * :meth:`LearningMixin._flight_started` records the planned task (its table ΔSOC without the
   multiplier, the planned power over time) and the estimate at take-off; every battery sample
-  in flight adds its charge and energy (:meth:`_on_battery_sample`; over a telemetry gap the
-  charge the autopilot counted, :func:`api.executor.battery.interval_current`).
+  in flight adds its charge and energy (:meth:`_on_battery_sample`): the charge the autopilot
+  counted over the sample's interval where it reports one (:func:`api.executor.battery
+  .counted_charge`: the flight's charge is then the count's difference, whatever the samples'
+  times), else the interval's mean current (:func:`api.executor.battery.interval_current`).
 * After the rest that follows the landing (or at the end of the run),
   :meth:`_learn_from_flight` compares the measured ΔSOC with the table's ΔSOC of the flown task
   and updates the multiplier (:func:`planner.safety.update_correction`). The measured ΔSOC is
@@ -318,15 +320,23 @@ class LearningMixin(AnomalyMixin):
         return p_w / (self.pack.converter_efficiency * max(float(sample.voltage_v), 1e-3))
 
     def _on_battery_sample(
-        self, sample: Any, dt_s: float, current_a: float, mean_current_a: float | None = None
+        self,
+        sample: Any,
+        dt_s: float,
+        current_a: float,
+        mean_current_a: float | None = None,
+        counted_as: float | None = None,
     ) -> None:
         """Count one sample into the flight: the charge and energy over its interval from the
-        interval's mean current (over a gap the autopilot's count,
-        :func:`api.executor.battery.interval_current`), the peak from the sample's own."""
+        charge the autopilot counted over it when it reports one (``counted_as`` [A·s],
+        :func:`api.executor.battery.counted_charge`), else from the interval's mean current
+        (:func:`api.executor.battery.interval_current`); the peak from the sample's own."""
         f: _Flight | None = getattr(self, "_flight", None)
         if f is None or dt_s <= 0:
             return
         mean = current_a if mean_current_a is None else float(mean_current_a)
+        if counted_as is not None:
+            mean = counted_as / dt_s
         self._step_resistance(f, sample, dt_s, current_a)
         if f.landed:
             t1 = float(sample.time_s)

@@ -204,6 +204,47 @@ def test_feed_steps_a_gap_with_the_autopilot_count_and_says_so(
     assert fed._flight.charge_as == pytest.approx(12.0 * 100.0)
 
 
+def test_flight_charge_is_the_autopilot_count_when_sample_times_are_not_the_vehicles(
+    h: Harness, row: SimpleNamespace
+) -> None:
+    """An accelerated mock on a loaded machine: the link clock ran ahead through a stall of
+    the simulator (a 30 s "gap" over 10 s of flight) and then held still while the vehicle
+    caught up (20 samples 1 s apart on the vehicle, stamped ~0 s apart). ∫I dt over those
+    stamps misses the 20 s; the autopilot's count does not (closed form: 12 A for 30 s)."""
+    from api.executor.battery import BatteryMixin
+    from api.link.telemetry import BatterySample
+
+    class Fed(BatteryMixin, Harness):
+        pass
+
+    fed = Fed()
+    fed.estimator_factory = None
+    fed._estimator, fed._est_t = None, None
+    amp = 12.0
+
+    def count(t_vehicle: float) -> float:
+        return amp * t_vehicle / 3600.0  # [A·h], the autopilot integrates in vehicle time
+
+    samples = [BatterySample(0.0, 11.4, amp, count(0.0), None)]
+    samples.append(BatterySample(30.0, 11.4, amp, count(10.0), None))  # stamped 30, vehicle 10
+    samples += [  # vehicle 11 … 30, stamped 30.001 … 30.020
+        BatterySample(30.0 + 0.001 * k, 11.4, amp, count(10.0 + k), None) for k in range(1, 21)
+    ]
+    seen = [1]
+    fed.link = SimpleNamespace(
+        now_s=lambda: 0.0,
+        snapshot=lambda: SimpleNamespace(armed=True),
+        battery_samples=lambda after: [s for s in samples[: seen[0]] if s.time_s > after],
+    )
+    fed._feed_estimator()
+    fed._flight_started(row, 0.9, 0.01, 6.0)
+    seen[0] = len(samples)
+    fed._feed_estimator()
+    # the count over the flight: 12 A × 30 vehicle-s (over the stamps: the gap's count, 12 A ×
+    # 10 s, then 20 intervals of 1 ms at 12 A: 120.24 A·s, which read as a 67 % fade)
+    assert fed._flight.charge_as == pytest.approx(amp * 30.0, rel=1e-9)
+
+
 def test_a_landing_step_on_a_sagged_pack_names_r_with_its_ratio(
     h: Harness, row: SimpleNamespace
 ) -> None:
