@@ -3,7 +3,13 @@
 ``_on_battery_sample``): the charge over each interval (over a gap the autopilot's count,
 :func:`api.executor.battery.interval_current`; the flight part of an interval across the
 landing, :func:`api.executor.battery.flight_charge`), the peak current, and the resistance
-factor the last current step shows (:func:`planner.safety.anomaly.resistance_from_step`)."""
+factor the last current step shows (:func:`planner.safety.anomaly.resistance_from_step`).
+
+One difference: the executor adds the autopilot's count over every interval where one is
+reported (:func:`api.executor.battery.counted_charge`), because a live link's sample times are
+not always the vehicle's (stalls). The matrix's sample times are exact, so it keeps the sample
+currents between gaps; the two differ by the sample-and-hold error of 1 Hz samples at the
+profile's power steps."""
 
 from __future__ import annotations
 
