@@ -14,12 +14,15 @@ The classic ΔSOC does not depend on SOC (it is stored constant along the SOC ax
 from the table once per task, at the top of the SOC axis. (The table's cut-off-aware speed
 slopes make its classic interpolant vary with SOC by up to ~1e-3 between nodes; the scheduler
 uses the SOC-independent value.)
+
+The prepared curves are in :mod:`planner.schedule.table_curves` (:class:`TableCurves`), the
+best-speed queries on them in :mod:`planner.schedule.table_best` (:class:`TableBest`);
+:class:`TableCostModel` extends both with the protocol and keeps their internals under the
+same names (:mod:`planner.schedule.task_ends` reads them).
 """
 
 from __future__ import annotations
 
-import bisect
-import itertools
 import math
 from collections import OrderedDict
 
@@ -33,25 +36,15 @@ from planner.schedule.recovery import (
     unavailable_fraction,
     unavailable_fractions,
 )
-from planner.schedule.table_envelope import (
-    Curves,
-    Refine,
-    RefineLines,
-    allowed,
-    bracket,
-    lower_envelope,
-)
+from planner.schedule.table_best import TableBest
+from planner.schedule.table_curves import _REFINE_POINTS, _SCAN_POINTS
+from planner.schedule.table_envelope import Curves
 from planner.schedule.tasks import Task
 from planner.table import SocTable
-from planner.types import BoolArray, FloatArray, IntArray
+from planner.types import BoolArray, FloatArray
 
 __all__ = ["TableCostModel"]
 
-_SCAN_POINTS = 801  # the table's dense speed scan
-_REFINE_POINTS = 201  # and its refinement around the minimum
-_CACHE_SIZE = 128  # prepared tasks per table (≈ 80–150 kB each)
-_REFINE_CACHE = 8192  # refinement windows kept per table (≈ 5 kB each)
-_LINES_CACHE = 4096  # their lines' envelopes for scalar queries (≤ 6.5 kB each)
 #: Task splits kept per table (≈ 0.2 kB each): a fleet search of 5 vehicles × 30 tasks asks
 #: about 4000 distinct (task, speed) pairs, each a delivery-profile computation of ~1 ms.
 _SPLIT_CACHE = 16384
@@ -59,13 +52,7 @@ _SPLIT_BLOCK = 16  # window speeds whose splits are computed together
 _WINDOW_SPLIT_CACHE = 4096  # blocks of splits kept per table (≈ 3 kB each)
 
 
-def _table_nodes(table: SocTable) -> tuple[FloatArray, FloatArray]:
-    """(u, du/dv) of the battery-aware interpolant at every table node, shape (W, D, V, S)."""
-    u, m = table.interpolant_nodes(classic=False)
-    return np.asarray(u, dtype=np.float64), np.asarray(m, dtype=np.float64)
-
-
-class TableCostModel:
+class TableCostModel(TableBest):
     """A :class:`planner.schedule.CostModel` backed by a :class:`planner.table.SocTable`.
 
     Parameters
@@ -75,32 +62,13 @@ class TableCostModel:
     """
 
     def __init__(self, table: SocTable) -> None:
-        if not isinstance(table, SocTable):
-            raise ParameterError(f"table must be a SocTable, got {type(table).__name__}")
-        self.table = table
-        axes = table.axes
-        self._gw = np.asarray(axes.payload_kg, dtype=np.float64)
-        self._gd = np.asarray(axes.distance_m, dtype=np.float64)
-        self._gv = np.asarray(axes.speed_mps, dtype=np.float64)
-        self._gs = np.asarray(axes.soc, dtype=np.float64)
-        self._gs_list = [float(x) for x in self._gs]
-        self._gv_list = [float(x) for x in self._gv]
-        # The interpolant's node values u = v·ΔSOC and speed slopes du/dv per table cell (the
-        # slopes treat cut-off cells specially, so they are taken from the table, not redone).
-        self._u_all, self._m_all = _table_nodes(table)
-        self._cut_all = np.asarray(table.hit_cutoff, dtype=bool)
-        self._cache: OrderedDict[tuple[float, float], Curves] = OrderedDict()
+        super().__init__(table)
         self._splits: OrderedDict[tuple[float, float, float], TaskSplit] = OrderedDict()
         self._relax_s: float | None = None
         self._window_splits: OrderedDict[tuple[float, float, int, int], list[TaskSplit | None]] = (
             OrderedDict()
         )
         self._speeds_of_window: dict[tuple[float, float, int], FloatArray] = {}
-        # payload → the table's max speed, or the error it raised (a pure function of the
-        # payload that solves the power model; asked by every check_task)
-        self._vmax: dict[float, float | Exception] = {}
-        self._refine_count = 0  # refinement windows held by the cached curves
-        self._lines_count = 0  # and their envelopes for scalar queries
 
     # ---- protocol ------------------------------------------------------------------------
 
@@ -302,440 +270,3 @@ class TableCostModel:
             end[inside] = s[inside] - delta
             hits[inside] = h
         return end, hits
-
-    # ---- internals -----------------------------------------------------------------------
-
-    def _max_speed(self, payload_kg: float) -> float:
-        """``table.max_speed_mps(payload_kg)``, remembered per payload (it raises the same)."""
-        w = float(payload_kg)
-        hit = self._vmax.get(w)
-        if hit is None:
-            try:
-                hit = float(self.table.max_speed_mps(w))
-            except (InfeasibleError, OutOfTableError) as exc:
-                hit = exc
-            if len(self._vmax) < 4096:
-                self._vmax[w] = hit
-        if isinstance(hit, Exception):
-            raise type(hit)(*hit.args)  # a fresh one: a re-raised instance keeps its tracebacks
-        return hit
-
-    def _check_soc(self, soc: float) -> None:
-        if not (math.isfinite(soc) and self._gs_list[0] <= soc <= self._gs_list[-1]):
-            raise OutOfTableError(
-                f"soc = {soc:g} is outside the table's soc axis [{self._gs[0]:g}, {self._gs[-1]:g}]"
-            )
-
-    def _curves(self, payload_kg: float, distance_m: float) -> Curves:
-        key = (float(payload_kg), float(distance_m))
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        curves = self._prepare(*key)
-        self._cache[key] = curves
-        if len(self._cache) > _CACHE_SIZE:
-            _, old = self._cache.popitem(last=False)
-            self._refine_count -= len(old.refines)
-            self._lines_count -= sum(1 for x in old.refine_lines.values() if x is not None)
-        return curves
-
-    def _prepare(self, w: float, d: float) -> Curves:
-        table = self.table
-        v_max = self._max_speed(w)  # OutOfTableError / InfeasibleError as the table
-        if not self._gd[0] <= d <= self._gd[-1]:
-            raise OutOfTableError(
-                f"distance_m = {d:g} is outside the table's distance_m axis "
-                f"[{self._gd[0]:g}, {self._gd[-1]:g}]"
-            )
-        v_min = float(self._gv[0])
-        (iw,), (fw,) = bracket(self._gw, np.array([w]))
-        (i_d,), (fd,) = bracket(self._gd, np.array([d]))
-        ww = np.array([1.0 - fw, fw])
-        wd = np.array([1.0 - fd, fd])
-        weights = ww[:, None] * wd[None, :]  # (2, 2)
-        block = self._u_all[iw : iw + 2, i_d : i_d + 2]  # (2, 2, V, K)
-        u = np.einsum("abvk,ab->kv", block, weights)
-        m = np.einsum("abvk,ab->kv", self._m_all[iw : iw + 2, i_d : i_d + 2], weights)
-        used = weights > 0
-        cut = np.any(
-            self._cut_all[iw : iw + 2, i_d : i_d + 2] & used[:, :, None, None], axis=(0, 1)
-        ).T  # (K, V)
-        scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
-        scan_i, t = bracket(self._gv, scan_v)
-        scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
-        scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
-        classic = table.best_speed(w, d, float(self._gs[-1]), classic=True)
-        n_nodes = scan_f.shape[0]
-        node_best = np.array(
-            [
-                int(np.argmin(np.where(allowed(scan_bad[k]), scan_f[k], np.inf)))
-                for k in range(n_nodes)
-            ],
-            dtype=np.int64,
-        )
-        floor = float(np.min(scan_f)) - 1e-6  # the refinement gains far less than 1e-6
-        return Curves(
-            u,
-            m,
-            cut,
-            scan_v,
-            scan_f,
-            scan_bad,
-            scan_i,
-            v_min,
-            v_max,
-            float(classic.speed_mps),
-            float(classic.delta_soc),
-            node_best,
-            {},
-            floor,
-            {},
-            {},
-            {},
-        )
-
-    def _hermite(self, u: FloatArray, m: FloatArray, v: FloatArray, i: IntArray) -> FloatArray:
-        """ΔSOC = u(v)/v; ``u``, ``m`` (R, V) node values and slopes, ``v``, ``i`` (R, P) speeds
-        and their intervals per row (a row of ``u`` with a single row of ``v`` broadcasts)."""
-        gv = self._gv
-        h = gv[i + 1] - gv[i]
-        t = (v - gv[i]) / h
-        t2, t3 = t * t, t * t * t
-        if v.shape[0] == u.shape[0]:
-            ui, ui1 = np.take_along_axis(u, i, axis=1), np.take_along_axis(u, i + 1, axis=1)
-            mi, mi1 = np.take_along_axis(m, i, axis=1), np.take_along_axis(m, i + 1, axis=1)
-        else:  # one row of speeds for every row of u
-            ui, ui1, mi, mi1 = u[:, i[0]], u[:, i[0] + 1], m[:, i[0]], m[:, i[0] + 1]
-        out = (
-            (2 * t3 - 3 * t2 + 1) * ui
-            + (t3 - 2 * t2 + t) * h * mi
-            + (-2 * t3 + 3 * t2) * ui1
-            + (t3 - t2) * h * mi1
-        )
-        return np.asarray(out / v, dtype=np.float64)
-
-    def _hermite_window(
-        self,
-        u: FloatArray,
-        m: FloatArray,
-        cut: BoolArray,
-        v: FloatArray,
-        i: IntArray,
-        ia: IntArray,
-    ) -> tuple[FloatArray, BoolArray, BoolArray]:
-        """:meth:`_hermite` (and the cut flags at both interval ends) when every row's speeds
-        lie in interval ``ia`` or ``ia + 1``."""
-        gv = self._gv
-        rows = np.arange(u.shape[0])
-        last = u.shape[1] - 1
-        a0, a1, a2 = ia, ia + 1, np.minimum(ia + 2, last)
-        nxt = i != ia[:, None]
-
-        def pick(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            x0, x1, x2 = x[rows, a0][:, None], x[rows, a1][:, None], x[rows, a2][:, None]
-            return np.where(nxt, x1, x0), np.where(nxt, x2, x1)
-
-        ui, ui1 = pick(u)
-        mi, mi1 = pick(m)
-        ci, ci1 = pick(cut)
-        h = gv[i + 1] - gv[i]
-        t = (v - gv[i]) / h
-        t2, t3 = t * t, t * t * t
-        out = (
-            (2 * t3 - 3 * t2 + 1) * ui
-            + (t3 - 2 * t2 + t) * h * mi
-            + (-2 * t3 + 3 * t2) * ui1
-            + (t3 - t2) * h * mi1
-        )
-        return np.asarray(out / v, dtype=np.float64), ci, ci1
-
-    #: Up to this many interior queries a vectorised call answers them one by one in Python
-    #: (cheaper than the array set-up); more share one vectorised evaluation.
-    _ONE_BY_ONE = 16
-
-    def _best(self, c: Curves, s: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """Best speed, ΔSOC and cut-off flag for start SOCs ``s`` (all inside the SOC axis).
-
-        A start SOC strictly inside a SOC interval takes the scan's and the refinement's
-        winners from prepared lower envelopes (:meth:`_inner_speed`); one exactly on a node
-        uses that node alone and is computed once per node (:meth:`_best_direct`). The
-        interpolant is then evaluated at the chosen speed.
-        """
-        k, fs = bracket(self._gs, s)
-        n = s.shape[0]
-        v_star, delta, hits = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
-        inner = (fs > 0.0) & (fs < 1.0)
-        for r in np.flatnonzero(~inner).tolist():
-            v_star[r], delta[r], hits[r] = self._node(c, int(k[r]) + (fs[r] >= 1.0))
-        rows = np.flatnonzero(inner)
-        if rows.size <= self._ONE_BY_ONE:
-            for r in rows.tolist():
-                v_star[r], delta[r], hits[r] = self._interior(c, int(k[r]), float(fs[r]))
-        else:
-            v_in = self._inner_speeds(c, k[rows], fs[rows])
-            _, delta[rows], hits[rows] = self._at_speeds(c, k[rows], fs[rows], v_in)
-            v_star[rows] = v_in
-        return v_star, delta, hits
-
-    def _one(self, c: Curves, s: float) -> tuple[float, float, bool]:
-        """:meth:`_best` for one start SOC."""
-        gs = self._gs_list
-        k = min(max(bisect.bisect_right(gs, s) - 1, 0), len(gs) - 2)
-        fs = (s - gs[k]) / (gs[k + 1] - gs[k])
-        if fs <= 0.0:
-            return self._node(c, k)
-        if fs >= 1.0:
-            return self._node(c, k + 1)
-        return self._interior(c, k, fs)
-
-    def _node(self, c: Curves, node: int) -> tuple[float, float, bool]:
-        hit = c.at_node.get(node)
-        if hit is None:
-            v, d, h = self._best_direct(c, np.array([self._gs_list[node]]))
-            hit = (float(v[0]), float(d[0]), bool(h[0]))
-            c.at_node[node] = hit
-        return hit
-
-    def _interior(self, c: Curves, k: int, fs: float) -> tuple[float, float, bool]:
-        """(speed, ΔSOC, cut-off) strictly inside SOC interval ``k`` (weight ``fs``), in
-        scalars; the same arithmetic as :meth:`_at_speeds`."""
-        v = self._inner_speed(c, k, fs)
-        gv = self._gv_list
-        i = min(max(bisect.bisect_right(gv, v) - 1, 0), len(gv) - 2)
-        if not c.node_lists:  # u, m and cut as Python lists (no numpy scalar indexing)
-            c.node_lists.extend((c.u.tolist(), c.m.tolist(), c.cut.tolist()))
-        cu, cm, cc = c.node_lists
-        a = 1.0 - fs
-        u0 = a * cu[k][i] + fs * cu[k + 1][i]
-        u1 = a * cu[k][i + 1] + fs * cu[k + 1][i + 1]
-        m0 = a * cm[k][i] + fs * cm[k + 1][i]
-        m1 = a * cm[k][i + 1] + fs * cm[k + 1][i + 1]
-        h = gv[i + 1] - gv[i]
-        t = (v - gv[i]) / h
-        t2, t3 = t * t, t * t * t
-        value = (
-            (2 * t3 - 3 * t2 + 1) * u0
-            + (t3 - 2 * t2 + t) * h * m0
-            + (-2 * t3 + 3 * t2) * u1
-            + (t3 - t2) * h * m1
-        ) / v
-        cut0 = bool(cc[k][i] or cc[k + 1][i])
-        cut1 = bool(cc[k][i + 1] or cc[k + 1][i + 1])
-        return v, value, (cut0 and t < 1) or (cut1 and t > 0)
-
-    def _inner_speed(self, c: Curves, kk: int, t: float) -> float:
-        """The best speed (scan, then refinement) from a start SOC strictly inside SOC interval
-        ``kk`` at blend weight ``t``: two envelope look-ups. [m/s]"""
-        lists = c.envelope_lists.get(kk)
-        if lists is None:
-            env = self._scan_envelope(c, kk)
-            lists = ([float(x) for x in env[0]], [int(x) for x in env[1]])
-            c.envelope_lists[kk] = lists
-        j = lists[1][bisect.bisect_right(lists[0], t) - 1]
-        f_best = (1.0 - t) * float(c.scan_f[kk, j]) + t * float(c.scan_f[kk + 1, j])
-        v = float(c.scan_v[j])
-        key = (kk, j)
-        lines = c.refine_lines.get(key)
-        if lines is not None:  # a window asked before: its lines' lower envelope
-            v2, f2 = lines.best(t)
-            return v2 if f2 <= f_best else v
-        ref = self._refined(c, kk, j)
-        if ref.active:
-            if key in c.refine_lines:
-                lines = self._lines(c, kk, j, ref)
-                if lines is not None:
-                    v2, f2 = lines.best(t)
-                    return v2 if f2 <= f_best else v
-            if key in c.refines:
-                c.refine_lines[key] = None  # seen once
-            f2a = (1.0 - t) * ref.f0 + t * ref.f1
-            p = int(np.argmin(f2a))
-            if f2a[p] <= f_best:
-                v = float(ref.v[p])
-        return v
-
-    def _lines(self, c: Curves, kk: int, j: int, ref: Refine) -> RefineLines | None:
-        """The envelope of an active refinement window, made now (within :data:`_LINES_CACHE`)."""
-        if self._lines_count >= _LINES_CACHE:
-            return None
-        lines = c.refine_lines[(kk, j)] = RefineLines.of(ref)
-        self._lines_count += 1
-        return lines
-
-    def _inner_speeds(self, c: Curves, k: IntArray, fs: FloatArray) -> FloatArray:
-        """:meth:`_inner_speed` for many start SOCs at once (``k`` their SOC intervals, ``fs``
-        their blend weights, all strictly inside): the scan's envelope look-ups per interval,
-        then per refinement window in use a look-up of all its queries in its lines' envelope
-        (:class:`RefineLines`). The same arithmetic element by element, so the same speeds.
-        [m/s]"""
-        j = np.empty(k.shape[0], dtype=np.int64)
-        for kk in np.unique(k).tolist():
-            sel = np.flatnonzero(k == kk)
-            ts, js = self._scan_envelope(c, kk)
-            j[sel] = js[np.searchsorted(ts, fs[sel], side="right") - 1]
-        f_best = (1.0 - fs) * c.scan_f[k, j] + fs * c.scan_f[k + 1, j]
-        v = np.array(c.scan_v[j], dtype=np.float64)
-        pair = k * _SCAN_POINTS + j
-        order = np.argsort(pair, kind="stable")
-        ps = pair[order]
-        cuts = [0, *(np.flatnonzero(ps[1:] != ps[:-1]) + 1).tolist(), ps.shape[0]]
-        found: list[RefineLines] = []
-        found_rows: list[IntArray] = []
-        for a, b in itertools.pairwise(cuts):
-            kk, jj = divmod(int(ps[a]), _SCAN_POINTS)
-            rows = order[a:b]
-            lines = c.refine_lines.get((kk, jj))
-            if lines is None:
-                ref = self._refined(c, kk, jj)
-                if not ref.active:
-                    continue
-                lines = self._lines(c, kk, jj, ref)
-                if lines is None:  # beyond the cache: the blend of the window's points
-                    t = fs[rows]
-                    f2 = (1.0 - t[:, None]) * ref.f0 + t[:, None] * ref.f1
-                    pos = np.argmin(f2, axis=1)
-                    f2p = f2[np.arange(rows.shape[0]), pos]
-                    take = f2p <= f_best[rows]
-                    v[rows[take]] = ref.v[pos[take]]
-                    continue
-            found.append(lines)
-            found_rows.append(rows)
-        if found:
-            # every window's breakpoints in one sorted array of keys (window number, t): one
-            # search for all queries (complex numbers order by real, then imaginary part)
-            env = [x.env_t_np for x in found]
-            keys = np.empty(sum(e.shape[0] for e in env), dtype=np.complex128)
-            keys.real = np.repeat(np.arange(len(env)), [e.shape[0] for e in env])
-            keys.imag = np.concatenate(env)
-            rows = np.concatenate(found_rows)
-            t = fs[rows]
-            q = np.empty(rows.shape[0], dtype=np.complex128)
-            q.real = np.repeat(np.arange(len(env)), [r.shape[0] for r in found_rows])
-            q.imag = t
-            seg = np.searchsorted(keys, q, side="right") - 1
-            f0 = np.concatenate([x.f0_np for x in found])
-            f1 = np.concatenate([x.f1_np for x in found])
-            f2p = (1.0 - t) * f0[seg] + t * f1[seg]
-            take = f2p <= f_best[rows]
-            v[rows[take]] = np.concatenate([x.v_np for x in found])[seg[take]]
-        return v
-
-    def _scan_envelope(self, c: Curves, kk: int) -> tuple[FloatArray, IntArray]:
-        env = c.envelopes.get(kk)
-        if env is None:
-            ok = allowed(c.scan_bad[kk] | c.scan_bad[kk + 1])
-            env = lower_envelope(c.scan_f[kk], c.scan_f[kk + 1] - c.scan_f[kk], ok)
-            c.envelopes[kk] = env
-        return env
-
-    def _refined(self, c: Curves, kk: int, j: int) -> Refine:
-        """The refinement window around scan speed ``j`` in SOC interval ``kk`` (cached)."""
-        key = (kk, j)
-        hit = c.refines.get(key)
-        if hit is not None:
-            return hit
-        step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
-        v_best = float(c.scan_v[j])
-        lo, hi = max(c.v_min, v_best - step), min(c.v_max, v_best + step)
-        if not hi > lo:
-            empty = np.zeros(0)
-            ref = Refine(empty, empty, empty, False)
-        else:
-            # the same points as _best_direct: lo + i·(hi − lo)/(n − 1), the last one hi
-            v2 = np.asarray(
-                lo + np.arange(_REFINE_POINTS) * ((hi - lo) / (_REFINE_POINTS - 1)), np.float64
-            )
-            v2[-1] = hi
-            i2, t2 = bracket(self._gv, v2)
-            rows = c.u[kk : kk + 2]
-            f = self._hermite(rows, c.m[kk : kk + 2], v2[None, :], i2[None, :])  # (2, P)
-            cut = c.cut[kk] | c.cut[kk + 1]  # strictly inside: both nodes in use
-            bad2 = (cut[i2] & (t2 < 1)) | (cut[i2 + 1] & (t2 > 0))
-            if not bad2.all():
-                f[:, bad2] = np.inf
-            ref = Refine(v2, f[0], f[1], True)
-        if self._refine_count < _REFINE_CACHE:
-            c.refines[key] = ref
-            self._refine_count += 1
-        return ref
-
-    def _at_speeds(
-        self, c: Curves, k: IntArray, fs: FloatArray, v_star: FloatArray
-    ) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """(speed, ΔSOC, cut-off flag) of the interpolant at the chosen speeds: the stencil's
-        two speed nodes of each query blended over SOC (element by element the arithmetic of
-        blending the whole rows and evaluating :meth:`_hermite`, without the (M, V) rows)."""
-        lo_w, hi_w = 1.0 - fs, fs
-        lo_used, hi_used = fs < 1.0, fs > 0.0
-        i, t = bracket(self._gv, v_star)
-        i1, k1 = i + 1, k + 1
-        u0 = lo_w * c.u[k, i] + hi_w * c.u[k1, i]
-        u1 = lo_w * c.u[k, i1] + hi_w * c.u[k1, i1]
-        m0 = lo_w * c.m[k, i] + hi_w * c.m[k1, i]
-        m1 = lo_w * c.m[k, i1] + hi_w * c.m[k1, i1]
-        h = self._gv[i1] - self._gv[i]
-        t2, t3 = t * t, t * t * t
-        out = (
-            (2 * t3 - 3 * t2 + 1) * u0
-            + (t3 - 2 * t2 + t) * h * m0
-            + (-2 * t3 + 3 * t2) * u1
-            + (t3 - t2) * h * m1
-        )
-        delta = np.asarray(out / v_star, dtype=np.float64)
-        cut0 = (lo_used & c.cut[k, i]) | (hi_used & c.cut[k1, i])
-        cut1 = (lo_used & c.cut[k, i1]) | (hi_used & c.cut[k1, i1])
-        hits = (cut0 & (t < 1)) | (cut1 & (t > 0))
-        return v_star, delta, hits
-
-    def _best_direct(self, c: Curves, s: FloatArray) -> tuple[FloatArray, FloatArray, BoolArray]:
-        """:meth:`_best` evaluating the 201 refinement points of every query."""
-        k, fs = bracket(self._gs, s)
-        lo_w, hi_w = (1.0 - fs)[:, None], fs[:, None]
-        lo_used, hi_used = (fs < 1.0)[:, None], (fs > 0.0)[:, None]
-        # the stencil of each query: node values, slopes and cut flags blended over SOC
-        u = lo_w * c.u[k] + hi_w * c.u[k + 1]
-        m = lo_w * c.m[k] + hi_w * c.m[k + 1]
-        cut = (lo_used & c.cut[k]) | (hi_used & c.cut[k + 1])
-        # the scan's argmin, from each SOC interval's lower envelope (no (M, 801) arrays)
-        j = np.empty(s.shape[0], dtype=np.int64)
-        at_lo, at_hi = fs <= 0.0, fs >= 1.0
-        j[at_lo] = c.node_best[k[at_lo]]
-        j[at_hi] = c.node_best[k[at_hi] + 1]
-        inner = np.flatnonzero(~at_lo & ~at_hi)
-        for kk in np.unique(k[inner]):
-            sel = inner[k[inner] == kk]
-            env = self._scan_envelope(c, int(kk))
-            pos = np.searchsorted(env[0], fs[sel], side="right") - 1
-            j[sel] = env[1][pos]
-        rows = np.arange(s.shape[0])
-        f_best = (1.0 - fs) * c.scan_f[k, j] + fs * c.scan_f[k + 1, j]
-        v_best = c.scan_v[j]
-        step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
-        lo = np.maximum(c.v_min, v_best - step)
-        hi = np.minimum(c.v_max, v_best + step)
-        # np.linspace(lo, hi, n) computes lo + i·(hi − lo)/(n − 1); keep its rounding
-        v2 = (
-            lo[:, None]
-            + np.arange(_REFINE_POINTS)[None, :] * ((hi - lo) / (_REFINE_POINTS - 1))[:, None]
-        )
-        v2[:, -1] = hi
-        i2, t2 = bracket(self._gv, v2)
-        ia = i2[:, 0]
-        if int((i2 - ia[:, None]).max()) <= 1:
-            # The window spans at most two speed intervals (it is 2 scan steps wide): pick each
-            # point's Hermite coefficients from the two candidates instead of gathering.
-            f2, cut_i, cut_i1 = self._hermite_window(u, m, cut, v2, i2, ia)
-        else:
-            f2 = self._hermite(u, m, v2, i2)
-            cut_i = np.take_along_axis(cut, i2, axis=1)
-            cut_i1 = np.take_along_axis(cut, i2 + 1, axis=1)
-        bad2 = (cut_i & (t2 < 1)) | (cut_i1 & (t2 > 0))
-        f2 = np.where(bad2 & ~bad2.all(axis=1, keepdims=True), np.inf, f2)
-        j2 = np.argmin(f2, axis=1)
-        take = (hi > lo) & (f2[rows, j2] <= f_best)
-        v_star = np.where(take, v2[rows, j2], v_best)
-        i_star, t_star = bracket(self._gv, v_star)
-        delta = self._hermite(u, m, v_star[:, None], i_star[:, None])[:, 0]
-        hits = (cut[rows, i_star] & (t_star < 1)) | (cut[rows, i_star + 1] & (t_star > 0))
-        return v_star, delta, hits

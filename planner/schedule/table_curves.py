@@ -1,0 +1,264 @@
+"""The ΔSOC table's interpolant prepared per task for :class:`TableCostModel` (issue 4).
+
+:class:`TableCurves` holds the table's axes and node arrays and prepares each task's curves
+(:class:`planner.schedule.table_envelope.Curves`: the interpolant blended over payload and
+distance, its dense speed scan, the cut-off flags), kept in a bounded cache; the per-interval
+scan envelopes and refinement windows the best-speed queries use are made here on demand. The
+queries are in :mod:`planner.schedule.table_best`, the :class:`planner.schedule.CostModel`
+protocol in :mod:`planner.schedule.table_cost`. Pure computation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+
+import numpy as np
+
+from planner.errors import InfeasibleError, OutOfTableError, ParameterError
+from planner.schedule.table_envelope import (
+    Curves,
+    Refine,
+    RefineLines,
+    allowed,
+    bracket,
+    lower_envelope,
+)
+from planner.table import SocTable
+from planner.types import BoolArray, FloatArray, IntArray
+
+__all__ = ["TableCurves"]
+
+_SCAN_POINTS = 801  # the table's dense speed scan
+_REFINE_POINTS = 201  # and its refinement around the minimum
+_CACHE_SIZE = 128  # prepared tasks per table (≈ 80–150 kB each)
+_REFINE_CACHE = 8192  # refinement windows kept per table (≈ 5 kB each)
+_LINES_CACHE = 4096  # their lines' envelopes for scalar queries (≤ 6.5 kB each)
+
+
+def _table_nodes(table: SocTable) -> tuple[FloatArray, FloatArray]:
+    """(u, du/dv) of the battery-aware interpolant at every table node, shape (W, D, V, S)."""
+    u, m = table.interpolant_nodes(classic=False)
+    return np.asarray(u, dtype=np.float64), np.asarray(m, dtype=np.float64)
+
+
+class TableCurves:
+    """The table's nodes and each task's prepared :class:`Curves` (the state of
+    :class:`planner.schedule.table_cost.TableCostModel`; its internals, read by
+    :mod:`planner.schedule.task_ends`)."""
+
+    def __init__(self, table: SocTable) -> None:
+        if not isinstance(table, SocTable):
+            raise ParameterError(f"table must be a SocTable, got {type(table).__name__}")
+        self.table = table
+        axes = table.axes
+        self._gw = np.asarray(axes.payload_kg, dtype=np.float64)
+        self._gd = np.asarray(axes.distance_m, dtype=np.float64)
+        self._gv = np.asarray(axes.speed_mps, dtype=np.float64)
+        self._gs = np.asarray(axes.soc, dtype=np.float64)
+        self._gs_list = [float(x) for x in self._gs]
+        self._gv_list = [float(x) for x in self._gv]
+        # The interpolant's node values u = v·ΔSOC and speed slopes du/dv per table cell (the
+        # slopes treat cut-off cells specially, so they are taken from the table, not redone).
+        self._u_all, self._m_all = _table_nodes(table)
+        self._cut_all = np.asarray(table.hit_cutoff, dtype=bool)
+        self._cache: OrderedDict[tuple[float, float], Curves] = OrderedDict()
+        # payload → the table's max speed, or the error it raised (a pure function of the
+        # payload that solves the power model; asked by every check_task)
+        self._vmax: dict[float, float | Exception] = {}
+        self._refine_count = 0  # refinement windows held by the cached curves
+        self._lines_count = 0  # and their envelopes for scalar queries
+
+    # ---- internals -----------------------------------------------------------------------
+
+    def _max_speed(self, payload_kg: float) -> float:
+        """``table.max_speed_mps(payload_kg)``, remembered per payload (it raises the same)."""
+        w = float(payload_kg)
+        hit = self._vmax.get(w)
+        if hit is None:
+            try:
+                hit = float(self.table.max_speed_mps(w))
+            except (InfeasibleError, OutOfTableError) as exc:
+                hit = exc
+            if len(self._vmax) < 4096:
+                self._vmax[w] = hit
+        if isinstance(hit, Exception):
+            raise type(hit)(*hit.args)  # a fresh one: a re-raised instance keeps its tracebacks
+        return hit
+
+    def _check_soc(self, soc: float) -> None:
+        if not (math.isfinite(soc) and self._gs_list[0] <= soc <= self._gs_list[-1]):
+            raise OutOfTableError(
+                f"soc = {soc:g} is outside the table's soc axis [{self._gs[0]:g}, {self._gs[-1]:g}]"
+            )
+
+    def _curves(self, payload_kg: float, distance_m: float) -> Curves:
+        key = (float(payload_kg), float(distance_m))
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        curves = self._prepare(*key)
+        self._cache[key] = curves
+        if len(self._cache) > _CACHE_SIZE:
+            _, old = self._cache.popitem(last=False)
+            self._refine_count -= len(old.refines)
+            self._lines_count -= sum(1 for x in old.refine_lines.values() if x is not None)
+        return curves
+
+    def _prepare(self, w: float, d: float) -> Curves:
+        table = self.table
+        v_max = self._max_speed(w)  # OutOfTableError / InfeasibleError as the table
+        if not self._gd[0] <= d <= self._gd[-1]:
+            raise OutOfTableError(
+                f"distance_m = {d:g} is outside the table's distance_m axis "
+                f"[{self._gd[0]:g}, {self._gd[-1]:g}]"
+            )
+        v_min = float(self._gv[0])
+        (iw,), (fw,) = bracket(self._gw, np.array([w]))
+        (i_d,), (fd,) = bracket(self._gd, np.array([d]))
+        ww = np.array([1.0 - fw, fw])
+        wd = np.array([1.0 - fd, fd])
+        weights = ww[:, None] * wd[None, :]  # (2, 2)
+        block = self._u_all[iw : iw + 2, i_d : i_d + 2]  # (2, 2, V, K)
+        u = np.einsum("abvk,ab->kv", block, weights)
+        m = np.einsum("abvk,ab->kv", self._m_all[iw : iw + 2, i_d : i_d + 2], weights)
+        used = weights > 0
+        cut = np.any(
+            self._cut_all[iw : iw + 2, i_d : i_d + 2] & used[:, :, None, None], axis=(0, 1)
+        ).T  # (K, V)
+        scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
+        scan_i, t = bracket(self._gv, scan_v)
+        scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
+        scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
+        classic = table.best_speed(w, d, float(self._gs[-1]), classic=True)
+        n_nodes = scan_f.shape[0]
+        node_best = np.array(
+            [
+                int(np.argmin(np.where(allowed(scan_bad[k]), scan_f[k], np.inf)))
+                for k in range(n_nodes)
+            ],
+            dtype=np.int64,
+        )
+        floor = float(np.min(scan_f)) - 1e-6  # the refinement gains far less than 1e-6
+        return Curves(
+            u,
+            m,
+            cut,
+            scan_v,
+            scan_f,
+            scan_bad,
+            scan_i,
+            v_min,
+            v_max,
+            float(classic.speed_mps),
+            float(classic.delta_soc),
+            node_best,
+            {},
+            floor,
+            {},
+            {},
+            {},
+        )
+
+    def _hermite(self, u: FloatArray, m: FloatArray, v: FloatArray, i: IntArray) -> FloatArray:
+        """ΔSOC = u(v)/v; ``u``, ``m`` (R, V) node values and slopes, ``v``, ``i`` (R, P) speeds
+        and their intervals per row (a row of ``u`` with a single row of ``v`` broadcasts)."""
+        gv = self._gv
+        h = gv[i + 1] - gv[i]
+        t = (v - gv[i]) / h
+        t2, t3 = t * t, t * t * t
+        if v.shape[0] == u.shape[0]:
+            ui, ui1 = np.take_along_axis(u, i, axis=1), np.take_along_axis(u, i + 1, axis=1)
+            mi, mi1 = np.take_along_axis(m, i, axis=1), np.take_along_axis(m, i + 1, axis=1)
+        else:  # one row of speeds for every row of u
+            ui, ui1, mi, mi1 = u[:, i[0]], u[:, i[0] + 1], m[:, i[0]], m[:, i[0] + 1]
+        out = (
+            (2 * t3 - 3 * t2 + 1) * ui
+            + (t3 - 2 * t2 + t) * h * mi
+            + (-2 * t3 + 3 * t2) * ui1
+            + (t3 - t2) * h * mi1
+        )
+        return np.asarray(out / v, dtype=np.float64)
+
+    def _hermite_window(
+        self,
+        u: FloatArray,
+        m: FloatArray,
+        cut: BoolArray,
+        v: FloatArray,
+        i: IntArray,
+        ia: IntArray,
+    ) -> tuple[FloatArray, BoolArray, BoolArray]:
+        """:meth:`_hermite` (and the cut flags at both interval ends) when every row's speeds
+        lie in interval ``ia`` or ``ia + 1``."""
+        gv = self._gv
+        rows = np.arange(u.shape[0])
+        last = u.shape[1] - 1
+        a0, a1, a2 = ia, ia + 1, np.minimum(ia + 2, last)
+        nxt = i != ia[:, None]
+
+        def pick(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            x0, x1, x2 = x[rows, a0][:, None], x[rows, a1][:, None], x[rows, a2][:, None]
+            return np.where(nxt, x1, x0), np.where(nxt, x2, x1)
+
+        ui, ui1 = pick(u)
+        mi, mi1 = pick(m)
+        ci, ci1 = pick(cut)
+        h = gv[i + 1] - gv[i]
+        t = (v - gv[i]) / h
+        t2, t3 = t * t, t * t * t
+        out = (
+            (2 * t3 - 3 * t2 + 1) * ui
+            + (t3 - 2 * t2 + t) * h * mi
+            + (-2 * t3 + 3 * t2) * ui1
+            + (t3 - t2) * h * mi1
+        )
+        return np.asarray(out / v, dtype=np.float64), ci, ci1
+
+    def _lines(self, c: Curves, kk: int, j: int, ref: Refine) -> RefineLines | None:
+        """The envelope of an active refinement window, made now (within :data:`_LINES_CACHE`)."""
+        if self._lines_count >= _LINES_CACHE:
+            return None
+        lines = c.refine_lines[(kk, j)] = RefineLines.of(ref)
+        self._lines_count += 1
+        return lines
+
+    def _scan_envelope(self, c: Curves, kk: int) -> tuple[FloatArray, IntArray]:
+        env = c.envelopes.get(kk)
+        if env is None:
+            ok = allowed(c.scan_bad[kk] | c.scan_bad[kk + 1])
+            env = lower_envelope(c.scan_f[kk], c.scan_f[kk + 1] - c.scan_f[kk], ok)
+            c.envelopes[kk] = env
+        return env
+
+    def _refined(self, c: Curves, kk: int, j: int) -> Refine:
+        """The refinement window around scan speed ``j`` in SOC interval ``kk`` (cached)."""
+        key = (kk, j)
+        hit = c.refines.get(key)
+        if hit is not None:
+            return hit
+        step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
+        v_best = float(c.scan_v[j])
+        lo, hi = max(c.v_min, v_best - step), min(c.v_max, v_best + step)
+        if not hi > lo:
+            empty = np.zeros(0)
+            ref = Refine(empty, empty, empty, False)
+        else:
+            # the same points as _best_direct: lo + i·(hi − lo)/(n − 1), the last one hi
+            v2 = np.asarray(
+                lo + np.arange(_REFINE_POINTS) * ((hi - lo) / (_REFINE_POINTS - 1)), np.float64
+            )
+            v2[-1] = hi
+            i2, t2 = bracket(self._gv, v2)
+            rows = c.u[kk : kk + 2]
+            f = self._hermite(rows, c.m[kk : kk + 2], v2[None, :], i2[None, :])  # (2, P)
+            cut = c.cut[kk] | c.cut[kk + 1]  # strictly inside: both nodes in use
+            bad2 = (cut[i2] & (t2 < 1)) | (cut[i2 + 1] & (t2 > 0))
+            if not bad2.all():
+                f[:, bad2] = np.inf
+            ref = Refine(v2, f[0], f[1], True)
+        if self._refine_count < _REFINE_CACHE:
+            c.refines[key] = ref
+            self._refine_count += 1
+        return ref
