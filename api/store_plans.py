@@ -1,0 +1,113 @@
+"""Plans in the store (mixed into :class:`api.store.Store`): insert, read, delete, list.
+
+The insert is the hot path: a Core insert on a kept connection (``_write_core``), with the
+retention of :mod:`api.store_retention` in the same transaction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from contextlib import AbstractContextManager
+from typing import Any
+
+from sqlalchemy import Connection, func, insert, select
+from sqlalchemy.orm import Session
+
+from api.store_engine import EncodedJSON
+from api.store_retention import PlanLimits, PlanRetentionMixin
+from api.store_rows import PlanRecord, _ExecutionRow, _plan, _PlanRow, utc_now
+
+
+class PlanMixin(PlanRetentionMixin):
+    """Plan operations of :class:`api.store.Store` (expects ``_write``, ``_write_core`` and
+    ``_sessions``)."""
+
+    _write: Callable[..., AbstractContextManager[Session]]
+    _write_core: Callable[[], AbstractContextManager[Connection]]
+    _sessions: Callable[[], Any]
+
+    def add_plan(
+        self,
+        plan_id: str,
+        request: Mapping[str, Any],
+        document: Mapping[str, Any],
+        *,
+        client: str | None = None,
+        size_bytes: int | None = None,
+        limits: PlanLimits | None = None,
+        request_json: str | None = None,
+        document_json: str | None = None,
+    ) -> PlanRecord:
+        """Store a new plan; returns after the commit (a Core insert: the hot path).
+
+        ``request_json`` and ``document_json``, when given, are the JSON text of ``request``
+        and ``document`` (the caller has encoded them already): stored as they are.
+
+        With ``limits``, older plans are removed first in the same transaction as the retention
+        settings say (:mod:`api.store_retention`; ``client`` and ``size_bytes`` feed the
+        per-client quota). Raises :class:`~api.store_retention.PlanQuotaExceeded` when the
+        plan does not fit (nothing removed, nothing stored)."""
+        record = PlanRecord(plan_id, utc_now(), dict(request), dict(document))
+        values = {
+            "plan_id": record.plan_id,
+            "created_at": record.created_at,
+            "request": record.request if request_json is None else EncodedJSON(request_json),
+            "document": record.document if document_json is None else EncodedJSON(document_json),
+            "client": client,
+            "size_bytes": size_bytes,
+        }
+        made = None
+        try:
+            with self._write_core() as conn:
+                if limits is not None:
+                    made = self._make_room(conn, limits, client, size_bytes or 0)
+                conn.execute(_PLAN_INSERT, values)
+        except BaseException:
+            self._room_reset()  # rolled back: count again at the next insert
+            raise
+        self._room_done(made, client, size_bytes or 0)
+        return record
+
+    def get_plan(self, plan_id: str) -> PlanRecord | None:
+        """The plan with this id, or None."""
+        with self._sessions() as session:
+            row = session.get(_PlanRow, plan_id)
+            return None if row is None else _plan(row)
+
+    def delete_plan(self, plan_id: str) -> int | None:
+        """Delete a plan that no execution refers to.
+
+        Returns None when there was no such plan, 0 when it was deleted, else the number of
+        executions that refer to it (then nothing is deleted: their record needs the plan).
+        """
+        with self._write() as session:
+            row = session.get(_PlanRow, plan_id)
+            if row is None:
+                return None
+            used = session.execute(
+                select(func.count())
+                .select_from(_ExecutionRow)
+                .where(_ExecutionRow.plan_id == plan_id)
+            ).scalar_one()
+            if used:
+                return int(used)
+            client, size = row.client, row.size_bytes
+            session.delete(row)
+        self._room_forget(client, size)
+        return 0
+
+    def list_plans(self, *, limit: int = 100, offset: int = 0) -> tuple[list[PlanRecord], int]:
+        """Plans, newest first, and the total count."""
+        with self._sessions() as session:
+            total = session.execute(select(func.count()).select_from(_PlanRow)).scalar_one()
+            rows = session.scalars(
+                select(_PlanRow)
+                .order_by(_PlanRow.created_at.desc(), _PlanRow.plan_id)
+                .limit(limit)
+                .offset(offset)
+            ).all()
+            return [_plan(r) for r in rows], int(total)
+
+
+#: The plan row's insert, built once (a Core insert on the table skips the ORM's unit of work).
+_PLAN_INSERT = insert(_PlanRow.__table__)
