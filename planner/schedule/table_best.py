@@ -16,6 +16,7 @@ import numpy as np
 
 from planner.schedule.table_curves import _REFINE_POINTS, _SCAN_POINTS, TableCurves
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
+from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
 
 __all__ = ["TableBest"]
@@ -87,13 +88,7 @@ class TableBest(TableCurves):
         m1 = a * cm[k][i + 1] + fs * cm[k + 1][i + 1]
         h = gv[i + 1] - gv[i]
         t = (v - gv[i]) / h
-        t2, t3 = t * t, t * t * t
-        value = (
-            (2 * t3 - 3 * t2 + 1) * u0
-            + (t3 - 2 * t2 + t) * h * m0
-            + (-2 * t3 + 3 * t2) * u1
-            + (t3 - t2) * h * m1
-        ) / v
+        value = hermite_value(u0, m0, u1, m1, h, t) / v
         cut0 = bool(cc[k][i] or cc[k + 1][i])
         cut1 = bool(cc[k][i + 1] or cc[k + 1][i + 1])
         return v, value, (cut0 and t < 1) or (cut1 and t > 0)
@@ -202,13 +197,7 @@ class TableBest(TableCurves):
         m0 = lo_w * c.m[k, i] + hi_w * c.m[k1, i]
         m1 = lo_w * c.m[k, i1] + hi_w * c.m[k1, i1]
         h = self._gv[i1] - self._gv[i]
-        t2, t3 = t * t, t * t * t
-        out = (
-            (2 * t3 - 3 * t2 + 1) * u0
-            + (t3 - 2 * t2 + t) * h * m0
-            + (-2 * t3 + 3 * t2) * u1
-            + (t3 - t2) * h * m1
-        )
+        out = hermite_value(u0, m0, u1, m1, h, t)
         delta = np.asarray(out / v_star, dtype=np.float64)
         cut0 = (lo_used & c.cut[k, i]) | (hi_used & c.cut[k1, i])
         cut1 = (lo_used & c.cut[k, i1]) | (hi_used & c.cut[k1, i1])

@@ -25,6 +25,7 @@ from planner.schedule.table_envelope import (
     lower_envelope,
 )
 from planner.table import SocTable
+from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
 
 __all__ = ["TableCurves"]
@@ -167,18 +168,12 @@ class TableCurves:
         gv = self._gv
         h = gv[i + 1] - gv[i]
         t = (v - gv[i]) / h
-        t2, t3 = t * t, t * t * t
         if v.shape[0] == u.shape[0]:
             ui, ui1 = np.take_along_axis(u, i, axis=1), np.take_along_axis(u, i + 1, axis=1)
             mi, mi1 = np.take_along_axis(m, i, axis=1), np.take_along_axis(m, i + 1, axis=1)
         else:  # one row of speeds for every row of u
             ui, ui1, mi, mi1 = u[:, i[0]], u[:, i[0] + 1], m[:, i[0]], m[:, i[0] + 1]
-        out = (
-            (2 * t3 - 3 * t2 + 1) * ui
-            + (t3 - 2 * t2 + t) * h * mi
-            + (-2 * t3 + 3 * t2) * ui1
-            + (t3 - t2) * h * mi1
-        )
+        out = hermite_value(ui, mi, ui1, mi1, h, t)
         return np.asarray(out / v, dtype=np.float64)
 
     def _hermite_window(
@@ -207,13 +202,7 @@ class TableCurves:
         ci, ci1 = pick(cut)
         h = gv[i + 1] - gv[i]
         t = (v - gv[i]) / h
-        t2, t3 = t * t, t * t * t
-        out = (
-            (2 * t3 - 3 * t2 + 1) * ui
-            + (t3 - 2 * t2 + t) * h * mi
-            + (-2 * t3 + 3 * t2) * ui1
-            + (t3 - t2) * h * mi1
-        )
+        out = hermite_value(ui, mi, ui1, mi1, h, t)
         return np.asarray(out / v, dtype=np.float64), ci, ci1
 
     def _lines(self, c: Curves, kk: int, j: int, ref: Refine) -> RefineLines | None:

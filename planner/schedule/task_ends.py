@@ -37,6 +37,7 @@ from planner.schedule.table_cost import TableCostModel
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
 from planner.schedule.task_ends_compiled import ends_kernels
 from planner.schedule.tasks import Task
+from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
 
 __all__ = ["TableEnds", "table_ends"]
@@ -306,13 +307,7 @@ class TableEnds:
         m0 = lo_w * m[q, k, i] + hi_w * m[q, k1, i]
         m1 = lo_w * m[q, k, i1] + hi_w * m[q, k1, i1]
         h = self._gv[i1] - self._gv[i]
-        t2, t3 = t * t, t * t * t
-        out = (
-            (2 * t3 - 3 * t2 + 1) * u0
-            + (t3 - 2 * t2 + t) * h * m0
-            + (-2 * t3 + 3 * t2) * u1
-            + (t3 - t2) * h * m1
-        )
+        out = hermite_value(u0, m0, u1, m1, h, t)
         delta = np.asarray(out / v, dtype=np.float64)
         cut0 = cut[q, k, i] | cut[q, k1, i]
         cut1 = cut[q, k, i1] | cut[q, k1, i1]

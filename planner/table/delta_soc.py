@@ -13,7 +13,7 @@ import numpy as np
 from planner.drone.power import _omega_h, _omega_v, max_horizontal_speed_mps
 from planner.errors import ConfigMismatchError, InfeasibleError, OutOfTableError, ParameterError
 from planner.table._common import ARRAYS, AXES, SCAN_POINTS, canonical_json
-from planner.table.interp import SpeedChoice, bracket, hermite_slopes
+from planner.table.interp import SpeedChoice, bracket, hermite_slopes, hermite_value
 from planner.table.model import DroneModel, TableAxes, table_config_hash
 from planner.types import BoolArray, FloatArray
 
@@ -173,13 +173,7 @@ class DeltaSocTable:
         i = np.clip(np.searchsorted(gv, v, side="right") - 1, 0, gv.shape[0] - 2)
         h = gv[i + 1] - gv[i]
         t = (v - gv[i]) / h
-        t2, t3 = t * t, t * t * t
-        u = (
-            (2 * t3 - 3 * t2 + 1) * col_u[i]
-            + (t3 - 2 * t2 + t) * h * col_m[i]
-            + (-2 * t3 + 3 * t2) * col_u[i + 1]
-            + (t3 - t2) * h * col_m[i + 1]
-        )
+        u = hermite_value(col_u[i], col_m[i], col_u[i + 1], col_m[i + 1], h, t)
         return u / v, i
 
     def _choice(

@@ -96,6 +96,21 @@ def hermite_slopes(x: FloatArray, u: FloatArray, valid: BoolArray, axis: int) ->
     return np.moveaxis(m, -1, axis)
 
 
+def hermite_value(u0: Any, m0: Any, u1: Any, m1: Any, h: Any, t: Any) -> Any:
+    """The cubic Hermite interpolant between two nodes: values ``u0``, ``u1``, slopes ``m0``,
+    ``m1`` [value per unit of the axis], node spacing ``h`` and position ``t`` in [0, 1].
+
+    Written once, in one order of operations, for floats and numpy arrays alike: the table's
+    queries, the planner's scalar and batched paths and their tests rely on the same bits."""
+    t2, t3 = t * t, t * t * t
+    return (
+        (2 * t3 - 3 * t2 + 1) * u0
+        + (t3 - 2 * t2 + t) * h * m0
+        + (-2 * t3 + 3 * t2) * u1
+        + (t3 - t2) * h * m1
+    )
+
+
 def bracket(axis: FloatArray, x: float) -> tuple[int, float]:
     """Interval index i (axis[i] ≤ x ≤ axis[i+1]) and the fraction within it."""
     i = int(np.searchsorted(axis, x, side="right")) - 1
