@@ -14,12 +14,12 @@ compiles or loads it.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from planner.schedule.numba_once import compiled_once
 from planner.types import FloatArray, IntArray
 
 __all__ = ["available", "walk"]
@@ -66,25 +66,16 @@ def _walk(a: FloatArray, b: FloatArray, ts: FloatArray, js: IntArray) -> int:
     return m
 
 
-_compiled: Callable[..., int] | None = None
-_tried = False
+def _build() -> Callable[..., int]:
+    import numba  # type: ignore[import-untyped,unused-ignore]
+
+    jit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
+    fn: Callable[..., int] = jit(_walk)
+    fn(np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2, dtype=np.int64))
+    return fn
 
 
-def _load() -> Callable[..., int] | None:
-    global _compiled, _tried
-    if not _tried:
-        _tried = True
-        if os.environ.get("SOCPLAN_NO_NUMBA"):
-            return None
-        try:
-            import numba  # type: ignore[import-untyped,unused-ignore]
-        except ImportError:
-            return None
-        jit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
-        fn = jit(_walk)
-        fn(np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2, dtype=np.int64))
-        _compiled = fn
-    return _compiled
+_load = compiled_once("planner.schedule.envelope_walk", _build)
 
 
 def available() -> bool:

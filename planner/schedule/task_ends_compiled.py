@@ -15,41 +15,24 @@ window's own run of breakpoints: the last breakpoint at or below the query, as
 
 from __future__ import annotations
 
-import os
-import warnings
 from collections.abc import Callable
 from types import ModuleType
 
 import numpy as np
 
+from planner.schedule.numba_once import compiled_once
+
 __all__ = ["dp_kernels", "ends_kernels"]
 
 
-_module: ModuleType | None = None
-_tried = False
+def _build() -> ModuleType:
+    from planner.schedule import _schedule_kernels as kern
+
+    _warm(kern)
+    return kern
 
 
-def _load() -> ModuleType | None:
-    global _module, _tried
-    if not _tried:
-        _tried = True
-        if os.environ.get("SOCPLAN_NO_NUMBA"):
-            return None
-        try:
-            from planner.schedule import _schedule_kernels as kern
-        except ImportError:  # numba is not installed
-            return None
-        try:
-            _warm(kern)
-        except Exception as exc:  # a numba that cannot compile them: the numpy path, said once
-            warnings.warn(
-                f"planner.schedule: numba kernels unavailable ({exc!r}); the numpy path is used",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        _module = kern
-    return _module
+_load = compiled_once("planner.schedule", _build)
 
 
 def ends_kernels() -> tuple[Callable[..., None], Callable[..., None]] | None:
