@@ -126,26 +126,52 @@ def _mock_ratios(table: Any, run: tuple[Executor, Any, list[ExecutionEvent]]) ->
     }
 
 
+def _task6_cutoff_edge(table: Any) -> float:
+    """Lowest start SOC [1] from which the table flies task 6 alone at reserve 0 (below it the
+    battery-aware plan predicts cut-off during task 6), to 0.001."""
+    a, b = 0.05, 0.6  # NO-GO at a, GO at b (checked)
+    task6 = TABLE_IX[5]
+
+    def go(s: float) -> bool:
+        return plan([task6], table, initial_soc=s, reserve_soc=IX_RESERVE).tasks[0].go
+
+    assert not go(a) and go(b)
+    while b - a > 1e-3:
+        mid = 0.5 * (a + b)
+        a, b = (a, mid) if go(mid) else (mid, b)
+    return b
+
+
+#: Where the scenario puts the executor before task 6: this far above the table's cut-off edge
+#: of task 6 (0.220 on this module's table) [1]. Measured on the PX4 personality, 10 runs from
+#: SOC 0.621, quiet and at load 4: the executor reached task 6 at 0.248-0.249, right at the
+#: edge of its voltage rule (9.19-9.20 V predicted in the final descent against the 9.00 V
+#: cut-off + 0.20 V margin). There it refused task 6 in 4 runs, flew it in 2, and flew it and
+#: turned back (RTL, on a consumption ratio of 1.08 read early in the flight) in 4: a CI run
+#: that placed the scenario there failed. 0.015 above the cut-off edge keeps the arrival
+#: (scatter ±0.001 in those runs) 0.013 below the voltage edge and 0.015 above the cut-off one.
+TASK6_ABOVE_EDGE = 0.015
+
+
 def _ix_start_soc(table: Any, ratios: dict[Any, float]) -> float:
-    """Start SOC at which, with the mock's measured consumption, the executor reaches task 2
-    in the middle of the band where the classic model says GO but the battery-aware model
-    predicts cut-off (:func:`_last_task_band`)."""
-    lo, hi = _last_task_band(table)
+    """Start SOC at which, with the mock's measured consumption, the executor reaches task 6
+    :data:`TASK6_ABOVE_EDGE` above the table's cut-off edge of task 6: the classic model flies
+    both remaining tasks (6, then 2), the table flies 6 but then predicts cut-off during 2
+    (:func:`_last_task_band`), and the voltage under load at the end of task 6 is below the
+    cut-off plus its margin."""
     by_id = {t.id: t for t in TABLE_IX}
 
-    def before_last(s0: float) -> float:
+    def before_task6(s0: float) -> float:
         s = s0
-        for tid in HLF_IX[:5]:
+        for tid in HLF_IX[:4]:
             s -= ratios[tid] * _delta(table, by_id[tid], s)
         return s
 
-    # Slightly below the middle: run-to-run scatter is about ±0.02 and the truth battery must
-    # also run flat when the last task is forced (the mock reaches cut-off near SOC_eff 0.03).
-    target = lo + 0.4 * (hi - lo)
+    target = _task6_cutoff_edge(table) + TASK6_ABOVE_EDGE
     a, b = 0.3, 1.0
     for _ in range(25):
         mid = 0.5 * (a + b)
-        a, b = (mid, b) if before_last(mid) < target else (a, mid)
+        a, b = (mid, b) if before_task6(mid) < target else (a, mid)
     return 0.5 * (a + b)
 
 
@@ -213,31 +239,28 @@ def test_table_ix_replans_and_says_no_go_before_the_last(
         link_setup=_no_voltage_failsafe,
     )
     assert ex.state == "done", ex.error
-    seen = [
-        (e.task_id, e.decision, round(e.data.get("soc_start") or -1, 3))
-        for e in events
-        if e.kind == "decision"
-    ]
     replans = _of(events, "replan")
-    assert len(replans) == 6  # one re-plan before every task
+    assert len(replans) == 6, _story(ex, events)  # one re-plan before every task
     assert [r.data["order"][0] for r in replans] == HLF_IX
     decisions = _of(events, "decision")
     no_go = [d for d in decisions if d.decision == "NO-GO"]
-    assert len(no_go) == 1, (ix_soc, seen)
+    assert len(no_go) == 1, _story(ex, events)
     refused = no_go[0]
-    assert refused.data["classic_decision"] == "GO"  # the classic model would have flown it
-    if refused.task_id == 6:
-        # At reserve 0 task 6 ends near SOC_eff 0.04, where the open-circuit voltage falls
-        # steeply: from the start SOC minus k·σ the voltage under load reaches the cut-off
-        # (planner.safety.voltage), so the executor refuses it and flies the lighter task 2.
-        assert refused.reason.startswith("voltage:") and "under load" in refused.reason
-        assert ex.flown == [*HLF_IX[:4], 2] and ex.skipped == [6], (ix_soc, seen)
-    else:
-        assert ex.flown == HLF_IX[:-1], (ix_soc, seen)  # HLF order, replanned each time
-        assert ex.skipped == [2] and refused is decisions[-1]
-        assert refused.task_id == 2 and refused.reason  # e.g. "battery reaches cut-off ..."
-        lo, hi = _last_task_band(table)
-        assert lo <= refused.data["soc_start"] <= hi
+    # Task 6 is the one refused: the classic model would fly it, and so would the table (its
+    # ΔSOC ends above the reserve), but at the end of it (near SOC_eff 0.05, where the
+    # open-circuit voltage falls steeply) the voltage under load from the start SOC minus k·σ
+    # reaches the cut-off plus its margin (planner.safety.voltage). The lighter task 2 is then
+    # flown instead.
+    assert refused.task_id == 6 and refused.data["classic_decision"] == "GO", _story(ex, events)
+    assert refused.reason.startswith("voltage:") and "under load" in refused.reason
+    start6 = refused.data["soc_start"]
+    assert plan([TABLE_IX[5]], table, initial_soc=start6, reserve_soc=IX_RESERVE).tasks[0].go
+    # ... and after it the table would have predicted cut-off during task 2 (the paper's
+    # scenario: classic GO, battery-aware NO-GO on the last task).
+    both = plan([TABLE_IX[5], TABLE_IX[1]], table, policy="given", initial_soc=start6,
+                reserve_soc=IX_RESERVE)  # fmt: skip
+    assert [r.go for r in both.tasks] == [True, False]
+    assert ex.flown == [*HLF_IX[:4], 2] and ex.skipped == [6], _story(ex, events)
     # Planned speeds read back from the vehicle's own copy of each mission.
     gos = [d for d in decisions if d.decision == "GO"]
     verifies = _of(events, "verify")
@@ -248,9 +271,9 @@ def test_table_ix_replans_and_says_no_go_before_the_last(
 
 
 def test_table_ix_forced_last_task_reaches_cutoff(table: Any, ix_soc: float) -> None:
-    # task 6 is forced too: at reserve 0 the voltage under load may refuse it (see above),
+    # task 6 is forced too: at this start the voltage under load refuses it (see above),
     # and the scenario is the HLF order with only the last task's decision overridden
-    _ex, truth, events = _run(
+    ex, truth, events = _run(
         table,
         TABLE_IX,
         start_soc=ix_soc,
@@ -261,6 +284,9 @@ def test_table_ix_forced_last_task_reaches_cutoff(table: Any, ix_soc: float) -> 
     )
     flown_last = [e for e in _of(events, "decision") if e.task_id == 2]
     assert flown_last and flown_last[-1].decision in ("FORCED", "GO")
+    # where the classic model says GO and the table predicts cut-off during task 2
+    lo, hi = _last_task_band(table)
+    assert lo <= flown_last[-1].data["soc_start"] <= hi, _story(ex, events)
     assert truth.hit_cutoff  # truth log of the mock, not the executor's opinion
     assert truth.cutoff_time_s is not None
 
