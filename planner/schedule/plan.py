@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from planner.errors import InfeasibleScheduleError, ParameterError
+from planner.schedule.chaining import ChainMemo, chain, chains
 from planner.schedule.cost import CostModel
 from planner.schedule.decision import (
     DEFAULT_RESERVE_SOC,
@@ -31,7 +32,6 @@ from planner.schedule.decision import (
     check_soc,
     decide,
     go_no_go_cost,
-    no_prediction,
 )
 from planner.schedule.order import (
     OrderResult,
@@ -40,7 +40,6 @@ from planner.schedule.order import (
     worst_order,
 )
 from planner.schedule.plan_rows import ClassicPrediction, Plan, PlannedTask, Sortie
-from planner.schedule.recovery import Carry
 from planner.schedule.tasks import Task, validate_task_list
 
 __all__ = [
@@ -52,6 +51,8 @@ __all__ = [
     "Plan",
     "PlannedTask",
     "Sortie",
+    "chain",
+    "chains",
     "decide",
     "go_no_go_cost",
     "plan_cost",
@@ -61,158 +62,6 @@ __all__ = [
 POLICIES = ("hlf", "optimal", "given", "worst")
 #: Largest task count for which the fewest-sorties partition is exact (O(3ⁿ) subset cover).
 SORTIE_EXACT_LIMIT = 10
-
-
-# ---------------------------------------------------------------------------------------------
-# chaining
-
-
-def _classic(
-    cost: CostModel, task: Task, cache: dict[tuple[float, float], tuple[float, float]]
-) -> tuple[float, float]:
-    """(speed, ΔSOC) of the classic model; it does not depend on SOC, so it is asked at the top
-    of the model's SOC range."""
-    key = (task.payload_kg, task.distance_m)
-    if key not in cache:
-        choice = cost.best_speed(task.payload_kg, task.distance_m, cost.soc_range[1], classic=True)
-        cache[key] = (float(choice.speed_mps), float(choice.delta_soc))
-    return cache[key]
-
-
-def chain(
-    cost: CostModel,
-    tasks: Sequence[Task],
-    order: Sequence[int],
-    initial_soc: float,
-    reserve_soc: float,
-    ground_time_s: float = 0.0,
-    safety: Any = None,
-) -> tuple[PlannedTask, ...]:
-    """Predict ``tasks`` in ``order`` from ``initial_soc`` under both models (no validation).
-
-    When the cost model splits its ΔSOC (``unavailable_split``, the table's), the unavailable
-    charge of each task is carried to the next and recovers over the following flights and
-    ``ground_time_s`` between tasks (:mod:`planner.schedule.recovery`); otherwise it is written
-    off with the task.
-
-    ``safety`` (a bound :class:`planner.safety.SafetyInputs`) applies the uncertain-estimate
-    rule to each row's decision.
-    """
-    return chains(cost, [(tasks, order, initial_soc)], reserve_soc, ground_time_s, safety)[0]
-
-
-def chains(
-    cost: CostModel,
-    jobs: Sequence[tuple[Sequence[Task], Sequence[int], float]],
-    reserve_soc: float,
-    ground_time_s: float = 0.0,
-    safety: Any = None,
-) -> list[tuple[PlannedTask, ...]]:
-    """:func:`chain` of several ``(tasks, order, initial_soc)`` at once: the safety rule's
-    validity bound and the profiles of its voltage forecast are one vectorised call each for
-    all their rows."""
-    preds = [_predict(cost, t, o, s, reserve_soc, ground_time_s) for t, o, s in jobs]
-    if safety is not None:
-        flat_d = [d for p in preds for d in p[1]]
-        flat_t = [t for p in preds for t in p[0]]
-        validity = safety.validities(flat_d, flat_t)
-        pieces = safety.pieces(flat_d, flat_t)
-        k = 0
-        for flown, details, cum, _ in preds:
-            for j in range(len(details)):
-                details[j] = safety.adjust(
-                    details[j], flown[j], j, cum[j], validity=validity[k], pieces=pieces[k]
-                )
-                k += 1
-    out = []
-    for flown, details, _, classics in preds:
-        rows: list[PlannedTask] = []
-        for task, detail, classic in zip(flown, details, classics, strict=True):
-            if rows and not rows[-1].go and detail.go:  # a NO-GO (cut-off, out of range) stops
-                detail = no_prediction(detail.soc_start, "follows a NO-GO task", reserve_soc)
-            rows.append(PlannedTask(task, detail, classic))
-        out.append(tuple(rows))
-    return out
-
-
-def _predict(
-    cost: CostModel,
-    tasks: Sequence[Task],
-    order: Sequence[int],
-    initial_soc: float,
-    reserve_soc: float,
-    ground_time_s: float,
-) -> tuple[list[Task], list[Decision], list[float], list[ClassicPrediction]]:
-    """The paper rule's rows of one chain: (tasks flown, decisions, cumulative ΔSOC, classic)."""
-    low, high = cost.soc_range
-    classic_cache: dict[tuple[float, float], tuple[float, float]] = {}
-    details: list[Decision] = []
-    cum_deltas: list[float] = []
-    classics: list[ClassicPrediction] = []
-    soc: float | None = initial_soc
-    split = getattr(cost, "unavailable_split", None)
-    carried = Carry(initial_soc)
-    soc_c = initial_soc
-    stop_reason = ""
-    cum_delta = 0.0
-    for i in order:
-        task = tasks[i]
-        if soc is None:
-            detail = no_prediction(None, stop_reason, reserve_soc)
-        elif soc < low - 1e-12:
-            detail = no_prediction(
-                soc,
-                f"start SOC {soc:.3f} is below the lowest SOC the model predicts from ({low:.3f})",
-                reserve_soc,
-            )
-            stop_reason = (
-                f"not reachable: the battery-aware prediction ended before task {task.id!r}"
-            )
-            soc = None
-        else:
-            if details:
-                carried = carried.rest(ground_time_s)
-                soc = carried.soc_eff
-            choice = cost.best_speed(task.payload_kg, task.distance_m, min(soc, high))
-            at_speed = getattr(cost, "at_speed", None)
-            if choice.hits_cutoff and at_speed is not None:
-                # Every speed reaches cut-off: the "best" one is merely the one that fails
-                # soonest. Report the task at the classic (minimum-energy) speed instead, the
-                # sensible speed should it be flown anyway (a forced task).
-                speed_c, _ = _classic(cost, task, classic_cache)
-                choice = at_speed(task.payload_kg, task.distance_m, speed_c, min(soc, high))
-            soc_end = float(choice.soc_end)
-            if split is not None:
-                carried, _ = carried.fly(
-                    float(choice.delta_soc),
-                    split(task.payload_kg, task.distance_m, float(choice.speed_mps)),
-                )
-                soc_end = carried.soc_eff
-            else:
-                carried = Carry(soc_end)
-            # ΔSOC net of the recovered charge (the table's own value when nothing came back)
-            delta = float(choice.delta_soc) - (soc_end - float(choice.soc_end))
-            detail = decide(
-                soc,
-                soc_end,
-                delta,
-                float(choice.speed_mps),
-                bool(choice.hits_cutoff),
-                reserve_soc,
-            )
-            cum_delta += float(choice.delta_soc)
-            if detail.hits_cutoff:
-                stop_reason = f"not reachable: the battery reaches cut-off during task {task.id!r}"
-                soc = None
-            else:
-                soc = soc_end
-        details.append(detail)
-        cum_deltas.append(cum_delta)
-        speed_c, delta_c = _classic(cost, task, classic_cache)
-        end_c = soc_c - delta_c
-        classics.append(ClassicPrediction(speed_c, soc_c, delta_c, end_c, end_c >= reserve_soc))
-        soc_c = end_c
-    return [tasks[i] for i in order], details, cum_deltas, classics
 
 
 def _order_for(cost: CostModel, tasks: Sequence[Task], policy: str, soc0: float) -> OrderResult:
@@ -247,9 +96,10 @@ def _sequence(
     reserve_soc: float,
     ground_time_s: float = 0.0,
     safety: Any = None,
+    memo: ChainMemo | None = None,
 ) -> tuple[tuple[PlannedTask, ...], str]:
     result = _order_for(cost, tasks, policy, initial_soc)
-    rows = chain(cost, tasks, result.order, initial_soc, reserve_soc, ground_time_s, safety)
+    rows = chain(cost, tasks, result.order, initial_soc, reserve_soc, ground_time_s, safety, memo)
     return rows, result.method
 
 
@@ -276,7 +126,10 @@ def plan_cost(
         ground_time_s < 0
     ):
         raise ParameterError(f"ground_time_s must be a finite number ≥ 0, got {ground_time_s!r}")
-    rows, method = _sequence(cost, checked, policy, initial, reserve, float(ground_time_s), safety)
+    # one request's chains share their rows by prefix (the plan's order, the sorties' trials)
+    memo = ChainMemo()
+    ground = float(ground_time_s)
+    rows, method = _sequence(cost, checked, policy, initial, reserve, ground, safety, memo)
     plan0 = Plan(policy, method, initial, reserve, rows, model_hash=cost.content_hash)
     if plan0.all_go:
         single = (Sortie(1, "current", initial, rows),)
@@ -287,7 +140,7 @@ def plan_cost(
         )
     from planner.schedule.sorties import sorties_for
 
-    found, how, unservable = sorties_for(cost, checked, policy, initial, reserve, safety)
+    found, how, unservable = sorties_for(cost, checked, policy, initial, reserve, safety, memo)
     return Plan(policy, method, initial, reserve, rows, found, how, unservable, cost.content_hash)
 
 

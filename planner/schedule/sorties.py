@@ -14,16 +14,10 @@ from typing import Any
 import numpy as np
 
 from planner.errors import InfeasibleScheduleError
+from planner.schedule.chaining import ChainMemo, chain, chains
 from planner.schedule.cost import CostModel
 from planner.schedule.order import EXACT_LIMIT, exact_order_of, hlf_order
-from planner.schedule.plan import (
-    SORTIE_EXACT_LIMIT,
-    PlannedTask,
-    Sortie,
-    _order_for,
-    chain,
-    chains,
-)
+from planner.schedule.plan import SORTIE_EXACT_LIMIT, PlannedTask, Sortie, _order_for
 from planner.schedule.subset_dp import shared_dp
 from planner.schedule.tasks import Task, TaskId
 
@@ -106,13 +100,16 @@ def sorties_for(
     initial: float,
     reserve: float,
     safety: Any = None,
+    memo: ChainMemo | None = None,
 ) -> tuple[tuple[Sortie, ...], str, tuple[TaskId, ...]]:
     # With a safety rule the subsets are searched on the corrected cost without the k·σ term
     # and each sortie's rows are then decided with it (a sortie may show a NO-GO row).
+    # ``memo``: the request's chains so far (rows shared by prefix, planner.schedule.chaining).
+    memo = ChainMemo() if memo is None else memo
     n = len(tasks)
     # A task that is not GO alone on a full battery cannot be delivered by any sortie.
     singles = [(tasks, (i,), 1.0) for i in range(n)]
-    alone = [c[0].go for c in chains(cost, singles, reserve, 0.0, safety)]
+    alone = [c[0].go for c in chains(cost, singles, reserve, 0.0, safety, memo)]
     unservable = tuple(tasks[i].id for i in range(n) if not alone[i])
     servable = [i for i in range(n) if alone[i]]
     if not servable:
@@ -136,7 +133,7 @@ def sorties_for(
         groups = [[servable[b] for b in range(len(sub)) if m >> b & 1] for m in found[1]]
         how = "exact"
     else:
-        groups = _first_fit(cost, tasks, servable, policy, initial, reserve, known)
+        groups = _first_fit(cost, tasks, servable, policy, initial, reserve, known, memo)
         how = "first-fit (heuristic)"
     jobs, batteries = [], []
     for k, members in enumerate(groups):
@@ -149,7 +146,7 @@ def sorties_for(
             order = _group_order(cost, tasks, members, policy, soc0)
         jobs.append((group, order, soc0))
         batteries.append("current" if k == 0 else "fresh")
-    planned = chains(cost, jobs, reserve, 0.0, safety)  # one validity bound for all sorties
+    planned = chains(cost, jobs, reserve, 0.0, safety, memo)  # one validity bound for all sorties
     out = tuple(
         Sortie(j + 1, battery, job[2], rows)
         for j, (battery, job, rows) in enumerate(zip(batteries, jobs, planned, strict=True))
@@ -176,6 +173,7 @@ def _first_fit(
     initial: float,
     reserve: float,
     known: dict[tuple[tuple[TaskId, ...], float], tuple[int, ...]],
+    memo: ChainMemo,
 ) -> list[list[int]]:
     """First-fit of the tasks ``servable`` (indices into ``tasks``) in the policy's rank order
     (given order for ``given``, HLF otherwise); returns each sortie's task indices.
@@ -189,7 +187,7 @@ def _first_fit(
         group = [tasks[j] for j in members]
         order = _group_order(cost, tasks, members, policy, soc0)
         known[(tuple(t.id for t in group), soc0)] = order
-        return chain(cost, group, order, soc0, reserve)
+        return chain(cost, group, order, soc0, reserve, memo=memo)
 
     sub = [tasks[j] for j in servable]
     rank = range(len(sub)) if policy == "given" else hlf_order(sub)

@@ -1,0 +1,94 @@
+"""A request's chains share their rows by prefix and give the rows of each chain computed alone
+(issue 17; :mod:`planner.schedule.chaining`).
+
+Reference: the same plan with nothing shared (every chain of the request computes all its rows:
+the memo's roots made anew for every chain, as before the memo). Whole plan documents must be
+identical with tolerance 0: orders, decisions, reasons, sorties and every number, since each
+row is the same operations on the same inputs.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Any
+
+import pytest
+
+from planner.safety import ConsumptionCorrection, SafetyInputs
+from planner.schedule import Task, plan
+from planner.schedule import chaining as chaining_module
+from planner.schedule.chaining import ChainMemo, chains
+from planner.schedule.table_cost import TableCostModel
+from planner.table import DeltaSocTable
+
+
+def _random_set(rng: random.Random, n: int) -> list[Task]:
+    weights = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+    return [
+        Task(str(i), rng.choice(weights), float(rng.randrange(100, 1001, 25))) for i in range(n)
+    ]
+
+
+def _unshared(self: ChainMemo, *args: Any) -> dict[int, Any]:
+    return {}  # a new root for every chain: no row is shared
+
+
+def _safety(rng: random.Random) -> SafetyInputs:
+    mult = rng.choice([1.0, 1.0, 1.12])
+    return SafetyInputs(
+        sigma_soc=rng.choice([0.0, 0.019]),
+        correction=ConsumptionCorrection(mult, 0.05 if mult != 1.0 else 0.1, int(mult != 1)),
+        resistance_factor=rng.choice([1.0, 1.0, 4.0]),
+    )
+
+
+@pytest.mark.parametrize("seed", range(1, 5))
+def test_plans_with_shared_rows_equal_plans_without(
+    default_table: DeltaSocTable, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The service's rule (k·σ, the validity envelope, a consumption multiplier, a sagging
+    # pack for the voltage rule) on random plans with NO-GO tasks and sorties: hlf and given
+    # (exact partitions), optimal and worst up to 12 tasks (first-fit trials above 10).
+    cost = TableCostModel(default_table)
+    rng = random.Random(600 + seed)
+    checked_first_fit = 0
+    for case in range(6):
+        policy = rng.choice(["hlf", "given", "optimal", "worst"])
+        n = rng.choice([11, 12]) if case < 2 else rng.randint(2, 9)
+        tasks = _random_set(rng, n)
+        kw: dict[str, Any] = {
+            "policy": policy,
+            "initial_soc": rng.choice([0.47, 0.6, round(rng.uniform(0.3, 1.0), 3)]),
+            "reserve_soc": rng.choice([0.1, 0.15]),
+            "ground_time_s": rng.choice([0.0, 0.0, 120.0]),
+            "safety": _safety(rng) if rng.random() < 0.8 else None,
+        }
+        a = plan(tasks, cost, **kw).to_dict()
+        with monkeypatch.context() as m:
+            m.setattr(chaining_module.ChainMemo, "root", _unshared)
+            b = plan(tasks, cost, **kw).to_dict()
+        assert a == b, f"case {case} ({n} tasks, {policy})"
+        checked_first_fit += a["sortie_method"] == "first-fit (heuristic)"
+    assert checked_first_fit >= 1  # the trials of first-fit were exercised
+
+
+def test_chains_share_prefixes_within_and_across_calls(default_table: DeltaSocTable) -> None:
+    # Random chains with common prefixes, some in one call, some in later calls on the same
+    # memo: each equals that chain computed alone, and its shared rows are the very objects.
+    cost = TableCostModel(default_table)
+    rng = random.Random(77)
+    tasks = _random_set(rng, 8)
+    safety = SafetyInputs(sigma_soc=0.019).bind(cost)[1]
+    memo = ChainMemo()
+    for _ in range(6):
+        jobs = []
+        for _ in range(3):
+            order = rng.sample(range(8), rng.randint(1, 8))
+            jobs.append((tasks, tuple(order), rng.choice([1.0, 0.6])))
+        jobs.append((tasks, jobs[0][1][: max(1, len(jobs[0][1]) - 1)], jobs[0][2]))
+        got = chains(cost, jobs, 0.1, 0.0, safety, memo)
+        for job, rows in zip(jobs, got, strict=True):
+            alone = chains(cost, [job], 0.1, 0.0, safety)[0]
+            assert [r.to_dict() for r in rows] == [r.to_dict() for r in alone]
+        prefix, full = got[3], got[0]
+        assert all(x is y for x, y in zip(prefix, full, strict=False))
