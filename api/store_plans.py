@@ -1,7 +1,9 @@
 """Plans in the store (mixed into :class:`api.store.Store`): insert, read, delete, list.
 
-The insert is the hot path: a Core insert on a kept connection (``_write_core``), with the
-retention of :mod:`api.store_retention` in the same transaction.
+The insert is the hot path: one statement on a kept connection (``_write_core``), with the
+retention of :mod:`api.store_retention` in the same transaction. The statement is compiled
+once per store (:class:`DriverInsert`): the text and parameters the driver receives are those
+of a Core ``insert`` of the table, without SQLAlchemy's per-execution statement handling.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager
 from typing import Any
 
-from sqlalchemy import Connection, func, insert, select
+from sqlalchemy import Connection, Dialect, Table, func, insert, select
 from sqlalchemy.orm import Session
 
 from api.store_engine import EncodedJSON
@@ -25,6 +27,8 @@ class PlanMixin(PlanRetentionMixin):
     _write: Callable[..., AbstractContextManager[Session]]
     _write_core: Callable[[], AbstractContextManager[Connection]]
     _sessions: Callable[[], Any]
+    #: The plan insert compiled for this store's dialect (made at the first insert).
+    _plan_insert: DriverInsert | None = None
 
     def add_plan(
         self,
@@ -61,7 +65,10 @@ class PlanMixin(PlanRetentionMixin):
             with self._write_core() as conn:
                 if limits is not None:
                     made = self._make_room(conn, limits, client, size_bytes or 0)
-                conn.execute(_PLAN_INSERT, values)
+                plan_insert = self._plan_insert
+                if plan_insert is None or plan_insert.dialect is not conn.dialect:
+                    plan_insert = self._plan_insert = DriverInsert(_PLAN_TABLE, conn.dialect)
+                conn.exec_driver_sql(plan_insert.sql, plan_insert.parameters(values))
         except BaseException:
             self._room_reset()  # rolled back: count again at the next insert
             raise
@@ -109,5 +116,38 @@ class PlanMixin(PlanRetentionMixin):
             return [_plan(r) for r in rows], int(total)
 
 
-#: The plan row's insert, built once (a Core insert on the table skips the ORM's unit of work).
-_PLAN_INSERT = insert(_PlanRow.__table__)
+_PLAN_TABLE: Table = _PlanRow.__table__  # type: ignore[assignment]
+
+
+class DriverInsert:
+    """A Core ``insert`` of every column of ``table``, compiled once for ``dialect``: ``sql``
+    and :meth:`parameters` are what SQLAlchemy's ``Connection.execute(insert(table), values)``
+    hands the driver (the dialect's placeholders and bind casts; each column type's bind
+    processor, e.g. SQLite's datetime text and the JSON serializer). Executed with
+    ``Connection.exec_driver_sql``, so the engine's events fire and driver errors are wrapped
+    as always; what is skipped is the per-execution work of a compiled statement (cache key,
+    parameter processing through the execution context): 0.06–0.13 ms of a plan's insert,
+    measured in docs/scaling.md ("The request path (session 6)").
+    """
+
+    def __init__(self, table: Table, dialect: Dialect) -> None:
+        self.dialect = dialect
+        compiled = insert(table).compile(dialect=dialect)
+        self.sql = str(compiled)
+        procs = {c.key: c.type.dialect_impl(dialect).bind_processor(dialect) for c in table.c}
+        self._procs = procs
+        self._order: tuple[str, ...] | None = None
+        if compiled.positional:
+            self._order = tuple(compiled.positiontup or ())
+        if set(self._order or compiled.binds) != set(procs):
+            raise ValueError(f"{table.name}: the compiled insert does not bind every column")
+
+    def parameters(self, values: Mapping[str, Any]) -> Any:
+        """``values`` (one per column) as the driver takes them: a tuple in the placeholders'
+        order for a positional paramstyle, else a dict."""
+        procs = self._procs
+        if self._order is not None:
+            return tuple(
+                values[k] if (p := procs[k]) is None else p(values[k]) for k in self._order
+            )
+        return {k: values[k] if (p := procs[k]) is None else p(values[k]) for k in procs}
