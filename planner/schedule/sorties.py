@@ -37,7 +37,7 @@ def _feasible_subsets(
     from planner.schedule.order import fixed_order_feasible
 
     if policy in ("optimal", "worst"):
-        dp = shared_dp(cost, tasks, soc0, "max" if policy == "optimal" else "min")
+        dp = shared_dp(cost, tasks, soc0, "max" if policy == "optimal" else "min", members)
         value = dp.value[dp.group_masks(members)]
         ok = value >= reserve  # −inf (failure) is never feasible; the SOC falls along a plan
         result: list[bool] = ok.tolist()
@@ -160,7 +160,7 @@ def _group_order(
     """The policy's order of the group ``[tasks[j] for j in members]`` from ``soc0`` (indices
     into the group); the exact policies read it from the shared DP over ``tasks``."""
     if len(tasks) <= EXACT_LIMIT and policy in ("optimal", "worst"):
-        dp = shared_dp(cost, tasks, soc0, "max" if policy == "optimal" else "min")
+        dp = shared_dp(cost, tasks, soc0, "max" if policy == "optimal" else "min", members)
         return exact_order_of(dp, tasks, members).order
     return _order_for(cost, [tasks[j] for j in members], policy, soc0).order
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import functools
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,7 +30,7 @@ from planner.schedule.cost import CostModel
 from planner.schedule.task_ends import table_ends
 from planner.schedule.task_ends_compiled import dp_kernels
 from planner.schedule.tasks import Task
-from planner.types import FloatArray, IntArray
+from planner.types import BoolArray, FloatArray, IntArray
 
 __all__ = ["EXACT_LIMIT", "SubsetDP", "popcount", "shared_dp", "step", "subset_dp"]
 
@@ -101,6 +101,12 @@ class SubsetDP:
         # the end SOC of every transition evaluated: ends_table[j, S] = e_j(value[S]) (−inf on
         # failure), NaN where not evaluated
         self.ends_table: FloatArray = np.full((n, size), np.nan)
+        # which subsets hold their final value: all after :meth:`run`; those of the groups
+        # filled so far after :meth:`fill` (a "max" DP filled group by group)
+        self.complete = False
+        self.done: BoolArray = np.zeros(size, dtype=bool)
+        self.done[0] = True
+        self._ends: Ends | None = None
 
     def run(self, ends: Ends, compiled: bool | None = None) -> None:
         """Fill the DP, layer by layer; ``ends`` answers a layer's queries. With numba (the
@@ -135,6 +141,98 @@ class SubsetDP:
                 reduce_fn(jk, sk, end, value, self.last, self.ends_table, is_max)
         if self.mode == "min":
             value[np.isposinf(value)] = -np.inf
+        self.complete = True
+
+    def fill(self, ends: Ends, members: Sequence[int], compiled: bool | None = None) -> None:
+        """Compute only the subsets of the group ``members`` that are not computed yet (a
+        ``"max"`` DP): their values, predecessors and transitions are the ones :meth:`run` gives.
+
+        A subset's value depends only on its own subsets, so the subsets of a group, layer by
+        layer, need only transitions inside the group: for each new subset D every ``(j, D∖j)``
+        whose source is completable, listed task by task in increasing task index and reduced
+        by strict improvement, as :meth:`run` reduces each target's transitions. The first-fit
+        trials of a sortie on a full battery ask for a few hundred of the 2ⁿ subsets.
+        """
+        if self.complete:
+            return
+        if self.mode != "max":
+            raise ParameterError("subset DP: only a 'max' DP is filled group by group")
+        kern = dp_kernels() if compiled is not False else None
+        for jk, sk in self._new_layers(members):
+            end = np.asarray(ends(jk, self.value[sk]), dtype=np.float64)
+            if kern is not None:
+                kern[1](jk, sk, end, self.value, self.last, self.ends_table, True)
+            else:
+                self._reduce_numpy(jk, sk, end)
+
+    #: Up to this many members a group's new subsets are listed in Python (cheaper than the
+    #: array set-up for the few dozen subsets of a sortie); beyond, with numpy.
+    _LIST_IN_PYTHON = 8
+
+    def _new_layers(self, members: Sequence[int]) -> Iterator[tuple[IntArray, IntArray]]:
+        """Per layer, the transitions ``(j, S)`` into the group's subsets not computed yet, from
+        completable sources, each target's in increasing task index; marks them computed. A
+        layer is listed only after the one before it is reduced (its sources' values)."""
+        value, done = self.value, self.done
+        order = sorted(members)  # the task-by-task order of run's transitions into one target
+        m = len(order)
+        if m <= self._LIST_IN_PYTHON:
+            masks = [0] * (1 << m)
+            by_size: list[list[int]] = [[] for _ in range(m + 1)]
+            for g in range(1, 1 << m):
+                low = g & -g
+                masks[g] = masks[g ^ low] | (1 << order[low.bit_length() - 1])
+                by_size[g.bit_count()].append(masks[g])
+            for k in range(1, m + 1):
+                new = [d for d in by_size[k] if not done[d]]
+                if not new:
+                    continue
+                done[new] = True
+                js: list[int] = []
+                srcs: list[int] = []
+                for d in new:
+                    for j in order:
+                        bit = 1 << j
+                        if d & bit and value[d ^ bit] > -np.inf:
+                            js.append(j)
+                            srcs.append(d ^ bit)
+                if js:
+                    yield np.array(js, dtype=np.int64), np.array(srcs, dtype=np.int64)
+            return
+        gm = self.group_masks(order)
+        pcg = popcount(m)
+        for k in range(1, m + 1):
+            layer = gm[pcg == k]
+            layer = layer[~done[layer]]
+            if layer.size == 0:
+                continue
+            done[layer] = True
+            jparts, sparts = [], []
+            for j in order:
+                nbit = np.int64(1) << j
+                src = layer[(layer & nbit) != 0] ^ nbit
+                src = src[np.isfinite(value[src])]
+                jparts.append(np.full(src.shape[0], j, dtype=np.int64))
+                sparts.append(src)
+            jk, sk = np.concatenate(jparts), np.concatenate(sparts)
+            if jk.shape[0]:
+                yield jk, sk
+
+    def _reduce_numpy(self, jk: IntArray, sk: IntArray, end: FloatArray) -> None:
+        """:func:`reduce_layer` with numpy: per target the best end SOC, of equal ones the
+        lowest task index (what strict improvement in that order keeps)."""
+        self.ends_table[jk, sk] = end
+        dst = sk | (np.int64(1) << jk)
+        cand = np.flatnonzero(end > -np.inf)
+        if cand.size == 0:
+            return
+        srt = cand[np.lexsort((jk[cand], -end[cand], dst[cand]))]
+        d = dst[srt]
+        first = np.ones(d.shape[0], dtype=bool)
+        first[1:] = d[1:] != d[:-1]
+        pick = srt[first]
+        self.value[dst[pick]] = end[pick]
+        self.last[dst[pick]] = jk[pick]
 
     def _run_numpy(self, ends: Ends, order: IntArray, cuts: IntArray) -> None:
         n, value, last = self.n, self.value, self.last
@@ -255,11 +353,26 @@ class SubsetDP:
         return self.group_path(members, full), (m, float(self.value[full]))
 
 
-def subset_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str = "max") -> SubsetDP:
-    """The layered subset DP of ``tasks`` from ``soc0`` (see the module docstring)."""
+def subset_dp(
+    cost: CostModel,
+    tasks: Sequence[Task],
+    soc0: float,
+    mode: str = "max",
+    members: Sequence[int] | None = None,
+) -> SubsetDP:
+    """The layered subset DP of ``tasks`` from ``soc0`` (see the module docstring).
+
+    ``members``: only the subsets of that group are needed for now. A ``"max"`` DP on the
+    ΔSOC table (:class:`TableEnds`) then computes just those (:meth:`SubsetDP.fill`) and
+    computes more when :func:`shared_dp` is asked for another group; otherwise all of them.
+    """
     n = len(tasks)
     dp = SubsetDP(n, float(soc0), mode)
     fast = table_ends(cost, tasks)
+    if fast is not None and mode == "max" and members is not None and len(members) < n:
+        dp._ends = fast.ends
+        dp.fill(fast.ends, members)
+        return dp
     dp.run(fast.ends if fast is not None else _per_task_ends(cost, tasks))
     return dp
 
@@ -269,9 +382,17 @@ _RECENT = threading.local()  # per thread: the DPs of the last task list, by ide
 _RECENT_SIZE = 2
 
 
-def shared_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str) -> SubsetDP:
+def shared_dp(
+    cost: CostModel,
+    tasks: Sequence[Task],
+    soc0: float,
+    mode: str,
+    members: Sequence[int] | None = None,
+) -> SubsetDP:
     """:func:`subset_dp`, shared by the callers of one plan: a plan's order and its sorties ask
-    for the DP of the same task list object from the same start SOC.
+    for the DP of the same task list object from the same start SOC. ``members``: the group
+    whose subsets the caller reads (None: all the tasks); a DP filled group by group computes
+    those it does not hold yet.
 
     The last few DPs of this thread are kept with the very objects they were computed from
     (the cost model, the task list and each of its frozen tasks, compared by identity: a new
@@ -291,8 +412,11 @@ def shared_dp(cost: CostModel, tasks: Sequence[Task], soc0: float, mode: str) ->
             and all(a is b for a, b in zip(items, tasks, strict=True))
         ):
             found: SubsetDP = hit
+            if not found.complete:
+                assert found._ends is not None
+                found.fill(found._ends, range(len(tasks)) if members is None else members)
             return found
-    dp = subset_dp(cost, tasks, soc0, mode)
+    dp = subset_dp(cost, tasks, soc0, mode, members)
     # only the DPs of this task list stay (an earlier request's are dropped, not kept alive)
     recent[:] = [e for e in recent if e[1] is tasks][-(_RECENT_SIZE - 1) :]
     recent.append((cost, tasks, tuple(tasks), float(soc0), mode, dp))

@@ -253,12 +253,15 @@ class TableEnds:
             while True:  # twice at most: the missing pairs are gathered, then found
                 locate(q, s, self._rows, self._gs, flat.pid, flat.pair_start, flat.seg_t,
                        flat.seg_wid, k, fs, seg, status)  # fmt: skip
-                miss = status == 3
-                if not miss.any():
+                # the highest status says which of the checks below can find anything (each
+                # costs a few µs, as much as the kernels on a small batch)
+                top = int(status.max()) if n else 0
+                miss = status == 3 if top >= 3 else None
+                if miss is None or not miss.any():
                     break
                 flat.add_pairs(self._rows[q[miss]], k[miss])
-            need = np.flatnonzero(status == 4)
-            if need.size:
+            if top >= 4:
+                need = np.flatnonzero(status == 4)
                 flat.add_windows(seg[need])
                 status[need] = 0
             end_socs(
@@ -266,7 +269,7 @@ class TableEnds:
                 flat.win_active, flat.win_start, flat.win_t, flat.win_v, flat.win_f0,
                 flat.win_f1, self._gv, self._u, self._m, self._cut, out,
             )  # fmt: skip
-        for r in np.flatnonzero(status == 2).tolist():
+        for r in np.flatnonzero(status == 2).tolist() if top >= 2 else ():
             node = int(k[r]) + int(fs[r] >= 1.0)
             _, d, h = self._cost._node(self._c[int(q[r])], node)
             end = float(s[r]) - d

@@ -240,3 +240,60 @@ def test_compiled_queries_are_the_numpy_path_to_the_last_bit(default_table: Delt
         np.testing.assert_array_equal(dp.value, other.value)
         np.testing.assert_array_equal(dp.last, other.last)
         np.testing.assert_array_equal(dp.ends_table, other.ends_table)
+
+
+@pytest.mark.parametrize("listing", ["python", "numpy"])
+def test_dp_filled_group_by_group_is_the_whole_dp(
+    default_table: DeltaSocTable, listing: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A "max" DP filled only for the groups asked (the first-fit trials on a full battery),
+    # group after group as a sortie grows, then for all the tasks: every computed subset's
+    # value, predecessor and transitions equal the whole DP's with tolerance 0, the subsets of
+    # each group are computed when it is read, and each group's best order is the whole DP's;
+    # with the compiled reduction and with numpy's, both listings.
+    from planner.schedule.order import exact_order_of
+
+    if listing == "numpy":
+        monkeypatch.setattr(SubsetDP, "_LIST_IN_PYTHON", 0)
+    cost = TableCostModel(default_table)
+    rng = random.Random(91)
+    for case in range(6):
+        n = rng.randint(4, 12)
+        tasks = _random_set(rng, n)
+        soc0 = rng.choice([1.0, 0.8, 0.6])
+        whole = subset_dp(cost, tasks, soc0, "max")
+        ends = TableEnds(cost, tasks).ends
+        for compiled in (None, False):
+            dp = SubsetDP(n, soc0, "max")
+            members: list[int] = []
+            for j in rng.sample(range(n), n):
+                members.append(j)
+                dp.fill(ends, members, compiled=compiled)
+                gm = dp.group_masks(members)
+                assert dp.done[gm].all()
+                np.testing.assert_array_equal(dp.value[gm], whole.value[gm])
+                assert exact_order_of(dp, tasks, members) == exact_order_of(whole, tasks, members)
+            assert dp.done.all()
+            np.testing.assert_array_equal(dp.value, whole.value)
+            np.testing.assert_array_equal(dp.last, whole.last)
+            reached = np.isfinite(whole.value)  # the transitions from completable subsets
+            np.testing.assert_array_equal(dp.ends_table[:, reached], whole.ends_table[:, reached])
+            assert np.isnan(dp.ends_table[:, ~reached]).all(), f"case {case}"
+
+
+def test_shared_dp_fills_what_each_group_needs(default_table: DeltaSocTable) -> None:
+    # shared_dp asked for groups of one task list from a full battery computes only their
+    # subsets, then the rest when asked for all the tasks; its answers are the whole DP's.
+    from planner.schedule.subset_dp import shared_dp
+
+    cost = TableCostModel(default_table)
+    tasks = _random_set(random.Random(5), 10)
+    whole = subset_dp(cost, tasks, 1.0, "max")
+    dp = shared_dp(cost, tasks, 1.0, "max", [2, 7])
+    assert not dp.complete and int(dp.done.sum()) == 4
+    assert shared_dp(cost, tasks, 1.0, "max", [2, 7, 3]) is dp and int(dp.done.sum()) == 8
+    gm = dp.group_masks([2, 7, 3])
+    np.testing.assert_array_equal(dp.value[gm], whole.value[gm])
+    assert shared_dp(cost, tasks, 1.0, "max") is dp and dp.done.all()
+    np.testing.assert_array_equal(dp.value, whole.value)
+    np.testing.assert_array_equal(dp.last, whole.last)
