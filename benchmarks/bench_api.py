@@ -7,6 +7,9 @@ set-up (``IPPROTO_TCP``, so asyncio sets ``TCP_NODELAY``) and log level; the loa
 ``hey -c C -q R/C`` keeps C keep-alive connections each rate-limited to R/C requests per second
 (R = 200 by default); its per-request CSV gives the latencies, from which this script takes
 p50/p99/max. Server CPU per request is read from ``/proc/<pid>/stat`` before and after a phase.
+The hello-world app also answers ``POST /hello-answer?n=N``: the Table IX body in, N bytes of
+JSON out with a 201 and a ``Location`` (N: the first body's answer length), so the HTTP floor
+of a plan's request and answer is measured beside it.
 
 Bodies: ``all-go`` (Table IX from SOC 1.0: every task GO, one sortie), ``table-ix-047`` (Table
 IX from SOC 0.47, docs/examples/table_ix.json: NO-GO tasks and sortie advice), and
@@ -95,9 +98,18 @@ BODIES: dict[str, dict[str, Any]] = {
 HELLO_APP = """
 import socket, sys
 import uvicorn
-from fastapi import FastAPI
+from fastapi import FastAPI, Response
 
 app = FastAPI()
+ANSWERS = {}
+
+@app.post("/hello-answer")
+async def hello_answer(body: dict, n: int) -> Response:
+    # JSON text of exactly n bytes, made once per size; 201 with a Location, as a plan's answer
+    if n not in ANSWERS:
+        ANSWERS[n] = b'{"pad":"' + b"x" * max(0, n - 10) + b'"}'
+    return Response(ANSWERS[n], status_code=201, media_type="application/json",
+                    headers={"Location": "/hello-answer/0123456789abcdef0123456789abcdef"})
 
 @app.post("/hello")
 async def hello(body: dict) -> dict:
@@ -133,14 +145,19 @@ def row(name: str, r: dict[str, Any]) -> str:
     )
 
 
-def prepare_service(args: argparse.Namespace, port: int, proc: subprocess.Popen[str]) -> None:
-    """Wait for a service, warm its prepared task curves, fill its store (``--max-kept``)."""
+def prepare_service(
+    args: argparse.Namespace, port: int, proc: subprocess.Popen[str]
+) -> dict[str, int]:
+    """Wait for a service, warm its prepared task curves, fill its store (``--max-kept``);
+    returns the length of each body's answer [bytes]."""
     base = f"http://127.0.0.1:{port}"
     wait_up(f"{base}/v1/health", proc, 600)
+    sizes = {}
     for name in args.bodies.split(","):  # warm the prepared task curves
-        httpx.post(f"{base}/v1/plans", json=BODIES[name], timeout=60)
+        sizes[name] = len(httpx.post(f"{base}/v1/plans", json=BODIES[name], timeout=60).content)
     if args.max_kept > 0:  # fill the store to its limit: every timed plan then removes one
         fill_store(f"{base}/v1/plans", args.max_kept)
+    return sizes
 
 
 def phases(args: argparse.Namespace) -> list[tuple[str, str, Any]]:
@@ -237,13 +254,22 @@ def main(argv: list[str] | None = None) -> int:
                     shutil.copy(table, data)  # the same table: built once per run
                 sport = free_port()
                 procs.append((label, sport, start_socplan(repo, data, sport, env)))
-                prepare_service(args, sport, procs[-1][2])
+                sizes = prepare_service(args, sport, procs[-1][2])
             for _, _, proc in procs:
                 settle(proc.pid)
+            # The HTTP floor of a plan: the Table IX body in, an answer of the first body's
+            # length out (201, Location), nothing computed (uvicorn, FastAPI, the sockets).
+            first = args.bodies.split(",")[0]
+            answer_url = f"{hello_url}-answer?n={sizes[first]}"
+            hello_phases = [
+                ("hello GET", hello_url, None),
+                ("hello POST (Table IX body)", hello_url, "all-go"),
+                (f"hello POST, {sizes[first]} B answer ({first}'s)", answer_url, "all-go"),
+            ]
             for _ in range(args.rounds):
-                for name, body in (("hello GET", None), ("hello POST (Table IX body)", "all-go")):
+                for name, url, body in hello_phases:
                     runs.setdefault(name, []).append(
-                        hey_phase(hello_url, body and BODIES[body], args.rate, args.duration,
+                        hey_phase(url, body and BODIES[body], args.rate, args.duration,
                                   args.connections, hello.pid)
                     )  # fmt: skip
                 for name, path, body in phases(args):
