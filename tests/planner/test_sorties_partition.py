@@ -1,0 +1,69 @@
+"""The fewest-sorties cover (:func:`planner.schedule.sorties._exact_partition`) against the
+walk over every submask as it was written before (issue 17): the same batteries, ties included,
+on feasibility closed under subsets and on arbitrary patterns."""
+
+from __future__ import annotations
+
+import random
+
+
+def _reference_partition(
+    n: int, feas_fresh: list[bool], feas_current: list[bool]
+) -> tuple[int, list[int]] | None:
+    """The fewest-sorties cover as written before (every submask walked)."""
+    full, inf = (1 << n) - 1, n + 1
+    cover, choice = [inf] * (1 << n), [0] * (1 << n)
+    cover[0] = 0
+    for s in range(1, 1 << n):
+        low = s & -s
+        rest = sub = s ^ low
+        best, pick = inf, 0
+        while True:
+            t = sub | low
+            if feas_fresh[t] and cover[s ^ t] + 1 < best:
+                best, pick = cover[s ^ t] + 1, t
+            if sub == 0:
+                break
+            sub = (sub - 1) & rest
+        cover[s], choice[s] = best, pick
+    best_total, best_first = inf, -1
+    sub = full
+    while True:
+        if feas_current[sub]:
+            total = cover[full ^ sub]
+            if total < best_total or (
+                total == best_total and bin(sub).count("1") > bin(best_first).count("1")
+            ):
+                best_total, best_first = total, sub
+        if sub == 0:
+            break
+        sub = (sub - 1) & full
+    if best_total >= inf:
+        return None
+    masks, s = [best_first], full ^ best_first
+    while s:
+        masks.append(choice[s])
+        s ^= choice[s]
+    return best_total, masks
+
+
+def test_exact_partition_is_the_submask_walk() -> None:
+    # The cover that tries only the fresh battery's feasible subsets (when fewer than a set's
+    # submasks) picks the same batteries as the walk over every submask, ties included: on
+    # feasibility closed under subsets (as the planner's are) and on arbitrary patterns.
+    from planner.schedule.sorties import _exact_partition
+
+    rng = random.Random(23)
+    for case in range(60):
+        n = rng.randint(1, 9)
+        cap = rng.randint(1, n)
+        w = [rng.uniform(0.1, 1.0) for _ in range(n)]
+        load = [sum(w[b] for b in range(n) if m >> b & 1) for m in range(1 << n)]
+        if case % 3:  # closed under subsets: a load and a task-count limit
+            fresh = [load[m] <= 1.5 and m.bit_count() <= cap for m in range(1 << n)]
+            current = [load[m] <= 0.7 and m.bit_count() <= cap for m in range(1 << n)]
+        else:
+            fresh = [rng.random() < 0.4 for _ in range(1 << n)]
+            current = [rng.random() < 0.4 for _ in range(1 << n)]
+        fresh[0] = current[0] = True
+        assert _exact_partition(n, fresh, current) == _reference_partition(n, fresh, current)
