@@ -18,6 +18,7 @@ from planner.schedule.chaining import ChainMemo, chain, chains
 from planner.schedule.cost import CostModel
 from planner.schedule.order import EXACT_LIMIT, exact_order_of, hlf_order
 from planner.schedule.plan import SORTIE_EXACT_LIMIT, PlannedTask, Sortie, _order_for
+from planner.schedule.sortie_cover import cover_table
 from planner.schedule.subset_dp import shared_dp
 from planner.schedule.tasks import Task, TaskId
 
@@ -55,35 +56,7 @@ def _exact_partition(
     masks...]) or None when some task fits no battery."""
     full = (1 << n) - 1
     inf = n + 1
-    cover = [inf] * (1 << n)
-    choice = [0] * (1 << n)
-    cover[0] = 0
-    # the fresh battery's feasible subsets by their lowest task, in decreasing mask order (the
-    # order in which the submask walk below meets them): a set's first battery takes its lowest
-    # task, so only these can be it; when fewer than the set's submasks, they are the ones tried
-    by_low: list[list[int]] = [[] for _ in range(n)]
-    for t in range(full, 0, -1):
-        if feas_fresh[t]:
-            by_low[(t & -t).bit_length() - 1].append(t)
-    for s in range(1, 1 << n):
-        low = s & -s
-        rest = s ^ low
-        best, pick = inf, 0
-        listed = by_low[low.bit_length() - 1]
-        if len(listed) < 1 << rest.bit_count():
-            for t in listed:  # feasible, containing low; those inside s, largest first
-                if t & s == t and cover[s ^ t] + 1 < best:
-                    best, pick = cover[s ^ t] + 1, t
-        else:
-            sub = rest
-            while True:
-                t = sub | low
-                if feas_fresh[t] and cover[s ^ t] + 1 < best:
-                    best, pick = cover[s ^ t] + 1, t
-                if sub == 0:
-                    break
-                sub = (sub - 1) & rest
-        cover[s], choice[s] = best, pick
+    cover, choice = cover_table(n, feas_fresh)
     best_total, best_first = inf, -1
     sub = full
     while True:  # the current battery takes a subset `sub` first (possibly none)

@@ -1,10 +1,13 @@
 """The fewest-sorties cover (:func:`planner.schedule.sorties._exact_partition`) against the
 walk over every submask as it was written before (issue 17): the same batteries, ties included,
-on feasibility closed under subsets and on arbitrary patterns."""
+on feasibility closed under subsets and on arbitrary patterns, walked in Python and
+vectorised."""
 
 from __future__ import annotations
 
 import random
+
+import pytest
 
 
 def _reference_partition(
@@ -47,15 +50,18 @@ def _reference_partition(
     return best_total, masks
 
 
-def test_exact_partition_is_the_submask_walk() -> None:
+@pytest.mark.parametrize("path", ["python", "numpy"])
+def test_exact_partition_is_the_submask_walk(path: str, monkeypatch: pytest.MonkeyPatch) -> None:
     # The cover that tries only the fresh battery's feasible subsets (when fewer than a set's
     # submasks) picks the same batteries as the walk over every submask, ties included: on
     # feasibility closed under subsets (as the planner's are) and on arbitrary patterns.
+    from planner.schedule import sortie_cover
     from planner.schedule.sorties import _exact_partition
 
+    monkeypatch.setattr(sortie_cover, "_PYTHON_UP_TO", 99 if path == "python" else 0)
     rng = random.Random(23)
     for case in range(60):
-        n = rng.randint(1, 9)
+        n = rng.randint(1, 10) if case % 4 else 10
         cap = rng.randint(1, n)
         w = [rng.uniform(0.1, 1.0) for _ in range(n)]
         load = [sum(w[b] for b in range(n) if m >> b & 1) for m in range(1 << n)]
