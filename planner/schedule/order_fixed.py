@@ -6,6 +6,7 @@ condition they rely on is stated there.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -16,7 +17,7 @@ from planner.schedule.cost import CostModel
 from planner.schedule.subset_dp import EXACT_LIMIT
 from planner.schedule.subset_dp import step as _step
 from planner.schedule.tasks import Task
-from planner.types import FloatArray
+from planner.types import FloatArray, IntArray
 
 __all__ = ["fixed_order_feasible", "fixed_order_values"]
 
@@ -67,6 +68,13 @@ def fixed_order_values(
     value = np.empty(size)
     value[task_mask] = by_rank
     return value
+
+
+@functools.cache
+def _masks(n: int) -> IntArray:
+    out = np.arange(1 << n, dtype=np.int64)
+    out.flags.writeable = False
+    return out
 
 
 def fixed_order_feasible(
@@ -146,15 +154,24 @@ def fixed_order_feasible(
                 break
             sub = (sub - 1) & later
 
-    # subsets found infeasible (their supersets are too); a superset of one already here is
-    # not added, so the list holds only subsets no other one in it explains
-    bad: list[int] = []
+    # subsets found infeasible and, with each, every superset of it (they are infeasible too):
+    # covered[mask] says whether mask holds one found so far (one look-up, where a list of the
+    # subsets found was scanned before: the same answer)
+    covered = bytearray(1 << n)
+    view = np.frombuffer(covered, dtype=np.uint8)
+    full = (1 << n) - 1
+
+    def add_bad(mask: int) -> None:
+        if n - mask.bit_count() > 6:  # many supersets: one vectorised pass
+            view[(_masks(n) & mask) == mask] = 1
+            return
+        sup = mask
+        while sup <= full:  # the supersets of mask, in increasing order
+            covered[sup] = 1
+            sup = (sup + 1) | mask
 
     def known_bad(mask: int) -> bool:
-        for b in bad:
-            if b & mask == b:
-                return True
-        return False
+        return bool(covered[mask])
 
     def visit(mask: int, s: float, r0: int) -> None:
         feasible[mask] = True
@@ -165,7 +182,7 @@ def fixed_order_feasible(
                 break
             t = end(r, t)
             if t == -math.inf:
-                bad.append(chained)
+                add_bad(chained)
                 break
         else:
             mark_all(mask, r0)
@@ -176,7 +193,7 @@ def fixed_order_feasible(
                 continue
             e = end(r, s)
             if e == -math.inf:
-                bad.append(child)
+                add_bad(child)
             else:
                 visit(child, e, r + 1)
 

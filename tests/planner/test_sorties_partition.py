@@ -1,13 +1,16 @@
 """The fewest-sorties cover (:func:`planner.schedule.sorties._exact_partition`) against the
 walk over every submask as it was written before (issue 17): the same batteries, ties included,
 on feasibility closed under subsets and on arbitrary patterns, walked in Python and
-vectorised."""
+vectorised; and the hlf / given feasibility walk on 10-12 tasks."""
 
 from __future__ import annotations
 
 import random
 
 import pytest
+
+from planner.schedule import Task
+from planner.table import DeltaSocTable
 
 
 def _reference_partition(
@@ -73,3 +76,27 @@ def test_exact_partition_is_the_submask_walk(path: str, monkeypatch: pytest.Monk
             current = [rng.random() < 0.4 for _ in range(1 << n)]
         fresh[0] = current[0] = True
         assert _exact_partition(n, fresh, current) == _reference_partition(n, fresh, current)
+
+
+def test_fixed_order_walk_on_10_to_12_tasks(default_table: DeltaSocTable) -> None:
+    # The feasibility walk of the hlf / given sorties (the infeasible subsets' supersets
+    # marked as they are found, in Python or, for many supersets, vectorised) against every
+    # subset chained, on larger sets than test_schedule_fast's.
+    from test_schedule_fast import _every_subset_feasible
+
+    from planner.schedule import as_cost_model, hlf_order
+    from planner.schedule.order import fixed_order_feasible
+
+    cost = as_cost_model(default_table)
+    rng = random.Random(8)
+    for _ in range(6):
+        n = rng.randint(10, 12)
+        weights = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+        tasks = [
+            Task(str(i), rng.choice(weights), float(rng.randrange(100, 1001, 25))) for i in range(n)
+        ]
+        rank = hlf_order(tasks) if rng.random() < 0.5 else tuple(range(n))
+        soc0 = rng.choice([1.0, 0.47, 0.6])
+        reserve = rng.choice([0.1, 0.2])
+        got = fixed_order_feasible(cost, tasks, rank, soc0, reserve)
+        assert got == _every_subset_feasible(cost, tasks, rank, soc0, reserve), (n, soc0)
