@@ -42,7 +42,8 @@ class PlanMixin(PlanRetentionMixin):
         request_json: str | None = None,
         document_json: str | None = None,
     ) -> PlanRecord:
-        """Store a new plan; returns after the commit (a Core insert: the hot path).
+        """Store a new plan; returns after the commit (the hot path: one compiled insert,
+        :class:`DriverInsert`).
 
         ``request_json`` and ``document_json``, when given, are the JSON text of ``request``
         and ``document`` (the caller has encoded them already): stored as they are.
