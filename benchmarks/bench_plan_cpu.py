@@ -9,6 +9,9 @@ bodies of ``benchmarks/bench_api.py``:
 - ``table-ix-047``: Table IX from SOC 0.47 (NO-GO tasks, sortie advice);
 - ``optimal-12``: 12 tasks, policy ``optimal``, from SOC 0.6 (exact order search and sorties;
   the service runs it in its work pool);
+- ``hlf-10-047``: ten tasks (Table IX's six, then its first four again) from SOC 0.47, policy
+  ``hlf``: the largest plan whose sorties are an exact partition (up to 10 tasks; 11 and 12 are
+  first-fit), so the costliest ``hlf`` plan of at most 12 tasks;
 - ``fresh-047``: Table IX from about 0.47 with every request's distances and start SOC drawn
   anew (seeded), so no per-task preparation is reused from an earlier request: the cost of a
   request whose tasks the planner has not seen (planned on a second copy of the table, so that
@@ -50,7 +53,16 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_api import BODIES, TABLE_IX_TASKS  # noqa: E402
 
-PHASES = ("all-go", "table-ix-047", "optimal-12", "fresh-047")
+PHASES = ("all-go", "table-ix-047", "hlf-10-047", "optimal-12", "fresh-047")
+#: The bodies of bench_api, and one of ten tasks (module docstring).
+PLAN_BODIES: dict[str, dict[str, Any]] = {
+    **BODIES,
+    "hlf-10-047": {
+        "tasks": [{**TABLE_IX_TASKS[i % 6], "id": str(i + 1)} for i in range(10)],
+        "initial_soc": 0.47,
+        "policy": "hlf",
+    },
+}
 #: Plans per round are divided by this for the exact policy (each plan is ~100× an hlf one).
 SLOW = {"optimal-12": 10}
 
@@ -78,7 +90,7 @@ def child(data_dir: str) -> None:
 
     def one(phase: str) -> None:
         fresh = phase == "fresh-047"
-        body = PlanRequest.model_validate(_fresh_body(rng) if fresh else BODIES[phase])
+        body = PlanRequest.model_validate(_fresh_body(rng) if fresh else PLAN_BODIES[phase])
         plan_document(body, fresh_table if fresh else table, no_vehicle_safety(), body.initial_soc)
 
     for phase in PHASES:
