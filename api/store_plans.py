@@ -127,7 +127,8 @@ class DriverInsert:
     processor, e.g. SQLite's datetime text and the JSON serializer). Executed with
     ``Connection.exec_driver_sql``, so the engine's events fire and driver errors are wrapped
     as always; what is skipped is the per-execution work of a compiled statement (cache key,
-    parameter processing through the execution context): 0.06–0.13 ms of a plan's insert,
+    parameter processing through the execution context): 0.06–0.13 ms of a plan's insert in
+    process, 0.01–0.07 ms inside the service,
     measured in docs/scaling.md ("The request path (session 6)").
     """
 
