@@ -22,7 +22,7 @@ __all__ = ["cover_table"]
 
 #: Up to this many tasks the walk in Python is cheaper than the arrays' set-up (measured on a
 #: loaded machine, 3-task batteries: 6 tasks 0.13 ms in Python, 0.42 ms vectorised; 8 tasks
-#: 0.73 / 0.59 ms; 10 tasks 5.5 / 1.6 ms; listing the pairs costs about 25 ms once per n).
+#: 0.73 / 0.59 ms; 10 tasks 5.5 / 1.6 ms; listing the pairs costs about 30 ms once, at n = 10).
 _PYTHON_UP_TO = 7
 
 
