@@ -161,7 +161,8 @@ class SubsetDP:
         for jk, sk in self._new_layers(members):
             end = np.asarray(ends(jk, self.value[sk]), dtype=np.float64)
             if kern is not None:
-                kern[1](jk, sk, end, self.value, self.last, self.ends_table, True)
+                _, reduce_fn = kern
+                reduce_fn(jk, sk, end, self.value, self.last, self.ends_table, True)
             else:
                 self._reduce_numpy(jk, sk, end)
 
@@ -218,15 +219,23 @@ class SubsetDP:
             if jk.shape[0]:
                 yield jk, sk
 
-    def _reduce_numpy(self, jk: IntArray, sk: IntArray, end: FloatArray) -> None:
-        """:func:`reduce_layer` with numpy: per target the best end SOC, of equal ones the
-        lowest task index (what strict improvement in that order keeps)."""
+    def _reduce_numpy(
+        self, jk: IntArray, sk: IntArray, end: FloatArray, is_max: bool = True
+    ) -> None:
+        """:func:`reduce_layer` with numpy: per target the best end SOC (the highest for a
+        ``"max"`` DP, among the transitions that do not fail; else the lowest of all), of equal
+        ones the lowest task index (what strict improvement in that order keeps)."""
         self.ends_table[jk, sk] = end
         dst = sk | (np.int64(1) << jk)
-        cand = np.flatnonzero(end > -np.inf)
+        if is_max:
+            cand = np.flatnonzero(end > -np.inf)
+            key = -end[cand]
+        else:
+            cand = np.arange(end.shape[0])
+            key = end
         if cand.size == 0:
             return
-        srt = cand[np.lexsort((jk[cand], -end[cand], dst[cand]))]
+        srt = cand[np.lexsort((jk[cand], key, dst[cand]))]
         d = dst[srt]
         first = np.ones(d.shape[0], dtype=bool)
         first[1:] = d[1:] != d[:-1]
@@ -235,7 +244,7 @@ class SubsetDP:
         self.last[dst[pick]] = jk[pick]
 
     def _run_numpy(self, ends: Ends, order: IntArray, cuts: IntArray) -> None:
-        n, value, last = self.n, self.value, self.last
+        n, value = self.n, self.value
         bits = np.arange(n, dtype=np.int64)
         for k in range(n):
             layer = order[cuts[k] : cuts[k + 1]]
@@ -251,23 +260,7 @@ class SubsetDP:
             live = np.flatnonzero(np.isfinite(start))
             if live.size:
                 end[live] = ends(jj[live], start[live])
-            self.ends_table[jj, src] = end
-            dst = src | (np.int64(1) << jj)
-            if self.mode == "max":
-                cand = np.flatnonzero(end > -np.inf)
-                key = -end[cand]
-            else:
-                cand = np.arange(end.shape[0])
-                key = end
-            if cand.size == 0:
-                continue
-            srt = cand[np.lexsort((jj[cand], key, dst[cand]))]
-            d = dst[srt]
-            first = np.ones(d.shape[0], dtype=bool)
-            first[1:] = d[1:] != d[:-1]
-            pick = srt[first]
-            value[dst[pick]] = end[pick]
-            last[dst[pick]] = jj[pick]
+            self._reduce_numpy(jj, src, end, self.mode == "max")
 
     # ---- reading a group of the tasks ------------------------------------------------------
 
