@@ -7,6 +7,11 @@ set-up (``IPPROTO_TCP``, so asyncio sets ``TCP_NODELAY``) and log level; the loa
 ``hey -c C -q R/C`` keeps C keep-alive connections each rate-limited to R/C requests per second
 (R = 200 by default); its per-request CSV gives the latencies, from which this script takes
 p50/p99/max. Server CPU per request is read from ``/proc/<pid>/stat`` before and after a phase.
+hey's connections start together and tick together, so at ``-c 20 -q 10`` the requests come
+in bursts of 20 every 100 ms, and a p99 measured so is about the time to serve 20 requests in
+a row. ``--arrivals`` also runs every phase with ``wrk`` (C, Debian package ``wrk``) and
+exponential waits before each request: arrivals close to a Poisson stream of the same rate
+(``service_load.hey_phase``); the rows of those phases are marked ``(poisson)``.
 The hello-world app also answers ``POST /hello-answer?n=N``: the Table IX body in, N bytes of
 JSON out with a 201 and a ``Location`` (N: the first body's answer length), so the HTTP floor
 of a plan's request and answer is measured beside it.
@@ -186,6 +191,12 @@ def median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def hello_post_of(name: str) -> str:
+    """The hello POST phase with the same arrival pattern as phase ``name``."""
+    tag = name[name.rindex(" (") :] if name.endswith(")") else ""
+    return "hello POST (Table IX body)" + tag
+
+
 def fill_store(url: str, n: int) -> None:
     """``n`` all-GO plans as fast as the service takes them (4 connections)."""
     with tempfile.NamedTemporaryFile("w", suffix=".json") as f:
@@ -222,6 +233,14 @@ def main(argv: list[str] | None = None) -> int:
         help="run the services with SOCPLAN_PLANS_MAX_KEPT=N and fill their store to it before "
         "the timed phases (the steady state of a long-running service: each plan removes the "
         "oldest); 0: the default limit (10 000), not reached",
+    )
+    ap.add_argument(
+        "--arrivals",
+        default="burst,poisson",
+        help="comma-separated arrival patterns (service_load.hey_phase): burst = hey -c C "
+        "-q R/C, whose C connections start together (bursts of C requests every C/R s); "
+        "poisson = wrk with C connections, each waiting an exponential time of mean C/R s "
+        "before each request (close to a Poisson stream of R/s)",
     )
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args(argv)
@@ -267,17 +286,19 @@ def main(argv: list[str] | None = None) -> int:
                 (f"hello POST, {sizes[first]} B answer ({first}'s)", answer_url, "all-go"),
             ]
             for _ in range(args.rounds):
-                for name, url, body in hello_phases:
-                    runs.setdefault(name, []).append(
-                        hey_phase(url, body and BODIES[body], args.rate, args.duration,
-                                  args.connections, hello.pid)
-                    )  # fmt: skip
-                for name, path, body in phases(args):
-                    for label, sport, proc in procs:
-                        runs.setdefault(f"{label} {name}", []).append(
-                            hey_phase(f"http://127.0.0.1:{sport}{path}", body, args.rate,
-                                      args.duration, args.connections, proc.pid)
+                for arrivals in args.arrivals.split(","):
+                    tag = "" if arrivals == "burst" else f" ({arrivals})"
+                    for name, url, body in hello_phases:
+                        runs.setdefault(name + tag, []).append(
+                            hey_phase(url, body and BODIES[body], args.rate, args.duration,
+                                      args.connections, hello.pid, arrivals)
                         )  # fmt: skip
+                    for name, path, body in phases(args):
+                        for label, sport, proc in procs:
+                            runs.setdefault(f"{label} {name}{tag}", []).append(
+                                hey_phase(f"http://127.0.0.1:{sport}{path}", body, args.rate,
+                                          args.duration, args.connections, proc.pid, arrivals)
+                            )  # fmt: skip
         finally:
             for _, _, proc in procs:
                 stop(proc)
@@ -313,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
             ok = r["p99_ms"] <= 20.0 and r["cpu_ms"] <= 2.0
             print(
                 f"{name}: p99 {r['p99_ms']:.1f} ms, CPU {r['cpu_ms']:.2f} ms/req, ratio p99 to "
-                f"hello POST {r['p99_ms'] / results['hello POST (Table IX body)']['p99_ms']:.2f}"
+                f"hello POST {r['p99_ms'] / results[hello_post_of(name)]['p99_ms']:.2f}"
                 f" -> target (p99 <= 20 ms, CPU <= 2 ms) {'met' if ok else 'missed'}"
             )
     if args.json is not None:

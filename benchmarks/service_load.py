@@ -1,6 +1,7 @@
 """What the service benchmarks share: start ``python -m api serve`` on a free loopback port,
 wait for it, read its CPU from ``/proc``, stop it and what it started, and run ``hey`` (a Go
-load generator, Debian package ``hey``) and read its per-request CSV.
+load generator, Debian package ``hey``) and read its per-request CSV, or ``wrk`` (C, Debian
+package ``wrk``) for arrivals close to a Poisson stream.
 
 Used by ``bench_api.py`` (plans under load beside a hello-world app) and
 ``bench_health_under_load.py`` (health while heavy requests run).
@@ -167,35 +168,124 @@ def hey_phase(
     duration_s: float,
     connections: int,
     pid: int | None = None,
+    arrivals: str = "burst",
 ) -> dict[str, Any]:
     """One load phase: :func:`hey_stats` plus the answered rate [1/s] and, with ``pid``, the
-    server's CPU per answer [ms] (``cpu_ms``)."""
+    server's CPU per answer [ms] (``cpu_ms``).
+
+    ``arrivals`` says when the requests start (:data:`ARRIVALS`):
+
+    - ``"burst"``: ``hey -c connections -q rate/connections``. hey starts its connections
+      together and each one's rate limiter ticks from that start, so the requests come in
+      bursts: all ``connections`` of them within a few ms, once every ``connections / rate``
+      seconds (measured against the hello-world app at ``-c 20 -q 10``: 95 % of the gaps
+      between request starts under 1 ms, the bursts 100 ms apart; hey's p99 against a
+      minimal asyncio server answering at once: 9.6 ms, on a machine at load 1.7). A
+      burst's last request waits for the ``connections - 1`` before it, so the p99 is about
+      the time to serve ``connections`` requests one after the other.
+    - ``"poisson"``: ``wrk`` (C, Debian package ``wrk``; one thread) with
+      ``POISSON_CONNECTIONS_PER`` × ``connections`` keep-alive connections and the Lua script
+      :data:`WRK_SCRIPT`: before each request a connection waits an exponentially distributed
+      time of mean (its connections) / ``rate``, so the starts are close to a Poisson stream
+      of ``rate``. A little less: a connection also waits for its answer, so ``rps`` is
+      about ``rate`` × wait / (wait + latency); the many connections keep that near 1 (96 %
+      at a 20 ms mean latency). Measured against a minimal asyncio server recording each
+      request's arrival, 200 req/s offered: 204 req/s arrived, the gaps' coefficient of
+      variation 0.94 (a Poisson stream's is 1; hey's bursts 4.3), 18 % of the gaps under
+      0.5 ms (10 % for a Poisson stream; wrk's timers count whole ms; hey's bursts 92 %).
+      wrk's latency is from the request's write to its answer, the wait excluded.
+    """
+    if arrivals not in ARRIVALS:
+        raise ValueError(f"arrivals must be one of {ARRIVALS}, not {arrivals!r}")
     tmp = None
     if body is not None:
         tmp = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
         json.dump(body, tmp)
         tmp.close()
-    cmd = hey_command(
-        url,
-        body_file=None if tmp is None else tmp.name,
-        duration_s=duration_s,
-        connections=connections,
-        rate_hz=rate_hz,
-    )
+    body_file = None if tmp is None else tmp.name
     c0 = cpu_s(pid) if pid is not None else 0.0
     t0 = time.perf_counter()
     try:
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+        if arrivals == "burst":
+            cmd = hey_command(url, body_file=body_file, duration_s=duration_s,
+                              connections=connections, rate_hz=rate_hz)  # fmt: skip
+            out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+            stats = hey_stats(out)
+        else:
+            stats = _wrk_poisson(url, body_file, rate_hz, duration_s,
+                                 POISSON_CONNECTIONS_PER * connections)  # fmt: skip
     finally:
         if tmp is not None:
             os.unlink(tmp.name)
     elapsed = time.perf_counter() - t0
     c1 = cpu_s(pid) if pid is not None else 0.0
-    stats = hey_stats(out)
     n = stats["requests"]
     stats["rps"] = n / elapsed
     stats["cpu_ms"] = (c1 - c0) * 1e3 / n if n and pid is not None else float("nan")
     return stats
+
+
+#: The arrival patterns of :func:`hey_phase`.
+ARRIVALS = ("burst", "poisson")
+#: wrk's connections per hey connection with ``arrivals="poisson"``: each waits 5× longer
+#: between its requests, so its own answer's latency takes 5× less of the offered rate.
+POISSON_CONNECTIONS_PER = 5
+
+#: wrk's script for ``arrivals="poisson"``: the body from ``SOCPLAN_WRK_BODY`` (POSTed as
+#: JSON), an exponential wait of mean ``SOCPLAN_WRK_MEAN_MS`` before every request (seeded by
+#: ``SOCPLAN_WRK_SEED``), the answers counted by status; one JSON line at the end.
+WRK_SCRIPT = """
+local mean_ms = tonumber(os.getenv("SOCPLAN_WRK_MEAN_MS"))
+local body_file = os.getenv("SOCPLAN_WRK_BODY")
+if body_file and body_file ~= "" then
+  local f = assert(io.open(body_file, "rb"))
+  wrk.body = f:read("*a")
+  f:close()
+  wrk.method = "POST"
+  wrk.headers["Content-Type"] = "application/json"
+end
+local threads = {}
+function setup(thread) table.insert(threads, thread) end
+statuses = {}
+function init(args) math.randomseed(tonumber(os.getenv("SOCPLAN_WRK_SEED") or "1")) end
+function delay() return -math.log(1.0 - math.random()) * mean_ms end
+function response(status, headers, body) statuses[status] = (statuses[status] or 0) + 1 end
+function done(summary, latency, requests)
+  local codes = {}
+  for _, t in ipairs(threads) do
+    for k, v in pairs(t:get("statuses")) do
+      table.insert(codes, string.format('"%d": %d', k, v))
+    end
+  end
+  io.write(string.format('SOCPLAN {"requests": %d, "p50_us": %d, "p99_us": %d, ' ..
+    '"max_us": %d, "codes": {%s}}\\n', summary.requests, latency:percentile(50),
+    latency:percentile(99), latency.max, table.concat(codes, ", ")))
+end
+"""
+
+
+def _wrk_poisson(
+    url: str, body_file: str | None, rate_hz: float, duration_s: float, connections: int
+) -> dict[str, Any]:
+    """:func:`hey_stats`'s figures from one wrk run with exponential waits (``"poisson"``)."""
+    with tempfile.NamedTemporaryFile("w", suffix=".lua") as script:
+        script.write(WRK_SCRIPT)
+        script.flush()
+        env = {**os.environ, "SOCPLAN_WRK_MEAN_MS": f"{connections / rate_hz * 1e3:g}",
+               "SOCPLAN_WRK_BODY": body_file or "", "SOCPLAN_WRK_SEED": "17"}  # fmt: skip
+        cmd = ["wrk", "-t1", f"-c{connections}", f"-d{duration_s:g}s", "--timeout", "20s",
+               "-s", script.name, url]  # fmt: skip
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout
+    line = next(ln for ln in out.splitlines() if ln.startswith("SOCPLAN "))
+    r = json.loads(line.removeprefix("SOCPLAN "))
+    return {
+        "connections": connections,
+        "requests": r["requests"],
+        "p50_ms": r["p50_us"] / 1e3,
+        "p99_ms": r["p99_us"] / 1e3,
+        "max_ms": r["max_us"] / 1e3,
+        "codes": r["codes"],
+    }
 
 
 def load_average() -> float:
