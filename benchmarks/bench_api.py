@@ -52,6 +52,7 @@ import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from service_load import (
+    ARRIVALS,
     free_port,
     hey_command,
     hey_phase,
@@ -246,6 +247,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if shutil.which("hey") is None:
         print("bench_api: needs `hey` (apt-get install -y hey)", file=sys.stderr)
+        return 2
+    if "poisson" in args.arrivals.split(",") and shutil.which("wrk") is None:
+        print("bench_api: --arrivals poisson needs `wrk` (apt-get install -y wrk)", file=sys.stderr)
+        return 2
+    if bad := set(args.arrivals.split(",")) - set(ARRIVALS):
+        print(f"bench_api: --arrivals: unknown {sorted(bad)}; known {ARRIVALS}", file=sys.stderr)
         return 2
     env = {"SOCPLAN_PLANS_MAX_KEPT": str(args.max_kept)} if args.max_kept > 0 else {}
     runs: dict[str, list[dict[str, Any]]] = {}
