@@ -56,7 +56,11 @@ class TableBest(TableCurves):
     def _one(self, c: Curves, s: float) -> tuple[float, float, bool]:
         """:meth:`_best` for one start SOC."""
         gs = self._gs_list
-        k = min(max(bisect.bisect_right(gs, s) - 1, 0), len(gs) - 2)
+        k = bisect.bisect_right(gs, s) - 1
+        if k < 0:
+            k = 0
+        elif k > len(gs) - 2:
+            k = len(gs) - 2
         fs = (s - gs[k]) / (gs[k + 1] - gs[k])
         if fs <= 0.0:
             return self._node(c, k)
@@ -74,41 +78,71 @@ class TableBest(TableCurves):
 
     def _interior(self, c: Curves, k: int, fs: float) -> tuple[float, float, bool]:
         """(speed, ΔSOC, cut-off) strictly inside SOC interval ``k`` (weight ``fs``), in
-        scalars; the same arithmetic as :meth:`_at_speeds`."""
-        v = self._inner_speed(c, k, fs)
+        scalars; the same arithmetic as :meth:`_at_speeds`.
+
+        The best speed is the scan's winner at ``fs`` (its envelope's segment, with the
+        winner's two node values and speed as Python floats: :meth:`_scan_lists`), replaced
+        by the refinement window's winner when that is as low (:meth:`_refine_speed`); written
+        as one function, since a plan asks tens of these queries and each call costs."""
+        ts, js, fa, fb, vs = self._scan_lists(c, k)
+        p = bisect.bisect_right(ts, fs) - 1
+        j = js[p]
+        f_best = (1.0 - fs) * fa[p] + fs * fb[p]
+        lines = c.refine_lines.get((k, j))
+        if lines is not None:  # a window asked before: its lines' lower envelope
+            q = bisect.bisect_right(lines.env_t, fs) - 1
+            f2 = (1.0 - fs) * lines.f0[q] + fs * lines.f1[q]
+            v = lines.v[q] if f2 <= f_best else vs[p]
+        else:
+            v = self._refine_speed(c, k, j, fs, f_best, vs[p])
         gv = self._gv_list
-        i = min(max(bisect.bisect_right(gv, v) - 1, 0), len(gv) - 2)
+        i = bisect.bisect_right(gv, v) - 1
+        if i < 0:
+            i = 0
+        elif i > len(gv) - 2:
+            i = len(gv) - 2
         if not c.node_lists:  # u, m and cut as Python lists (no numpy scalar indexing)
             c.node_lists.extend((c.u.tolist(), c.m.tolist(), c.cut.tolist()))
         cu, cm, cc = c.node_lists
         a = 1.0 - fs
-        u0 = a * cu[k][i] + fs * cu[k + 1][i]
-        u1 = a * cu[k][i + 1] + fs * cu[k + 1][i + 1]
-        m0 = a * cm[k][i] + fs * cm[k + 1][i]
-        m1 = a * cm[k][i + 1] + fs * cm[k + 1][i + 1]
+        uk, uk1, mk, mk1 = cu[k], cu[k + 1], cm[k], cm[k + 1]
+        u0 = a * uk[i] + fs * uk1[i]
+        u1 = a * uk[i + 1] + fs * uk1[i + 1]
+        m0 = a * mk[i] + fs * mk1[i]
+        m1 = a * mk[i + 1] + fs * mk1[i + 1]
         h = gv[i + 1] - gv[i]
         t = (v - gv[i]) / h
         value = hermite_value(u0, m0, u1, m1, h, t) / v
-        cut0 = bool(cc[k][i] or cc[k + 1][i])
-        cut1 = bool(cc[k][i + 1] or cc[k + 1][i + 1])
+        ck, ck1 = cc[k], cc[k + 1]
+        cut0 = bool(ck[i] or ck1[i])
+        cut1 = bool(ck[i + 1] or ck1[i + 1])
         return v, value, (cut0 and t < 1) or (cut1 and t > 0)
 
-    def _inner_speed(self, c: Curves, kk: int, t: float) -> float:
-        """The best speed (scan, then refinement) from a start SOC strictly inside SOC interval
-        ``kk`` at blend weight ``t``: two envelope look-ups. [m/s]"""
+    def _scan_lists(
+        self, c: Curves, kk: int
+    ) -> tuple[list[float], list[int], list[float], list[float], list[float]]:
+        """SOC interval ``kk``'s scan envelope for scalar queries: its breakpoints, the winning
+        scan index of each segment, that winner's ΔSOC at both nodes and its speed (floats of
+        the arrays' own values), made on first use."""
         lists = c.envelope_lists.get(kk)
         if lists is None:
-            env = self._scan_envelope(c, kk)
-            lists = ([float(x) for x in env[0]], [int(x) for x in env[1]])
+            env_t, env_j = self._scan_envelope(c, kk)
+            js = [int(x) for x in env_j]
+            lists = (
+                [float(x) for x in env_t],
+                js,
+                [float(c.scan_f[kk, j]) for j in js],
+                [float(c.scan_f[kk + 1, j]) for j in js],
+                [float(c.scan_v[j]) for j in js],
+            )
             c.envelope_lists[kk] = lists
-        j = lists[1][bisect.bisect_right(lists[0], t) - 1]
-        f_best = (1.0 - t) * float(c.scan_f[kk, j]) + t * float(c.scan_f[kk + 1, j])
-        v = float(c.scan_v[j])
+        return lists
+
+    def _refine_speed(self, c: Curves, kk: int, j: int, t: float, f_best: float, v: float) -> float:
+        """The refinement of scan winner ``j`` (speed ``v``, ΔSOC ``f_best`` at blend weight
+        ``t``) when its window has no lines' envelope yet: made on the window's second scalar
+        query (within the cache), the blend of its points before. [m/s]"""
         key = (kk, j)
-        lines = c.refine_lines.get(key)
-        if lines is not None:  # a window asked before: its lines' lower envelope
-            v2, f2 = lines.best(t)
-            return v2 if f2 <= f_best else v
         ref = self._refined(c, kk, j)
         if ref.active:
             if key in c.refine_lines:

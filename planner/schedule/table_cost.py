@@ -120,11 +120,18 @@ class TableCostModel(TableBest):
     def best_speed(
         self, payload_kg: float, distance_m: float, soc: float, *, classic: bool = False
     ) -> TaskCost:
-        curves = self._curves(payload_kg, distance_m)
+        key = (float(payload_kg), float(distance_m))
+        curves = self._cache.get(key)  # self._curves(payload_kg, distance_m), inline
+        if curves is None:
+            curves = self._curves(*key)
+        else:
+            self._cache.move_to_end(key)
         if classic:
             d = curves.classic_delta_soc
             return TaskCost(curves.classic_speed_mps, d, soc - d, d >= soc)
-        self._check_soc(soc)
+        gs = self._gs_list
+        if not (gs[0] <= soc <= gs[-1]):  # NaN fails too
+            self._check_soc(soc)
         speed, delta, hits = self._one(curves, float(soc))
         return TaskCost(speed, delta, soc - delta, hits)
 

@@ -120,8 +120,9 @@ class Curves:
     # per (SOC interval k, scan winner j), built on first use: the refinement window's lower
     # envelope in t (see TableCostModel._refined)
     refines: dict[tuple[int, int], Refine]
-    # the scan envelopes again as Python lists (breakpoints, winners) for scalar look-ups
-    envelope_lists: dict[int, tuple[list[float], list[int]]]
+    # the scan envelopes again as Python lists for scalar look-ups (breakpoints, winners, the
+    # winner's ΔSOC at both nodes, its speed: TableBest._scan_lists)
+    envelope_lists: dict[int, tuple[list[float], list[int], list[float], list[float], list[float]]]
     # SOC node → (speed, ΔSOC, cut-off) of a query exactly at that node (it uses that node only)
     at_node: dict[int, tuple[float, float, bool]]
     # per (SOC interval k, scan winner j): the refinement window for scalar queries, made on
