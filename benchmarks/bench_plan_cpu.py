@@ -15,7 +15,11 @@ bodies of ``benchmarks/bench_api.py``:
 - ``fresh-047``: Table IX from about 0.47 with every request's distances and start SOC drawn
   anew (seeded), so no per-task preparation is reused from an earlier request: the cost of a
   request whose tasks the planner has not seen (planned on a second copy of the table, so that
-  they do not evict the repeated bodies' prepared tasks).
+  they do not evict the repeated bodies' prepared tasks);
+- ``replan-047``: Table IX's own tasks with every request's start SOC drawn anew in
+  [0.45, 0.49] (seeded): a re-plan of known tasks from a SOC not asked before, so only what
+  does not depend on the current SOC (the fresh battery's rows and walks from SOC 1.0, each
+  task's preparation) can be reused (on a third copy of the table).
 
 Figures are process CPU time (``time.process_time``) per plan, the median of ``--rounds``
 rounds of ``--repeat`` plans each, after one warm-up plan. ``--baseline-ref REF`` runs the same
@@ -53,7 +57,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_api import BODIES, TABLE_IX_TASKS  # noqa: E402
 
-PHASES = ("all-go", "table-ix-047", "hlf-10-047", "optimal-12", "fresh-047")
+PHASES = ("all-go", "table-ix-047", "hlf-10-047", "optimal-12", "fresh-047", "replan-047")
 #: The bodies of bench_api, and one of ten tasks (module docstring).
 PLAN_BODIES: dict[str, dict[str, Any]] = {
     **BODIES,
@@ -86,12 +90,21 @@ def child(data_dir: str) -> None:
     # the fresh tasks on a second copy of the table (its own per-task caches): they would
     # otherwise evict the repeated bodies' prepared tasks between rounds
     fresh_table, _ = load_table(Settings(data_dir=Path(data_dir)))
+    replan_table, _ = load_table(Settings(data_dir=Path(data_dir)))
     rng = random.Random(17)
+    rng_replan = random.Random(47)
 
     def one(phase: str) -> None:
-        fresh = phase == "fresh-047"
-        body = PlanRequest.model_validate(_fresh_body(rng) if fresh else PLAN_BODIES[phase])
-        plan_document(body, fresh_table if fresh else table, no_vehicle_safety(), body.initial_soc)
+        on = table
+        if phase == "fresh-047":
+            raw, on = _fresh_body(rng), fresh_table
+        elif phase == "replan-047":
+            raw = {**BODIES["table-ix-047"], "initial_soc": rng_replan.uniform(0.45, 0.49)}
+            on = replan_table
+        else:
+            raw = PLAN_BODIES[phase]
+        body = PlanRequest.model_validate(raw)
+        plan_document(body, on, no_vehicle_safety(), body.initial_soc)
 
     for phase in PHASES:
         one(phase)  # warm-up (imports, the table adapter, each task's curves)

@@ -50,6 +50,10 @@ __all__ = ["TableCostModel"]
 _SPLIT_CACHE = 16384
 _SPLIT_BLOCK = 16  # window speeds whose splits are computed together
 _WINDOW_SPLIT_CACHE = 4096  # blocks of splits kept per table (≈ 3 kB each)
+#: Scalar answers remembered per prepared task, by start SOC (≈ 0.1 kB each; cleared when
+#: full): a request asks the same task from the same SOC in several chains and walks (the
+#: fresh battery's from SOC 1.0 on), and a re-plan of the same tasks asks them again.
+_SCALAR_MEMO = 256
 
 
 class TableCostModel(TableBest):
@@ -132,7 +136,14 @@ class TableCostModel(TableBest):
         gs = self._gs_list
         if not (gs[0] <= soc <= gs[-1]):  # NaN fails too
             self._check_soc(soc)
-        speed, delta, hits = self._one(curves, float(soc))
+        s = float(soc)
+        hit = curves.scalar.get(s)
+        if hit is None:
+            hit = self._one(curves, s)
+            if len(curves.scalar) >= _SCALAR_MEMO:
+                curves.scalar.clear()
+            curves.scalar[s] = hit
+        speed, delta, hits = hit
         return TaskCost(speed, delta, soc - delta, hits)
 
     def at_speed(

@@ -131,6 +131,9 @@ class Curves:
     refine_lines: dict[tuple[int, int], RefineLines | None] = field(default_factory=dict)
     # u, m and cut as nested Python lists, made on the first scalar query
     node_lists: list[Any] = field(default_factory=list)
+    # start SOC → (speed, ΔSOC, cut-off) of the scalar queries answered so far (a pure
+    # function of the SOC for this task; bounded by TableCostModel.best_speed)
+    scalar: dict[float, tuple[float, float, bool]] = field(default_factory=dict)
 
 
 def allowed(bad: BoolArray) -> BoolArray:

@@ -348,3 +348,33 @@ def test_compiled_envelope_walk_is_the_numpy_walk_to_the_last_bit(
     assert steps > 2 * len(cases)  # the walks do cross lines
     # lines that are not all finite: the numpy walk
     assert envelope_walk.walk(np.array([0.0, np.inf]), np.array([0.0, -1.0])) is None
+
+
+def test_remembered_scalar_answers_are_the_point_by_point_answers(
+    default_table: DeltaSocTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # best_speed remembers each prepared task's scalar answers by start SOC (cleared when
+    # full): the same queries asked again, interleaved with new ones and across clears (a
+    # bound of 7), give exactly the point-by-point answer; the memo is in use and bounded.
+    from planner.schedule import table_cost
+
+    monkeypatch.setattr(table_cost, "_SCALAR_MEMO", 7)
+    fast, direct = TableCostModel(default_table), DirectCost(default_table)
+    rng = random.Random(31)
+    tasks = [(rng.uniform(0.1, 0.4), rng.uniform(100, 1000)) for _ in range(8)]
+    socs = [rng.uniform(0.1, 1.0) for _ in range(12)] + list(default_table.axes.soc)
+    reused = 0
+    for _ in range(4):
+        for w, d in tasks:
+            for s in rng.sample(socs, 9):
+                memo = fast._curves(w, d).scalar
+                reused += s in memo
+                a, b = fast.best_speed(w, d, s), direct.best_speed(w, d, s)
+                assert (a.speed_mps, a.delta_soc, a.soc_end, a.hits_cutoff) == (
+                    b.speed_mps,
+                    b.delta_soc,
+                    b.soc_end,
+                    b.hits_cutoff,
+                ), (w, d, s)
+                assert len(memo) <= 7
+    assert reused > 10
