@@ -25,6 +25,7 @@ import numpy as np
 from planner.battery.ecm import current_from_power
 from planner.battery.envelope import Validity, check_peak
 from planner.drone.profile import segment_table
+from planner.safety.row_memo import RowMemo
 
 __all__ = ["peak_cell_c_rate_bound", "peak_cell_c_rate_bounds", "task_validities", "task_validity"]
 
@@ -43,17 +44,74 @@ def peak_cell_c_rate_bounds(
     broadcast to N. One call for a whole plan: the cost is that of a single task.
     """
     pack = model.pack
-    durations, powers, _, _ = segment_table(
-        model.airframe, payload_kg, distance_m, speed_mps, model.mission, beyond_limit=True
+    p_batt = (
+        _peak_motor_power_w(model, payload_kg, distance_m, speed_mps)
+        * float(power_multiplier)
+        / pack.converter_efficiency
     )
-    p_seg = np.where(durations > 0.0, powers, 0.0)
-    p_batt = np.nanmax(p_seg, axis=1) * float(power_multiplier) / pack.converter_efficiency
     s = np.clip(np.broadcast_to(np.asarray(soc_low, dtype=np.float64), p_batt.shape), 0.0, 1.0)
     r_ts, _, r_tl, _ = pack.rc(s)
     r = np.asarray(pack.r_series_ohm(s)) + np.asarray(r_ts) + np.asarray(r_tl)
     current, ok = current_from_power(p_batt, np.asarray(pack.voc_v(s)), r)
     c_rate = np.asarray(current) / (pack.n_parallel * pack.cell.capacity_ah)
     return c_rate, np.asarray(ok, dtype=bool)
+
+
+#: The highest segment power of each delivery, by (payload, distance, speed) per model.
+PEAK_POWER_MEMO = RowMemo()
+
+
+def _peak_motor_power_w(
+    model: Any,
+    payload_kg: Sequence[float] | np.ndarray,
+    distance_m: Sequence[float] | np.ndarray,
+    speed_mps: Sequence[float] | np.ndarray,
+) -> np.ndarray:
+    """The highest motor power over the segments with a duration of each delivery (the
+    inputs broadcast to N), from one :func:`segment_table` of the rows not remembered in
+    :data:`PEAK_POWER_MEMO`. [W]"""
+    if (
+        isinstance(payload_kg, list)
+        and isinstance(distance_m, list)
+        and isinstance(speed_mps, list)
+        and len(payload_kg) == len(distance_m) == len(speed_mps)
+        and all(type(x) is float for x in (*payload_kg, *distance_m, *speed_mps))
+    ):  # the plans' rows (task_validities): lists of floats, no broadcasting to do
+        flat = list(zip(payload_kg, distance_m, speed_mps, strict=True))
+
+        def rows_of(rows: list[int]) -> list[float]:
+            cols = [np.asarray([flat[i][c] for i in rows], dtype=np.float64) for c in range(3)]
+            return _peak_rows(model, *cols).tolist()  # type: ignore[no-any-return]
+
+        found = PEAK_POWER_MEMO.rows(model, flat, rows_of)
+        assert found is not None
+        return np.asarray(found, dtype=np.float64)
+    try:
+        w, d, v = np.broadcast_arrays(
+            np.asarray(payload_kg, dtype=np.float64),
+            np.asarray(distance_m, dtype=np.float64),
+            np.asarray(speed_mps, dtype=np.float64),
+        )
+    except (TypeError, ValueError):  # segment_table names the field and the reason
+        return _peak_rows(model, payload_kg, distance_m, speed_mps)  # type: ignore[arg-type]
+    if w.ndim != 1:  # only the plans' rows are remembered
+        return _peak_rows(model, w.ravel(), d.ravel(), v.ravel())
+    keys = list(zip(w.tolist(), d.tolist(), v.tolist(), strict=True))
+
+    def compute(rows: list[int]) -> list[float]:
+        return _peak_rows(model, w[rows], d[rows], v[rows]).tolist()  # type: ignore[no-any-return]
+
+    found = PEAK_POWER_MEMO.rows(model, keys, compute)
+    assert found is not None
+    return np.asarray(found, dtype=np.float64)
+
+
+def _peak_rows(model: Any, w: np.ndarray, d: np.ndarray, v: np.ndarray) -> np.ndarray:
+    durations, powers, _, _ = segment_table(
+        model.airframe, w, d, v, model.mission, beyond_limit=True
+    )
+    p_seg = np.where(durations > 0.0, powers, 0.0)
+    return np.asarray(np.nanmax(p_seg, axis=1), dtype=np.float64)
 
 
 def peak_cell_c_rate_bound(

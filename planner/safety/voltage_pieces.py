@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.drone.profile import SEGMENT_NAMES, segment_table
+from planner.safety.row_memo import RowMemo
 
-__all__ = ["SEGMENT_WORDS", "Piece", "pieces_of", "route_pieces"]
+__all__ = ["PIECES_MEMO", "SEGMENT_WORDS", "Piece", "pieces_of", "route_pieces"]
 
 
 #: Profile segment names in words (for reasons and events).
@@ -55,6 +56,10 @@ def pieces_of(segments: Sequence[object]) -> list[Piece]:
     return out
 
 
+#: The pieces of each delivery, by (payload, distance, speed) per model.
+PIECES_MEMO = RowMemo()
+
+
 def route_pieces(
     model: object,
     payloads_kg: Sequence[float],
@@ -62,26 +67,44 @@ def route_pieces(
     speeds_mps: Sequence[float],
 ) -> list[list[Piece] | None]:
     """The pieces of many deliveries at once (one :func:`planner.drone.profile.segment_table`
-    for all; the same numbers as :func:`pieces_of` of each :func:`delivery_profile`, tested):
-    None for a row with no profile (a segment beyond the airframe's rotor speed), and all
-    None when the model has no airframe or an input is invalid (each row is then profiled on
-    its own by :func:`planner.safety.voltage.route_voltage`)."""
+    for all the rows not remembered in :data:`PIECES_MEMO`; the same numbers as
+    :func:`pieces_of` of each :func:`delivery_profile`, tested): None for a row with no
+    profile (a segment beyond the airframe's rotor speed), and all None when the model has
+    no airframe or an input is invalid (each row is then profiled on its own by
+    :func:`planner.safety.voltage.route_voltage`). The lists are shared: read them only."""
     n = len(payloads_kg)
+    try:
+        keys = [
+            (float(w), float(d), float(v))
+            for w, d, v in zip(payloads_kg, distances_m, speeds_mps, strict=True)
+        ]
+    except (TypeError, ValueError):
+        return [None] * n
+    found = PIECES_MEMO.rows(
+        model, keys, lambda rows: _route_pieces(model, [keys[i] for i in rows])
+    )
+    return [None] * n if found is None else found
+
+
+def _route_pieces(
+    model: object, keys: Sequence[tuple[float, float, float]]
+) -> list[list[Piece] | None] | None:
     try:
         af = getattr(model, "airframe")  # noqa: B009
         durations, powers, omegas, _feasible = segment_table(
-            af, np.asarray(payloads_kg, dtype=np.float64),
-            np.asarray(distances_m, dtype=np.float64),
-            np.asarray(speeds_mps, dtype=np.float64), getattr(model, "mission"),  # noqa: B009
+            af, np.asarray([k[0] for k in keys], dtype=np.float64),
+            np.asarray([k[1] for k in keys], dtype=np.float64),
+            np.asarray([k[2] for k in keys], dtype=np.float64),
+            getattr(model, "mission"),  # noqa: B009
         )  # fmt: skip
         limit = float(af.omega_max_rad_s)
     except (AttributeError, TypeError, ValueError):
-        return [None] * n
+        return None
     over = np.asarray(((omegas > limit) & (durations > 0.0)).any(axis=1)).tolist()
     dur, pw = durations.tolist(), powers.tolist()
     return [
         None if over[r] else
         [Piece(name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
          if d > 0.0]
-        for r in range(n)
+        for r in range(len(keys))
     ]  # fmt: skip
