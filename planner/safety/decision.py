@@ -36,7 +36,7 @@ from planner.errors import ParameterError
 from planner.safety.cost import CorrectedCostModel
 from planner.safety.learning import ConsumptionCorrection
 from planner.safety.validity import task_validities
-from planner.safety.voltage import VOLTAGE_MARGIN_V, route_pieces, route_voltage
+from planner.safety.voltage import VOLTAGE_MARGIN_V, described, route_pieces, route_voltage
 
 __all__ = ["DEFAULT_K_SIGMA", "MODEL_ERROR_ABS_SOC", "SafetyInputs", "SafetyPolicy"]
 
@@ -271,9 +271,9 @@ class SafetyInputs:
                 screen=pol.voltage_screen, pieces=pieces,
             )  # fmt: skip
             if volt is not None and not volt.ok and pol.enforce_voltage:
-                go, reason = False, f"voltage: {volt.describe()}; {numbers}"
+                go, reason = False, f"voltage: {described(volt)}; {numbers}"
             elif volt is not None:
-                reason += f"; {volt.describe()}"
+                reason += f"; {described(volt)}"
         return detail.ruled(
             go, reason, margin, k, sigma, validity, corr.multiplier, corr.sigma, volt
         )

@@ -68,6 +68,7 @@ __all__ = [
     "LoadAnchor",
     "Piece",
     "VoltageForecast",
+    "described",
     "forecast_voltage",
     "load_anchor",
     "measured_min_voltage",
@@ -216,6 +217,21 @@ def route_voltage(
 #: same rows again; the model is kept with its answer so that a reused id cannot match).
 _REMEMBERED: dict[tuple[float, ...], tuple[object, VoltageForecast | None]] = {}
 _REMEMBER_MAX = 4096
+_DESCRIBED: dict[int, tuple[VoltageForecast, str]] = {}
+
+
+def described(forecast: VoltageForecast) -> str:
+    """``forecast.describe()``, made once per forecast object (a remembered forecast is
+    described again by every plan that asks it; the object is kept with its text so that a
+    reused id cannot match)."""
+    hit = _DESCRIBED.get(id(forecast))
+    if hit is not None and hit[0] is forecast:
+        return hit[1]
+    text = forecast.describe()
+    if len(_DESCRIBED) >= _REMEMBER_MAX:
+        _DESCRIBED.clear()
+    _DESCRIBED[id(forecast)] = (forecast, text)
+    return text
 
 
 def _route_voltage(

@@ -95,6 +95,23 @@ def _classic(
     return cache[key]
 
 
+#: What a chain asks of its cost model once: (lowest and highest SOC it predicts from, its
+#: ``at_speed`` and ``unavailable_split`` or None, whether a GO row gets the paper rule's
+#: reason: not when a safety rule decides the row, which gives it its own).
+_Model = tuple[float, float, Any, Any, bool]
+
+
+def _model(cost: CostModel, safety: Any) -> _Model:
+    low, high = cost.soc_range
+    return (
+        low,
+        high,
+        getattr(cost, "at_speed", None),
+        getattr(cost, "unavailable_split", None),
+        safety is None,
+    )
+
+
 def _step(
     cost: CostModel,
     task: Task,
@@ -103,11 +120,12 @@ def _step(
     reserve_soc: float,
     ground_time_s: float,
     classic_cache: dict[tuple[float, float], tuple[float, float]],
+    model: _Model,
 ) -> tuple[Decision, float, ClassicPrediction, _State]:
     """The paper rule's row of ``task`` after ``state``: (decision, cumulative ΔSOC, classic,
-    the state after it)."""
+    the state after it). ``model``: what the chain asks of ``cost`` once (:func:`_model`)."""
     soc, carried, soc_c, stop_reason, cum_delta = state
-    low, high = cost.soc_range
+    low, high, at_speed, split, go_reason = model
     if soc is None:
         detail = no_prediction(None, stop_reason, reserve_soc)
     elif soc < low - 1e-12:
@@ -123,7 +141,6 @@ def _step(
             carried = carried.rest(ground_time_s)
             soc = carried.soc_eff
         choice = cost.best_speed(task.payload_kg, task.distance_m, min(soc, high))
-        at_speed = getattr(cost, "at_speed", None)
         if choice.hits_cutoff and at_speed is not None:
             # Every speed reaches cut-off: the "best" one is merely the one that fails
             # soonest. Report the task at the classic (minimum-energy) speed instead, the
@@ -131,7 +148,6 @@ def _step(
             speed_c, _ = _classic(cost, task, classic_cache)
             choice = at_speed(task.payload_kg, task.distance_m, speed_c, min(soc, high))
         soc_end = float(choice.soc_end)
-        split = getattr(cost, "unavailable_split", None)
         if split is not None:
             carried, _ = carried.fly(
                 float(choice.delta_soc),
@@ -143,8 +159,9 @@ def _step(
         # ΔSOC net of the recovered charge (the table's own value when nothing came back)
         delta = float(choice.delta_soc) - (soc_end - float(choice.soc_end))
         detail = decide(
-            soc, soc_end, delta, float(choice.speed_mps), bool(choice.hits_cutoff), reserve_soc
-        )
+            soc, soc_end, delta, float(choice.speed_mps), bool(choice.hits_cutoff), reserve_soc,
+            go_reason=go_reason,
+        )  # fmt: skip
         cum_delta += float(choice.delta_soc)
         if detail.hits_cutoff:
             stop_reason = f"not reachable: the battery reaches cut-off during task {task.id!r}"
@@ -194,6 +211,7 @@ def chains(
     all the rows not in ``memo`` yet."""
     memo = ChainMemo() if memo is None else memo
     classic_cache = memo.classic_cache(cost)
+    model = _model(cost, safety)
     paths: list[list[_Node]] = []
     fresh: list[_Node] = []
     for tasks, order, soc0 in jobs:
@@ -205,7 +223,7 @@ def chains(
             node = level.get(id(task))
             if node is None or node.task is not task:
                 raw, cum, classic, after = _step(
-                    cost, task, state, not path, reserve_soc, ground_time_s, classic_cache
+                    cost, task, state, not path, reserve_soc, ground_time_s, classic_cache, model
                 )
                 node = level[id(task)] = _Node(task, len(path), raw, cum, classic, after)
                 fresh.append(node)

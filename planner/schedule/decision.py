@@ -139,8 +139,12 @@ def decide(
     speed_mps: float,
     hits_cutoff: bool,
     reserve_soc: float,
+    *,
+    go_reason: bool = True,
 ) -> Decision:
-    """The go/no-go rule on one prediction (see the module docstring)."""
+    """The go/no-go rule on one prediction (see the module docstring). ``go_reason=False``
+    leaves a GO's reason empty: for a row that a safety rule decides next, which gives a GO
+    row its own reason (:meth:`planner.safety.SafetyInputs.adjust`)."""
     margin = soc_end - reserve_soc
     if hits_cutoff:
         go, reason = (
@@ -155,6 +159,8 @@ def decide(
             False,
             (f"end SOC {soc_end:.3f} below reserve {reserve_soc:.3f} (margin {margin:+.3f})"),
         )
+    elif not go_reason:
+        go, reason = True, ""
     else:
         go, reason = (
             True,

@@ -1,0 +1,140 @@
+"""Plan documents of this checkout against those of a git ref, compared with ``==``.
+
+For ``--cases`` seeded random requests (1–12 tasks of Table IX's payloads and distances in
+the table's range, every policy, start SOCs 0.15–1.0, reserve 0.1 or 0.15, the executor's rule
+with σ 0 or 0.019, a consumption multiplier 1 or 1.12 with its σ, a pack at R ×1 or ×4 for
+the voltage rule; a third of the cases are re-plans of the case before from a new SOC) each
+checkout plans every request in one process (the request path's per-process memos in use,
+as in the service) and prints the documents as JSON; the two lists must be equal, every
+float to the last bit (JSON writes the shortest repr that reads back the same double).
+``--no-numba`` runs both on the numpy path. The table is built once into a temporary data
+directory shared by both.
+
+Run::
+
+    python benchmarks/plans_identical.py --baseline-ref aad1c53 [--cases 60] [--no-numba]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def requests(cases: int) -> list[dict[str, Any]]:
+    rng = random.Random(2026)
+    out: list[dict[str, Any]] = []
+    for case in range(cases):
+        if case % 3 == 2:  # a re-plan of the case before from a new SOC
+            out.append({**out[-1], "initial_soc": round(rng.uniform(0.15, 1.0), 4)})
+            continue
+        n = rng.choice([11, 12]) if case % 10 == 0 else rng.randint(1, 10)
+        tasks = [
+            {
+                "id": str(i + 1),
+                "payload_kg": rng.choice([0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]),
+                "distance_m": float(rng.randrange(100, 1001, 25)),
+            }
+            for i in range(n)
+        ]
+        mult = rng.choice([1.0, 1.0, 1.12])
+        out.append(
+            {
+                "body": {
+                    "tasks": tasks,
+                    "initial_soc": round(rng.uniform(0.15, 1.0), 4),
+                    "reserve_soc": rng.choice([0.1, 0.15]),
+                    "policy": rng.choice(["hlf", "given", "optimal", "worst"]),
+                },
+                "initial_soc": None,
+                "sigma": rng.choice([0.0, 0.019]),
+                "correction": [mult, 0.05 if mult != 1.0 else 0.1, int(mult != 1.0)],
+                "resistance_factor": rng.choice([1.0, 1.0, 4.0]),
+            }
+        )
+        out[-1]["initial_soc"] = out[-1]["body"]["initial_soc"]
+    return out
+
+
+def child(data_dir: str, cases: int) -> None:
+    from api.app import load_table
+    from api.schemas import PlanRequest
+    from api.settings import Settings
+    from api.taskfile import plan_document
+    from planner.safety import ConsumptionCorrection, SafetyInputs
+
+    table, _ = load_table(Settings(data_dir=Path(data_dir)))
+    docs = []
+    for req in requests(cases):
+        body = PlanRequest.model_validate({**req["body"], "initial_soc": req["initial_soc"]})
+        safety = SafetyInputs(
+            sigma_soc=req["sigma"],
+            correction=ConsumptionCorrection(*req["correction"]),
+            resistance_factor=req["resistance_factor"],
+        )
+        docs.append(plan_document(body, table, safety, body.initial_soc))
+    print(json.dumps(docs))
+
+
+def run(repo: Path, data_dir: str, cases: int) -> list[Any]:
+    env = {**os.environ, "PYTHONPATH": str(repo)}
+    out = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--child", data_dir, str(cases)],
+        cwd=repo, env=env, check=True, capture_output=True, text=True, timeout=1800,
+    )  # fmt: skip
+    docs: list[Any] = json.loads(out.stdout)
+    return docs
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline-ref", help="the git ref to compare with (required)")
+    ap.add_argument("--cases", type=int, default=60)
+    ap.add_argument("--no-numba", action="store_true")
+    ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child is not None:
+        child(args.child[0], int(args.child[1]))
+        return
+    if args.baseline_ref is None:
+        ap.error("--baseline-ref is required")
+    if args.no_numba:
+        os.environ["SOCPLAN_NO_NUMBA"] = "1"
+    with tempfile.TemporaryDirectory(prefix="plans_identical_") as tmp:
+        base = Path(tmp) / "baseline"
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline_ref],
+            check=True, capture_output=True,
+        )  # fmt: skip
+        try:
+            before = run(base, tmp, args.cases)
+            after = run(ROOT, tmp, args.cases)
+        finally:
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
+                capture_output=True,
+            )
+    same = sum(a == b for a, b in zip(before, after, strict=True))
+    nogo = sum(not d["all_go"] for d in after)
+    print(
+        f"{same} of {len(after)} plan documents identical to {args.baseline_ref} "
+        f"({'numpy path' if args.no_numba else 'numba kernels where installed'}; "
+        f"{nogo} with a NO-GO row)"
+    )
+    for i, (a, b) in enumerate(zip(before, after, strict=True)):
+        if a != b:
+            print(f"  case {i} differs")
+    sys.exit(0 if same == len(after) else 1)
+
+
+if __name__ == "__main__":
+    main()
