@@ -63,7 +63,7 @@ def _exact_partition(
         if feas_current[sub]:
             total = cover[full ^ sub]
             if total < best_total or (
-                total == best_total and bin(sub).count("1") > bin(best_first).count("1")
+                total == best_total and sub.bit_count() > best_first.bit_count()
             ):
                 best_total, best_first = total, sub
         if sub == 0:
