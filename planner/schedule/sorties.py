@@ -7,6 +7,7 @@ sortie's rows are then decided with it (a sortie may show a NO-GO row).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -21,6 +22,7 @@ from planner.schedule.plan import SORTIE_EXACT_LIMIT, PlannedTask, Sortie, _orde
 from planner.schedule.sortie_cover import cover_table
 from planner.schedule.subset_dp import shared_dp
 from planner.schedule.tasks import Task, TaskId
+from planner.types import IntArray
 
 __all__ = ["sorties_for"]
 
@@ -46,7 +48,55 @@ def _feasible_subsets(
         return result
     group = [tasks[j] for j in members]
     rank = hlf_order(group) if policy == "hlf" else tuple(range(len(group)))
-    return fixed_order_feasible(cost, group, rank, soc0, reserve)
+    key = (
+        id(cost),
+        tuple((float(group[j].payload_kg), float(group[j].distance_m)) for j in rank),
+        float(soc0),
+        float(reserve),
+    )
+    hit = _WALKED.get(key)
+    if hit is not None and hit[0] is cost:
+        by_pos = hit[1]
+    else:
+        # the walk in rank positions (bit r = the task at rank position r): the same answer
+        # for any group whose tasks have those payloads and distances in that order
+        by_pos = fixed_order_feasible(
+            cost, [group[j] for j in rank], range(len(rank)), soc0, reserve
+        )
+        if len(_WALKED) >= _WALKED_MAX:
+            _WALKED.clear()
+        _WALKED[key] = (cost, by_pos)
+    return _from_positions(by_pos, rank)
+
+
+#: The fixed-order walks by (cost model, the tasks' payloads and distances in rank order, start
+#: SOC, reserve): a pure function of these (the cost model answers a task by its payload and
+#: distance), asked again by every re-plan of the same tasks (the fresh battery's from SOC 1.0
+#: whatever the current SOC). The model is kept with its answer so that a reused id cannot
+#: match.
+_WALKED: dict[tuple[Any, ...], tuple[CostModel, list[bool]]] = {}
+_WALKED_MAX = 1024
+
+
+def _from_positions(by_pos: list[bool], rank: Sequence[int]) -> list[bool]:
+    """``by_pos`` (masks over rank positions) as masks over the group's task indices."""
+    if list(rank) == list(range(len(rank))):
+        return list(by_pos)
+    out = np.zeros(len(by_pos), dtype=bool)
+    out[_task_masks(tuple(rank))] = by_pos
+    result: list[bool] = out.tolist()
+    return result
+
+
+@functools.lru_cache(maxsize=256)
+def _task_masks(rank: tuple[int, ...]) -> IntArray:
+    """The task-index mask of every rank-position mask (bit r → bit ``rank[r]``)."""
+    pos = np.arange(1 << len(rank), dtype=np.int64)
+    out = np.zeros(pos.shape[0], dtype=np.int64)
+    for r, j in enumerate(rank):
+        out |= ((pos >> r) & 1) << j
+    out.flags.writeable = False
+    return out
 
 
 def _exact_partition(

@@ -100,3 +100,41 @@ def test_fixed_order_walk_on_10_to_12_tasks(default_table: DeltaSocTable) -> Non
         reserve = rng.choice([0.1, 0.2])
         got = fixed_order_feasible(cost, tasks, rank, soc0, reserve)
         assert got == _every_subset_feasible(cost, tasks, rank, soc0, reserve), (n, soc0)
+
+
+def test_remembered_walks_are_the_walks_of_each_group(default_table: DeltaSocTable) -> None:
+    # The hlf / given sorties' feasibility walk is remembered by the tasks' payloads and
+    # distances in rank order (the walk run over rank positions, then relabelled): for random
+    # groups of 1-10 tasks, asked first, again, as another group with the same tasks in another
+    # input order, and with another reserve or start SOC, the answer is the walk of that very
+    # group in its rank (fixed_order_feasible as the sorties called it before), and the
+    # second ask is remembered.
+    from planner.schedule import hlf_order
+    from planner.schedule import sorties as sorties_module
+    from planner.schedule.order import fixed_order_feasible
+    from planner.schedule.table_cost import TableCostModel
+
+    cost = TableCostModel(default_table)
+    rng = random.Random(5)
+    weights = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+    remembered = 0
+    for case in range(24):
+        n = rng.randint(1, 10)
+        tasks = [
+            Task(str(i), rng.choice(weights), float(rng.randrange(100, 1001, 25)))
+            for i in range(n)
+        ]
+        policy = rng.choice(["hlf", "given"])
+        soc0 = rng.choice([1.0, 0.47, round(rng.uniform(0.2, 1.0), 3)])
+        shuffled = rng.sample(tasks, n)
+        asks = [(tasks, soc0, 0.1), (tasks, soc0, 0.1), (shuffled, soc0, 0.1)]
+        asks += [(tasks, soc0, 0.15), (tasks, 0.9 * soc0, 0.1)]  # another reserve, SOC
+        for group, soc0, reserve in asks:
+            members = list(range(n))
+            before = len(sorties_module._WALKED)
+            got = sorties_module._feasible_subsets(cost, group, members, policy, soc0, reserve)
+            remembered += len(sorties_module._WALKED) == before
+            rank = hlf_order(group) if policy == "hlf" else tuple(range(n))
+            want = fixed_order_feasible(cost, group, rank, soc0, reserve)
+            assert got == want, (case, policy, n)
+    assert remembered >= 24  # the second ask of every case at least
