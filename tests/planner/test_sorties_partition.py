@@ -121,8 +121,7 @@ def test_remembered_walks_are_the_walks_of_each_group(default_table: DeltaSocTab
     for case in range(24):
         n = rng.randint(1, 10)
         tasks = [
-            Task(str(i), rng.choice(weights), float(rng.randrange(100, 1001, 25)))
-            for i in range(n)
+            Task(str(i), rng.choice(weights), float(rng.randrange(100, 1001, 25))) for i in range(n)
         ]
         policy = rng.choice(["hlf", "given"])
         soc0 = rng.choice([1.0, 0.47, round(rng.uniform(0.2, 1.0), 3)])
