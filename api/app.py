@@ -65,12 +65,19 @@ def open_store(settings: Settings) -> Store:
 
 
 def install_middleware(app: FastAPI, settings: Settings) -> None:
-    """Body limit (innermost), Host check, per-client rate limit (outermost)."""
+    """The direct dispatch of ``POST /v1/plans`` (innermost, :mod:`api.direct_dispatch`),
+    body limit, Host check, per-client rate limit (outermost)."""
     from api.middleware import BodyLimit, HostCheck, RateLimit
 
     hosts = list(settings.allowed_hosts)
     if settings.host not in ("0.0.0.0", "::", ""):
         hosts.append(settings.host)
+    if settings.direct_dispatch:
+        from api.direct_dispatch import DirectDispatch, plan_route
+        from api.routes.plans import router as plans_router
+
+        route = plan_route(plans_router)
+        app.add_middleware(DirectDispatch, route=route, path=f"{API_PREFIX}{route.path}")
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(HostCheck, allowed=hosts)
     app.add_middleware(

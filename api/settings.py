@@ -130,6 +130,11 @@ class Settings(BaseSettings):
     plans_need_token: bool = Field(
         default=False, description="POST /v1/plans needs the bearer token as well."
     )
+    direct_dispatch: bool = Field(
+        default=True,
+        description="POST /v1/plans is answered ahead of FastAPI's router (api.direct_dispatch; "
+        "the same answers, less CPU); off: through the router.",
+    )
     max_sse_clients: int = _count(
         16, "Concurrent vehicle streams (SSE); more: 503.", least=1, most=10_000
     )
