@@ -54,6 +54,10 @@ _WINDOW_SPLIT_CACHE = 4096  # blocks of splits kept per table (≈ 3 kB each)
 #: full): a request asks the same task from the same SOC in several chains and walks (the
 #: fresh battery's from SOC 1.0 on), and a re-plan of the same tasks asks them again.
 _SCALAR_MEMO = 256
+#: ``at_speed`` answers remembered by their exact inputs (a table query of ~0.2 ms; a chain
+#: asks it for a row where every speed reaches cut-off, and a re-plan asks the fresh
+#: battery's rows again).
+_AT_SPEED_MEMO = 4096
 
 
 class TableCostModel(TableBest):
@@ -73,6 +77,7 @@ class TableCostModel(TableBest):
             OrderedDict()
         )
         self._speeds_of_window: dict[tuple[float, float, int], FloatArray] = {}
+        self._at_speed: dict[tuple[float, float, float, float], TaskCost] = {}
 
     # ---- protocol ------------------------------------------------------------------------
 
@@ -152,11 +157,18 @@ class TableCostModel(TableBest):
         """Battery-aware ΔSOC of a task flown at ``speed_mps`` (the table's ``at_speed``; the
         payload's maximum speed, which it would solve the power model for again, is the one
         remembered per payload)."""
-        vmax = self._max_speed(payload_kg)
-        c = self.table.at_speed(payload_kg, distance_m, speed_mps, soc, max_speed_mps=vmax)
-        return TaskCost(
-            float(c.speed_mps), float(c.delta_soc), float(c.soc_end), bool(c.hits_cutoff)
-        )
+        key = (float(payload_kg), float(distance_m), float(speed_mps), float(soc))
+        hit = self._at_speed.get(key)
+        if hit is None:
+            vmax = self._max_speed(payload_kg)
+            c = self.table.at_speed(payload_kg, distance_m, speed_mps, soc, max_speed_mps=vmax)
+            hit = TaskCost(
+                float(c.speed_mps), float(c.delta_soc), float(c.soc_end), bool(c.hits_cutoff)
+            )
+            if len(self._at_speed) >= _AT_SPEED_MEMO:
+                self._at_speed.clear()
+            self._at_speed[key] = hit
+        return hit
 
     def unavailable_split(
         self, payload_kg: float, distance_m: float, speed_mps: float

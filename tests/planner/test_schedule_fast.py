@@ -378,3 +378,28 @@ def test_remembered_scalar_answers_are_the_point_by_point_answers(
                 ), (w, d, s)
                 assert len(memo) <= 7
     assert reused > 10
+
+
+def test_remembered_at_speed_answers_are_the_tables(
+    default_table: DeltaSocTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # at_speed remembers its answers by their exact inputs (cleared when full, here at 5):
+    # asked again and interleaved, each equals the table's own at_speed of that query.
+    from planner.schedule import table_cost
+
+    monkeypatch.setattr(table_cost, "_AT_SPEED_MEMO", 5)
+    fast = TableCostModel(default_table)
+    rng = random.Random(37)
+    v_min = float(default_table.axes.speed_mps[0])
+    queries = []
+    for _ in range(3):  # each speed from three nearby SOCs
+        w, d = rng.uniform(0.1, 0.4), rng.uniform(100, 1000)
+        v, s0 = rng.uniform(v_min, fast._max_speed(w)), rng.uniform(0.2, 1.0)
+        queries += [(w, d, v, s0 - 0.01 * j) for j in range(3)]
+    for _ in range(3):
+        for w, d, v, s in rng.sample(queries, 9):
+            got = fast.at_speed(w, d, v, s)
+            c = default_table.at_speed(w, d, v, s, max_speed_mps=fast._max_speed(w))
+            want = (float(c.speed_mps), float(c.delta_soc), float(c.soc_end), bool(c.hits_cutoff))
+            assert (got.speed_mps, got.delta_soc, got.soc_end, got.hits_cutoff) == want
+            assert len(fast._at_speed) <= 5
