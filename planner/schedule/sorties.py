@@ -21,6 +21,7 @@ from planner.schedule.order import EXACT_LIMIT, exact_order_of, hlf_order
 from planner.schedule.plan import SORTIE_EXACT_LIMIT, PlannedTask, Sortie, _order_for
 from planner.schedule.sortie_cover import cover_table
 from planner.schedule.subset_dp import shared_dp
+from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task, TaskId
 from planner.types import IntArray
 
@@ -48,34 +49,45 @@ def _feasible_subsets(
         return result
     group = [tasks[j] for j in members]
     rank = hlf_order(group) if policy == "hlf" else tuple(range(len(group)))
+    walk = [group[j] for j in rank]  # the walk over rank positions (bit r: walk[r])
+    if type(cost) is not TableCostModel:  # remembered for the service's shared table model only
+        return _from_positions(
+            fixed_order_feasible(cost, walk, range(len(walk)), soc0, reserve), rank
+        )
+    memo = _walked(cost)
     key = (
-        id(cost),
-        tuple((float(group[j].payload_kg), float(group[j].distance_m)) for j in rank),
+        tuple((float(t.payload_kg), float(t.distance_m)) for t in walk),
         float(soc0),
         float(reserve),
     )
-    hit = _WALKED.get(key)
-    if hit is not None and hit[0] is cost:
-        by_pos = hit[1]
-    else:
-        # the walk in rank positions (bit r = the task at rank position r): the same answer
-        # for any group whose tasks have those payloads and distances in that order
-        by_pos = fixed_order_feasible(
-            cost, [group[j] for j in rank], range(len(rank)), soc0, reserve
-        )
-        if len(_WALKED) >= _WALKED_MAX:
-            _WALKED.clear()
-        _WALKED[key] = (cost, by_pos)
+    by_pos = memo.get(key)
+    if by_pos is None:
+        # the same answer for any group whose tasks have those payloads and distances in that
+        # order
+        by_pos = fixed_order_feasible(cost, walk, range(len(walk)), soc0, reserve)
+        if len(memo) >= _WALKED_MAX:
+            memo.clear()
+        memo[key] = by_pos
     return _from_positions(by_pos, rank)
 
 
-#: The fixed-order walks by (cost model, the tasks' payloads and distances in rank order, start
-#: SOC, reserve): a pure function of these (the cost model answers a task by its payload and
-#: distance), asked again by every re-plan of the same tasks (the fresh battery's from SOC 1.0
-#: whatever the current SOC). The model is kept with its answer so that a reused id cannot
-#: match.
-_WALKED: dict[tuple[Any, ...], tuple[CostModel, list[bool]]] = {}
-_WALKED_MAX = 1024
+#: The fixed-order walks per table model (the last few models), by the tasks' payloads and
+#: distances in rank order, the start SOC and the reserve: a pure function of these (the model
+#: answers a task by its payload and distance), asked again by every re-plan of the same tasks
+#: (the fresh battery's from SOC 1.0 whatever the current SOC). Each model is kept with its
+#: walks, so that a reused id cannot match.
+_WALKED: dict[int, tuple[CostModel, dict[tuple[Any, ...], list[bool]]]] = {}
+_WALKED_MAX = 1024  # walks per model
+_WALKED_MODELS = 4
+
+
+def _walked(cost: CostModel) -> dict[tuple[Any, ...], list[bool]]:
+    hit = _WALKED.get(id(cost))
+    if hit is None or hit[0] is not cost:
+        if len(_WALKED) >= _WALKED_MODELS:
+            _WALKED.pop(next(iter(_WALKED)))
+        hit = _WALKED[id(cost)] = (cost, {})
+    return hit[1]
 
 
 def _from_positions(by_pos: list[bool], rank: Sequence[int]) -> list[bool]:

@@ -130,9 +130,9 @@ def test_remembered_walks_are_the_walks_of_each_group(default_table: DeltaSocTab
         asks += [(tasks, soc0, 0.15), (tasks, 0.9 * soc0, 0.1)]  # another reserve, SOC
         for group, soc0, reserve in asks:
             members = list(range(n))
-            before = len(sorties_module._WALKED)
+            before = len(sorties_module._walked(cost))
             got = sorties_module._feasible_subsets(cost, group, members, policy, soc0, reserve)
-            remembered += len(sorties_module._WALKED) == before
+            remembered += len(sorties_module._walked(cost)) == before
             rank = hlf_order(group) if policy == "hlf" else tuple(range(n))
             want = fixed_order_feasible(cost, group, rank, soc0, reserve)
             assert got == want, (case, policy, n)
