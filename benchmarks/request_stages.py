@@ -61,7 +61,7 @@ ROWS = [
     ("answer/store other (id, Response, quota's client)", 3),
     ("the answer's send (uvicorn's send, the socket write)", 2),
     ("middleware, FastAPI routing, the response object (app − route handler − send)", 2),
-    ("the route's own code (handler − the stages above)", 2),
+    ("the route's own code (handler − the stages above; direct dispatch: the layer's own)", 2),
 ]
 
 
@@ -129,6 +129,32 @@ def child(port: int, data_dir: Path) -> None:
         return run
 
     json_body_route.JsonBodyRoute.get_route_handler = handler_timed  # type: ignore[method-assign]
+    try:  # the direct dispatch of POST /v1/plans (session 7): its call, less its sends
+        import api.direct_dispatch as direct_dispatch
+    except ImportError:
+        direct_dispatch = None  # type: ignore[assignment]
+    if direct_dispatch is not None:
+        dispatch = direct_dispatch.DirectDispatch.__call__
+
+        async def dispatch_timed(self: Any, scope: Any, receive: Any, send: Any) -> None:
+            if scope["type"] != "http" or scope["path"] != self.path:
+                return await dispatch(self, scope, receive, send)
+            sending = [0.0]
+
+            async def send_inner(message: Any) -> None:
+                t1 = clock()
+                try:
+                    await send(message)
+                finally:
+                    sending[0] += clock() - t1
+
+            t0 = clock()
+            try:
+                await dispatch(self, scope, receive, send_inner)
+            finally:
+                acc["handler"] += clock() - t0 - sending[0]
+
+        direct_dispatch.DirectDispatch.__call__ = dispatch_timed  # type: ignore[method-assign]
     settings = Settings(data_dir=data_dir, log_level="warning")
     table, table_path = load_table(settings)
     store = open_store(settings)
