@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -81,13 +82,17 @@ _WALKED_MAX = 1024  # walks per model
 _WALKED_MODELS = 4
 
 
+_WALKED_LOCK = threading.Lock()
+
+
 def _walked(cost: CostModel) -> dict[tuple[Any, ...], list[bool]]:
-    hit = _WALKED.get(id(cost))
-    if hit is None or hit[0] is not cost:
-        if len(_WALKED) >= _WALKED_MODELS:
-            _WALKED.pop(next(iter(_WALKED)))
-        hit = _WALKED[id(cost)] = (cost, {})
-    return hit[1]
+    with _WALKED_LOCK:  # the service plans in several threads
+        hit = _WALKED.get(id(cost))
+        if hit is None or hit[0] is not cost:
+            if len(_WALKED) >= _WALKED_MODELS:
+                _WALKED.pop(next(iter(_WALKED)))
+            hit = _WALKED[id(cost)] = (cost, {})
+        return hit[1]
 
 
 def _from_positions(by_pos: list[bool], rank: Sequence[int]) -> list[bool]:
