@@ -78,7 +78,7 @@ def _feasible_subsets(
 #: (the fresh battery's from SOC 1.0 whatever the current SOC). Each model is kept with its
 #: walks, so that a reused id cannot match.
 _WALKED: dict[int, tuple[CostModel, dict[tuple[Any, ...], list[bool]]]] = {}
-_WALKED_MAX = 1024  # walks per model
+_WALKED_MAX = 256  # walks per model (at most 8 kB each, at 10 tasks)
 _WALKED_MODELS = 4
 
 
