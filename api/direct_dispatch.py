@@ -34,7 +34,6 @@ from collections.abc import Callable
 from typing import Any
 
 from pydantic import ValidationError
-from starlette._exception_handler import wrap_app_handling_exceptions
 from starlette.middleware.exceptions import ExceptionMiddleware
 from starlette.requests import Request
 
@@ -44,6 +43,11 @@ from api.middleware import ASGIApp, Message, Receive, Scope, Send
 
 logger = logging.getLogger(__name__)
 logger.addHandler(logging.NullHandler())
+
+try:  # Starlette's own wrapper (a private module): without it the layer passes requests on
+    from starlette._exception_handler import wrap_app_handling_exceptions
+except ImportError:  # pragma: no cover - another Starlette than the one tested
+    wrap_app_handling_exceptions = None
 
 
 def _content_type(scope: Scope) -> str | None:
@@ -91,7 +95,11 @@ class DirectDispatch:
         self.model = body_model(route.endpoint)
         self.check = token_check(route.dependencies)
         self.handlers: Any = None
-        if isinstance(app, ExceptionMiddleware):
+        if wrap_app_handling_exceptions is None:
+            logger.warning(
+                "direct dispatch of %s off: this Starlette has no exception wrapper", path
+            )
+        elif isinstance(app, ExceptionMiddleware):
             # The very dicts the exception middleware puts in every request's scope.
             self.handlers = (app._exception_handlers, app._status_handlers)
         else:
@@ -139,6 +147,7 @@ class DirectDispatch:
             response = await endpoint(body, request)
             await response(scope, receive, send)
 
+        assert wrap_app_handling_exceptions is not None  # else handlers is None
         await wrap_app_handling_exceptions(answer, request)(scope, receive, send)
 
 
