@@ -18,7 +18,10 @@ of a plan's request and answer is measured beside it.
 
 Bodies: ``all-go`` (Table IX from SOC 1.0: every task GO, one sortie), ``table-ix-047`` (Table
 IX from SOC 0.47, docs/examples/table_ix.json: NO-GO tasks and sortie advice), and
-``optimal-12`` (12 tasks, policy ``optimal``, from SOC 0.6: exact order search and sorties).
+``optimal-12`` (12 tasks, policy ``optimal``, from SOC 0.6: exact order search and sorties);
+with the poisson arrivals also ``replan-047`` (Table IX from a start SOC drawn anew for each
+request in [0.45, 0.49], :data:`SOC_DRAWN`): the planner remembers answers by their exact
+inputs, so a body sent again and again finds them; a re-plan from a new SOC does not.
 Targets (issue 17): ≤ 2 ms server CPU per plan of ≤ 12 tasks with sorties; p99 ≤ 20 ms at
 200 req/s.
 
@@ -99,7 +102,13 @@ BODIES: dict[str, dict[str, Any]] = {
     "all-go": {"tasks": TABLE_IX_TASKS, "initial_soc": 1.0, "policy": "hlf"},
     "table-ix-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
     "optimal-12": {"tasks": TWELVE_TASKS, "initial_soc": 0.6, "policy": "optimal"},
+    "replan-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
 }
+#: Bodies whose start SOC is drawn anew for every request (uniform in the range; only with
+#: ``--arrivals poisson``: wrk writes each request's body): a vehicle's next plan of tasks the
+#: service has planned before, from its new SOC. No answer from an identical earlier request
+#: can be reused, only what does not depend on the SOC.
+SOC_DRAWN: dict[str, tuple[float, float]] = {"replan-047": (0.45, 0.49)}
 
 HELLO_APP = """
 import socket, sys
@@ -166,11 +175,14 @@ def prepare_service(
     return sizes
 
 
-def phases(args: argparse.Namespace) -> list[tuple[str, str, Any]]:
-    """(phase name, path, body) of one service, in order: health, then each body."""
-    out: list[tuple[str, str, Any]] = [("GET /v1/health", "/v1/health", None)]
+def phases(args: argparse.Namespace, arrivals: str) -> list[tuple[str, str, Any, Any]]:
+    """(phase name, path, body, SOC range) of one service, in order: health, then each body
+    (those of :data:`SOC_DRAWN` only with the poisson arrivals)."""
+    out: list[tuple[str, str, Any, Any]] = [("GET /v1/health", "/v1/health", None, None)]
     for name in args.bodies.split(","):
-        out.append((f"POST /v1/plans {name}", "/v1/plans", BODIES[name]))
+        if name in SOC_DRAWN and arrivals != "poisson":
+            continue
+        out.append((f"POST /v1/plans {name}", "/v1/plans", BODIES[name], SOC_DRAWN.get(name)))
     return out
 
 
@@ -300,11 +312,12 @@ def main(argv: list[str] | None = None) -> int:
                             hey_phase(url, body and BODIES[body], args.rate, args.duration,
                                       args.connections, hello.pid, arrivals)
                         )  # fmt: skip
-                    for name, path, body in phases(args):
+                    for name, path, body, socs in phases(args, arrivals):
                         for label, sport, proc in procs:
                             runs.setdefault(f"{label} {name}{tag}", []).append(
                                 hey_phase(f"http://127.0.0.1:{sport}{path}", body, args.rate,
-                                          args.duration, args.connections, proc.pid, arrivals)
+                                          args.duration, args.connections, proc.pid, arrivals,
+                                          soc_range=socs)
                             )  # fmt: skip
         finally:
             for _, _, proc in procs:

@@ -169,6 +169,8 @@ def hey_phase(
     connections: int,
     pid: int | None = None,
     arrivals: str = "burst",
+    *,
+    soc_range: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     """One load phase: :func:`hey_stats` plus the answered rate [1/s] and, with ``pid``, the
     server's CPU per answer [ms] (``cpu_ms``).
@@ -197,10 +199,15 @@ def hey_phase(
     """
     if arrivals not in ARRIVALS:
         raise ValueError(f"arrivals must be one of {ARRIVALS}, not {arrivals!r}")
+    if soc_range is not None and (arrivals != "poisson" or body is None):
+        raise ValueError("soc_range: a start SOC per request needs a body and wrk (poisson)")
     tmp = None
     if body is not None:
         tmp = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
-        json.dump(body, tmp)
+        text = json.dumps(body)
+        if soc_range is not None:  # the template wrk fills in per request
+            text = json.dumps({**body, "initial_soc": "__SOC__"}).replace('"__SOC__"', "__SOC__")
+        tmp.write(text)
         tmp.close()
     body_file = None if tmp is None else tmp.name
     c0 = cpu_s(pid) if pid is not None else 0.0
@@ -213,7 +220,7 @@ def hey_phase(
             stats = hey_stats(out)
         else:
             stats = _wrk_poisson(url, body_file, rate_hz, duration_s,
-                                 POISSON_CONNECTIONS_PER * connections)  # fmt: skip
+                                 POISSON_CONNECTIONS_PER * connections, soc_range)  # fmt: skip
     finally:
         if tmp is not None:
             os.unlink(tmp.name)
@@ -232,8 +239,10 @@ ARRIVALS = ("burst", "poisson")
 POISSON_CONNECTIONS_PER = 5
 
 #: wrk's script for ``arrivals="poisson"``: the body from ``SOCPLAN_WRK_BODY`` (POSTed as
-#: JSON), an exponential wait of mean ``SOCPLAN_WRK_MEAN_MS`` before every request (seeded by
-#: ``SOCPLAN_WRK_SEED``), the answers counted by status; one JSON line at the end.
+#: JSON; with ``SOCPLAN_WRK_SOC_LO``/``_HI`` its ``__SOC__`` replaced by a start SOC drawn
+#: uniformly for each request), an exponential wait of mean ``SOCPLAN_WRK_MEAN_MS`` before
+#: every request (seeded by ``SOCPLAN_WRK_SEED``), the answers counted by status; one JSON
+#: line at the end.
 WRK_SCRIPT = """
 local mean_ms = tonumber(os.getenv("SOCPLAN_WRK_MEAN_MS"))
 local body_file = os.getenv("SOCPLAN_WRK_BODY")
@@ -243,6 +252,15 @@ if body_file and body_file ~= "" then
   f:close()
   wrk.method = "POST"
   wrk.headers["Content-Type"] = "application/json"
+end
+local soc_lo = tonumber(os.getenv("SOCPLAN_WRK_SOC_LO") or "")
+local soc_hi = tonumber(os.getenv("SOCPLAN_WRK_SOC_HI") or "")
+if soc_lo and soc_hi then  -- the body is a template: its __SOC__ drawn per request
+  local template = wrk.body
+  function request()
+    local soc = string.format("%.6f", soc_lo + (soc_hi - soc_lo) * math.random())
+    return wrk.format(nil, nil, nil, (template:gsub("__SOC__", soc)))
+  end
 end
 local threads = {}
 function setup(thread) table.insert(threads, thread) end
@@ -265,7 +283,12 @@ end
 
 
 def _wrk_poisson(
-    url: str, body_file: str | None, rate_hz: float, duration_s: float, connections: int
+    url: str,
+    body_file: str | None,
+    rate_hz: float,
+    duration_s: float,
+    connections: int,
+    soc_range: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
     """:func:`hey_stats`'s figures from one wrk run with exponential waits (``"poisson"``)."""
     with tempfile.NamedTemporaryFile("w", suffix=".lua") as script:
@@ -273,6 +296,8 @@ def _wrk_poisson(
         script.flush()
         env = {**os.environ, "SOCPLAN_WRK_MEAN_MS": f"{connections / rate_hz * 1e3:g}",
                "SOCPLAN_WRK_BODY": body_file or "", "SOCPLAN_WRK_SEED": "17"}  # fmt: skip
+        if soc_range is not None:
+            env["SOCPLAN_WRK_SOC_LO"], env["SOCPLAN_WRK_SOC_HI"] = (f"{x!r}" for x in soc_range)
         cmd = ["wrk", "-t1", f"-c{connections}", f"-d{duration_s:g}s", "--timeout", "20s",
                "-s", script.name, url]  # fmt: skip
         out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout
