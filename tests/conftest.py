@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
@@ -154,3 +154,25 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             continue
         if item.get_closest_marker("real_autopilot") is not None or item.path.name in _RERUN_FILES:
             item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=5))
+
+
+#: The first failure of each test that was rerun: (node id, its report's text).
+_RERUN_FAILURES: list[tuple[str, str]] = []
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Keep the failure that made a test rerun: pytest-rerunfailures reports only the last
+    attempt's traceback, so a flaky test's first cause would be lost from the log."""
+    if report.outcome == "rerun":
+        _RERUN_FAILURES.append((report.nodeid, str(report.longrepr)))
+
+
+def pytest_terminal_summary(terminalreporter: Any) -> None:
+    """Print the last lines of each rerun test's first failure (CI keeps only the log)."""
+    if not _RERUN_FAILURES:
+        return
+    terminalreporter.section("first failures of the tests that were rerun")
+    for nodeid, text in _RERUN_FAILURES:
+        terminalreporter.write_line(f"--- {nodeid}")
+        for line in text.splitlines()[-25:]:
+            terminalreporter.write_line(line)

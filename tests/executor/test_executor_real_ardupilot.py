@@ -25,6 +25,25 @@ pytestmark = [pytest.mark.sitl, pytest.mark.real_autopilot, pytest.mark.slow]
 
 DISTANCE_M = 150.0
 BEARING_DEG = 45.0
+#: Full rest voltages of the SITL battery [V] (its LiPo table scaled to 12.6 V; 12.599 V is
+#: 99.9 %). ArduPilot re-initialises the simulated charge only when ``SIM_BATT_VOLTAGE``
+#: differs from the value it last took, so each test sets the other one of the two.
+FULL_V = (12.6, 12.599)
+
+
+def _recharge(ap: Any) -> None:
+    """Give the shared copter a full battery: the three tests (and a rerun, which flies again)
+    share one copter, and each flight drains some of it. Without this a later test may start
+    low enough for a correct NO-GO (CI, session 7: the 20 s dwell refused at an end SOC of
+    0.147 - 2 sigma against the 0.10 reserve after a rerun of the 5 s dwell)."""
+    now = read_param(ap, "SIM_BATT_VOLTAGE")
+    target = FULL_V[1] if abs(now - FULL_V[0]) < 5e-4 else FULL_V[0]
+    ap.set_param("SIM_BATT_VOLTAGE", target)
+    ap.observer.wait_for(
+        lambda s: s.voltage_v is not None and s.voltage_v > target - 0.05,
+        ap.wall_s(10) + 10,
+        f"the SITL battery at rest at {target} V",
+    )
 
 
 @pytest.mark.parametrize("dwell_s", [0.0, 5.0, 20.0])
@@ -36,6 +55,7 @@ def test_dwell_round_trip_on_real_ardupilot(dwell_s: float, real_ardupilot_modul
     base = (home[0], home[1])
     dest = pm.offset_position(base, DISTANCE_M, BEARING_DEG)
     disarm_delay_before = read_param(ap, "DISARM_DELAY")
+    _recharge(ap)
     table = small_table(dwell_s)
     events: list[ExecutionEvent] = []
     t0 = time.monotonic()
