@@ -16,6 +16,7 @@ Both are resampled onto the battery messages' times.
 
 from __future__ import annotations
 
+import gc
 import struct
 from pathlib import Path
 from typing import Any
@@ -39,10 +40,25 @@ def _open(path: Path) -> Any:
 
 
 def _close(conn: Any) -> None:
+    """Close the log once its messages are read; a failure to close loses nothing read.
+
+    pymavlink's DataFlash reader maps the file (``mmap``) and indexes it through a memoryview.
+    When a reference cycle keeps that view alive until the collector runs, ``mmap.close``
+    raises ``BufferError`` (seen once in CI, session 7, reading a SITL flight's ``.bin``): the
+    collector then runs once and the close is tried again; a map still exported is freed
+    with its last reference.
+    """
     for obj in (conn, getattr(conn, "filehandle", None), getattr(conn, "f", None)):
+        if obj is None or not hasattr(obj, "close"):
+            continue
         try:
-            if obj is not None and hasattr(obj, "close"):
+            obj.close()
+        except BufferError:
+            gc.collect()
+            try:
                 obj.close()
+            except (BufferError, OSError, AttributeError, TypeError):
+                pass
         except (OSError, AttributeError, TypeError):
             pass
 
