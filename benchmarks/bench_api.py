@@ -20,8 +20,9 @@ Bodies: ``all-go`` (Table IX from SOC 1.0: every task GO, one sortie), ``table-i
 IX from SOC 0.47, docs/examples/table_ix.json: NO-GO tasks and sortie advice), and
 ``optimal-12`` (12 tasks, policy ``optimal``, from SOC 0.6: exact order search and sorties);
 with the poisson arrivals also ``replan-047`` (Table IX from a start SOC drawn anew for each
-request in [0.45, 0.49], :data:`SOC_DRAWN`): the planner remembers answers by their exact
-inputs, so a body sent again and again finds them; a re-plan from a new SOC does not.
+request in [0.45, 0.49]) and ``fresh-047`` (the distances drawn anew too, :data:`DRAWN`): the
+planner remembers answers by their exact inputs, so a body sent again and again finds them; a
+re-plan from a new SOC, or a new delivery set, does not.
 Targets (issue 17): ≤ 2 ms server CPU per plan of ≤ 12 tasks with sorties; p99 ≤ 20 ms at
 200 req/s.
 
@@ -103,12 +104,35 @@ BODIES: dict[str, dict[str, Any]] = {
     "table-ix-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
     "optimal-12": {"tasks": TWELVE_TASKS, "initial_soc": 0.6, "policy": "optimal"},
     "replan-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
+    "fresh-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
 }
-#: Bodies whose start SOC is drawn anew for every request (uniform in the range; only with
-#: ``--arrivals poisson``: wrk writes each request's body): a vehicle's next plan of tasks the
-#: service has planned before, from its new SOC. No answer from an identical earlier request
-#: can be reused, only what does not depend on the SOC.
-SOC_DRAWN: dict[str, tuple[float, float]] = {"replan-047": (0.45, 0.49)}
+#: Bodies with values drawn anew for every request (only with ``--arrivals poisson``: wrk
+#: writes each request's body): the template, and each placeholder's range (uniform).
+#: ``replan-047``: a vehicle's next plan of tasks the service has planned before, from its new
+#: SOC; no answer from an identical earlier request can be reused, only what does not depend
+#: on the SOC. ``fresh-047``: every distance too (Table IX's + [0, 40] m, as
+#: ``benchmarks/bench_plan_cpu.py``'s ``fresh-047``): a new delivery set whose tasks the
+#: planner has never seen, so nothing prepared per task is reused.
+DRAWN: dict[str, tuple[dict[str, Any], dict[str, tuple[float, float]]]] = {
+    "replan-047": (
+        {**BODIES["replan-047"], "initial_soc": "__SOC__"},
+        {"__SOC__": (0.45, 0.49)},
+    ),
+    "fresh-047": (
+        {
+            **BODIES["fresh-047"],
+            "tasks": [{**t, "distance_m": f"__D{i}__"} for i, t in enumerate(TABLE_IX_TASKS)],
+            "initial_soc": "__SOC__",
+        },
+        {
+            "__SOC__": (0.45, 0.49),
+            **{
+                f"__D{i}__": (float(t["distance_m"]), float(t["distance_m"]) + 40.0)
+                for i, t in enumerate(TABLE_IX_TASKS)
+            },
+        },
+    ),
+}
 
 HELLO_APP = """
 import socket, sys
@@ -176,13 +200,16 @@ def prepare_service(
 
 
 def phases(args: argparse.Namespace, arrivals: str) -> list[tuple[str, str, Any, Any]]:
-    """(phase name, path, body, SOC range) of one service, in order: health, then each body
-    (those of :data:`SOC_DRAWN` only with the poisson arrivals)."""
+    """(phase name, path, body, drawn values) of one service, in order: health, then each body
+    (those of :data:`DRAWN` only with the poisson arrivals, as their template)."""
     out: list[tuple[str, str, Any, Any]] = [("GET /v1/health", "/v1/health", None, None)]
     for name in args.bodies.split(","):
-        if name in SOC_DRAWN and arrivals != "poisson":
+        if name in DRAWN:
+            if arrivals == "poisson":
+                template, drawn = DRAWN[name]
+                out.append((f"POST /v1/plans {name}", "/v1/plans", template, drawn))
             continue
-        out.append((f"POST /v1/plans {name}", "/v1/plans", BODIES[name], SOC_DRAWN.get(name)))
+        out.append((f"POST /v1/plans {name}", "/v1/plans", BODIES[name], None))
     return out
 
 
@@ -312,12 +339,12 @@ def main(argv: list[str] | None = None) -> int:
                             hey_phase(url, body and BODIES[body], args.rate, args.duration,
                                       args.connections, hello.pid, arrivals)
                         )  # fmt: skip
-                    for name, path, body, socs in phases(args, arrivals):
+                    for name, path, body, drawn in phases(args, arrivals):
                         for label, sport, proc in procs:
                             runs.setdefault(f"{label} {name}{tag}", []).append(
                                 hey_phase(f"http://127.0.0.1:{sport}{path}", body, args.rate,
                                           args.duration, args.connections, proc.pid, arrivals,
-                                          soc_range=socs)
+                                          drawn=drawn)
                             )  # fmt: skip
         finally:
             for _, _, proc in procs:

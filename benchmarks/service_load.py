@@ -170,7 +170,7 @@ def hey_phase(
     pid: int | None = None,
     arrivals: str = "burst",
     *,
-    soc_range: tuple[float, float] | None = None,
+    drawn: Mapping[str, tuple[float, float]] | None = None,
 ) -> dict[str, Any]:
     """One load phase: :func:`hey_stats` plus the answered rate [1/s] and, with ``pid``, the
     server's CPU per answer [ms] (``cpu_ms``).
@@ -196,17 +196,23 @@ def hey_phase(
       variation 0.94 (a Poisson stream's is 1; hey's bursts 4.3), 18 % of the gaps under
       0.5 ms (10 % for a Poisson stream; wrk's timers count whole ms; hey's bursts 92 %).
       wrk's latency is from the request's write to its answer, the wait excluded.
+
+    ``drawn`` (poisson only) makes ``body`` a template: each string value ``"__NAME__"`` in it
+    whose ``__NAME__`` is a key of ``drawn`` becomes a number drawn uniformly in that key's
+    range, anew for every request (wrk's ``request()``, :data:`WRK_SCRIPT`).
     """
     if arrivals not in ARRIVALS:
         raise ValueError(f"arrivals must be one of {ARRIVALS}, not {arrivals!r}")
-    if soc_range is not None and (arrivals != "poisson" or body is None):
-        raise ValueError("soc_range: a start SOC per request needs a body and wrk (poisson)")
+    if drawn and (arrivals != "poisson" or body is None):
+        raise ValueError("drawn: values drawn per request need a body and wrk (poisson)")
     tmp = None
     if body is not None:
         tmp = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
         text = json.dumps(body)
-        if soc_range is not None:  # the template wrk fills in per request
-            text = json.dumps({**body, "initial_soc": "__SOC__"}).replace('"__SOC__"', "__SOC__")
+        for name in drawn or {}:  # the template wrk fills in per request
+            if f'"{name}"' not in text:
+                raise ValueError(f"drawn: {name!r} is not a value of the body")
+            text = text.replace(f'"{name}"', name)
         tmp.write(text)
         tmp.close()
     body_file = None if tmp is None else tmp.name
@@ -220,7 +226,7 @@ def hey_phase(
             stats = hey_stats(out)
         else:
             stats = _wrk_poisson(url, body_file, rate_hz, duration_s,
-                                 POISSON_CONNECTIONS_PER * connections, soc_range)  # fmt: skip
+                                 POISSON_CONNECTIONS_PER * connections, drawn)  # fmt: skip
     finally:
         if tmp is not None:
             os.unlink(tmp.name)
@@ -239,10 +245,10 @@ ARRIVALS = ("burst", "poisson")
 POISSON_CONNECTIONS_PER = 5
 
 #: wrk's script for ``arrivals="poisson"``: the body from ``SOCPLAN_WRK_BODY`` (POSTed as
-#: JSON; with ``SOCPLAN_WRK_SOC_LO``/``_HI`` its ``__SOC__`` replaced by a start SOC drawn
-#: uniformly for each request), an exponential wait of mean ``SOCPLAN_WRK_MEAN_MS`` before
-#: every request (seeded by ``SOCPLAN_WRK_SEED``), the answers counted by status; one JSON
-#: line at the end.
+#: JSON; with ``SOCPLAN_WRK_DRAWN`` = ``"NAME lo hi;NAME lo hi"`` each ``NAME`` in it replaced
+#: by a number drawn uniformly in [lo, hi] for each request), an exponential wait of mean
+#: ``SOCPLAN_WRK_MEAN_MS`` before every request (seeded by ``SOCPLAN_WRK_SEED``), the answers
+#: counted by status; one JSON line at the end.
 WRK_SCRIPT = """
 local mean_ms = tonumber(os.getenv("SOCPLAN_WRK_MEAN_MS"))
 local body_file = os.getenv("SOCPLAN_WRK_BODY")
@@ -253,13 +259,19 @@ if body_file and body_file ~= "" then
   wrk.method = "POST"
   wrk.headers["Content-Type"] = "application/json"
 end
-local soc_lo = tonumber(os.getenv("SOCPLAN_WRK_SOC_LO") or "")
-local soc_hi = tonumber(os.getenv("SOCPLAN_WRK_SOC_HI") or "")
-if soc_lo and soc_hi then  -- the body is a template: its __SOC__ drawn per request
+local drawn = {}
+for name, lo, hi in (os.getenv("SOCPLAN_WRK_DRAWN") or ""):gmatch("([^ ;]+) ([^ ;]+) ([^ ;]+)") do
+  table.insert(drawn, {name, tonumber(lo), tonumber(hi)})
+end
+if #drawn > 0 then  -- the body is a template: each NAME drawn per request
   local template = wrk.body
   function request()
-    local soc = string.format("%.6f", soc_lo + (soc_hi - soc_lo) * math.random())
-    return wrk.format(nil, nil, nil, (template:gsub("__SOC__", soc)))
+    local body = template
+    for _, d in ipairs(drawn) do
+      local x = string.format("%.6f", d[2] + (d[3] - d[2]) * math.random())
+      body = body:gsub(d[1], x)
+    end
+    return wrk.format(nil, nil, nil, body)
   end
 end
 local threads = {}
@@ -288,7 +300,7 @@ def _wrk_poisson(
     rate_hz: float,
     duration_s: float,
     connections: int,
-    soc_range: tuple[float, float] | None = None,
+    drawn: Mapping[str, tuple[float, float]] | None = None,
 ) -> dict[str, Any]:
     """:func:`hey_stats`'s figures from one wrk run with exponential waits (``"poisson"``)."""
     with tempfile.NamedTemporaryFile("w", suffix=".lua") as script:
@@ -296,11 +308,15 @@ def _wrk_poisson(
         script.flush()
         env = {**os.environ, "SOCPLAN_WRK_MEAN_MS": f"{connections / rate_hz * 1e3:g}",
                "SOCPLAN_WRK_BODY": body_file or "", "SOCPLAN_WRK_SEED": "17"}  # fmt: skip
-        if soc_range is not None:
-            env["SOCPLAN_WRK_SOC_LO"], env["SOCPLAN_WRK_SOC_HI"] = (f"{x!r}" for x in soc_range)
+        if drawn:
+            pairs = (f"{k} {lo!r} {hi!r}" for k, (lo, hi) in drawn.items())
+            env["SOCPLAN_WRK_DRAWN"] = ";".join(pairs)
         cmd = ["wrk", "-t1", f"-c{connections}", f"-d{duration_s:g}s", "--timeout", "20s",
                "-s", script.name, url]  # fmt: skip
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout
+        run = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if run.returncode != 0:
+        raise RuntimeError(f"wrk failed ({run.returncode}): {run.stderr.strip() or run.stdout}")
+    out = run.stdout
     line = next(ln for ln in out.splitlines() if ln.startswith("SOCPLAN "))
     r = json.loads(line.removeprefix("SOCPLAN "))
     return {
