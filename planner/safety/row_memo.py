@@ -48,12 +48,7 @@ class RowMemo:
             every = compute(list(range(len(keys))))
             return None if every is None else list(every)
         with self._lock:
-            hit = self._by_model.get(id(model))
-            if hit is None or hit[0] is not model:
-                if len(self._by_model) >= self.models:
-                    self._by_model.pop(next(iter(self._by_model)))
-                hit = self._by_model[id(model)] = (model, {})
-            memo = hit[1]
+            memo = self._memo(model)
             found = [memo.get(k, _MISS) for k in keys]
         todo = [i for i, f in enumerate(found) if f is _MISS]
         if todo:
@@ -66,3 +61,23 @@ class RowMemo:
                 for i, v in zip(todo, fresh, strict=True):
                     found[i] = memo[keys[i]] = v
         return found
+
+    def put(self, model: object, keys: Sequence[Any], values: Sequence[Any]) -> None:
+        """Remember ``values`` (computed elsewhere from the same inputs) by ``keys``."""
+        if not self.enabled:
+            return
+        with self._lock:
+            memo = self._memo(model)
+            if len(memo) + len(keys) > self.size:
+                memo.clear()
+            for k, v in zip(keys, values, strict=True):
+                memo[k] = v
+
+    def _memo(self, model: object) -> dict[Any, Any]:
+        # the caller holds the lock
+        hit = self._by_model.get(id(model))
+        if hit is None or hit[0] is not model:
+            if len(self._by_model) >= self.models:
+                self._by_model.pop(next(iter(self._by_model)))
+            hit = self._by_model[id(model)] = (model, {})
+        return hit[1]

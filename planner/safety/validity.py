@@ -25,7 +25,10 @@ import numpy as np
 from planner.battery.ecm import current_from_power
 from planner.battery.envelope import Validity, check_peak
 from planner.drone.profile import segment_table
+from planner.safety import voltage_pieces
+from planner.safety.pack_scalar import c_rate_bounds
 from planner.safety.row_memo import RowMemo
+from planner.safety.voltage_pieces import pieces_of_table
 
 __all__ = ["peak_cell_c_rate_bound", "peak_cell_c_rate_bounds", "task_validities", "task_validity"]
 
@@ -80,8 +83,8 @@ def _peak_motor_power_w(
         flat = list(zip(payload_kg, distance_m, speed_mps, strict=True))
 
         def rows_of(rows: list[int]) -> list[float]:
-            cols = [np.asarray([flat[i][c] for i in rows], dtype=np.float64) for c in range(3)]
-            return _peak_rows(model, *cols).tolist()  # type: ignore[no-any-return]
+            w, d, v = (np.asarray([flat[i][c] for i in rows], dtype=np.float64) for c in range(3))
+            return _peak_rows(model, w, d, v, [flat[i] for i in rows]).tolist()  # type: ignore[no-any-return]
 
         found = PEAK_POWER_MEMO.rows(model, flat, rows_of)
         assert found is not None
@@ -99,17 +102,32 @@ def _peak_motor_power_w(
     keys = list(zip(w.tolist(), d.tolist(), v.tolist(), strict=True))
 
     def compute(rows: list[int]) -> list[float]:
-        return _peak_rows(model, w[rows], d[rows], v[rows]).tolist()  # type: ignore[no-any-return]
+        found = _peak_rows(model, w[rows], d[rows], v[rows], [keys[i] for i in rows])
+        return found.tolist()  # type: ignore[no-any-return]
 
     found = PEAK_POWER_MEMO.rows(model, keys, compute)
     assert found is not None
     return np.asarray(found, dtype=np.float64)
 
 
-def _peak_rows(model: Any, w: np.ndarray, d: np.ndarray, v: np.ndarray) -> np.ndarray:
-    durations, powers, _, _ = segment_table(
+def _peak_rows(
+    model: Any,
+    w: np.ndarray,
+    d: np.ndarray,
+    v: np.ndarray,
+    keys: list[tuple[float, float, float]] | None = None,
+) -> np.ndarray:
+    """The highest segment power of each row [W]; with ``keys`` (the rows' ``(payload,
+    distance, speed)``) the same table's profile pieces go to the voltage forecast's memo
+    (:data:`planner.safety.voltage_pieces.PIECES_MEMO`): a row whose validity is computed is
+    one whose voltage is forecast next, and one :func:`segment_table` serves both."""
+    durations, powers, omegas, _ = segment_table(
         model.airframe, w, d, v, model.mission, beyond_limit=True
     )
+    if keys is not None and voltage_pieces.PIECES_MEMO.enabled:
+        limit = float(model.airframe.omega_max_rad_s)
+        pieces = pieces_of_table(durations, powers, omegas, limit)
+        voltage_pieces.PIECES_MEMO.put(model, keys, pieces)
     p_seg = np.where(durations > 0.0, powers, 0.0)
     return np.asarray(np.nanmax(p_seg, axis=1), dtype=np.float64)
 
@@ -203,14 +221,12 @@ def _validities(
     n = len(payload_kg)
     cell = model.pack.cell
     c_max = None if cell.envelope is None else cell.envelope.c_rate_max
-    c_rate, ok = peak_cell_c_rate_bounds(
-        model, payload_kg, distance_m, speed_mps, soc_low, power_multiplier
-    )
+    c_rate, ok = _row_bounds(model, payload_kg, distance_m, speed_mps, soc_low, power_multiplier)
     af = model.airframe
     af_validity = getattr(af, "validity", None)
     out = []
     for i in range(n):
-        c = float(c_rate[i])
+        c = float(c_rate[i])  # (a Python float either way)
         why = None
         if af_validity is not None:
             why = af_validity.task_violation(
@@ -234,6 +250,34 @@ def _validities(
         else:
             out.append(check_peak(cell.envelope, cell.name, c, min_soc=float(soc_low[i])))
     return out
+
+
+#: Up to this many rows the pack part of the bound is computed in plain floats
+#: (:mod:`planner.safety.pack_scalar`: the same numbers; numpy costs more on a few rows).
+SCALAR_ROWS = 16
+
+
+def _row_bounds(
+    model: Any,
+    payload_kg: Sequence[float],
+    distance_m: Sequence[float],
+    speed_mps: Sequence[float],
+    soc_low: Sequence[float],
+    power_multiplier: float,
+) -> tuple[Sequence[float], Sequence[bool]]:
+    """:func:`peak_cell_c_rate_bounds` of the rows of :func:`task_validities` (lists of
+    floats), in plain floats when there are few and the pack's curves allow it."""
+    if len(payload_kg) <= SCALAR_ROWS:
+        pack = model.pack
+        p_motor = _peak_motor_power_w(model, payload_kg, distance_m, speed_mps).tolist()
+        mult, eta = float(power_multiplier), pack.converter_efficiency
+        found = c_rate_bounds(pack, [p * mult / eta for p in p_motor], soc_low)
+        if found is not None:
+            return found
+    c, ok = peak_cell_c_rate_bounds(
+        model, payload_kg, distance_m, speed_mps, soc_low, power_multiplier
+    )
+    return c.tolist(), ok.tolist()
 
 
 def task_validity(

@@ -17,7 +17,14 @@ import numpy as np
 from planner.drone.profile import SEGMENT_NAMES, segment_table
 from planner.safety.row_memo import RowMemo
 
-__all__ = ["PIECES_MEMO", "SEGMENT_WORDS", "Piece", "pieces_of", "route_pieces"]
+__all__ = [
+    "PIECES_MEMO",
+    "SEGMENT_WORDS",
+    "Piece",
+    "pieces_of",
+    "pieces_of_table",
+    "route_pieces",
+]
 
 
 #: Profile segment names in words (for reasons and events).
@@ -100,11 +107,20 @@ def _route_pieces(
         limit = float(af.omega_max_rad_s)
     except (AttributeError, TypeError, ValueError):
         return None
+    return pieces_of_table(durations, powers, omegas, limit)
+
+
+def pieces_of_table(
+    durations: np.ndarray, powers: np.ndarray, omegas: np.ndarray, limit: float
+) -> list[list[Piece] | None]:
+    """The pieces of each row of a :func:`segment_table` (``limit``: the airframe's highest
+    rotor speed; None for a row with a segment beyond it). The powers of the other rows are
+    the same with or without ``beyond_limit``, so either table gives the same pieces."""
     over = np.asarray(((omegas > limit) & (durations > 0.0)).any(axis=1)).tolist()
     dur, pw = durations.tolist(), powers.tolist()
     return [
         None if over[r] else
         [Piece(name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
          if d > 0.0]
-        for r in range(len(keys))
+        for r in range(len(over))
     ]  # fmt: skip

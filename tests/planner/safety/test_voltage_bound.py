@@ -283,3 +283,51 @@ def test_route_pieces_of_a_plan_are_each_delivery_profile_s() -> None:
     assert 0 < infeasible < len(rows)
     # a model without an airframe: nothing batched (each forecast profiles its row alone)
     assert route_pieces(object(), [0.1], [100.0], [5.0]) == [None]
+
+
+class _Table(SocTable):
+    """A SOC table the fast path does not take (its type is not SocTable): the generic
+    ``curve_range`` loop of ``rested_voltage_bound``."""
+
+
+def _generic(pack: PackParams) -> PackParams:
+    cell = pack.cell
+    wrapped = {
+        k: _Table(getattr(cell, k).soc, getattr(cell, k).values)
+        for k in ("voc_v", "r_series_ohm", "r_ts_ohm", "r_tl_ohm")
+    }
+    return dataclasses.replace(pack, cell=dataclasses.replace(cell, **wrapped))
+
+
+@pytest.mark.parametrize(
+    "name", ["ecker3s1p", "ecker_usable_table", "ecker_no_rate_capacity", "model_s"]
+)
+def test_bound_on_soc_tables_is_the_generic_bound(name: str) -> None:
+    """The SOC-table path (each curve's end at the start SOC found once per route, one side of
+    each range) gives the very numbers of the generic per-piece ``curve_range`` loop:
+    tolerance 0, on random routes, SOCs (knots, ends and the RC floor among them), multipliers
+    and resistance factors."""
+    base = PACKS[name]
+    if not all(
+        type(getattr(base.cell, k)) is SocTable
+        for k in ("voc_v", "r_series_ohm", "r_ts_ohm", "r_tl_ohm")
+    ):
+        pytest.skip(f"{name}: not a SOC-table cell")
+    rng = random.Random(41 + len(name))
+    knots = list(base.cell.voc_v.soc) + list(base.cell.r_ts_ohm.soc)  # type: ignore[union-attr]
+    answered = 0
+    for _ in range(300):
+        rf = rng.choice([1.0, rng.uniform(1.0, 6.0)])
+        pack = scaled_pack(base, rf)
+        generic = _generic(pack)
+        pieces = _route(rng, pack)
+        soc = rng.choice(
+            [1.0, rng.uniform(0.05, 1.0), rng.choice(knots), float(base.cell.rc_soc_floor)]
+        )
+        mult = rng.choice([1.0, rng.uniform(1.0, 3.0)])
+        target = pack.v_cutoff_v + rng.choice([0.0, 0.2, rng.uniform(0.0, 0.5)])
+        fast = rested_voltage_bound(pack, pieces, soc, mult, target, PROBE_STEP_S)
+        slow = rested_voltage_bound(generic, pieces, soc, mult, target, PROBE_STEP_S)
+        assert fast == slow, (soc, mult, rf, pieces)
+        answered += fast is not None
+    assert answered >= 30, answered  # the bound answered, not only refused
