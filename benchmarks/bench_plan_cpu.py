@@ -19,7 +19,11 @@ bodies of ``benchmarks/bench_api.py``:
 - ``replan-047``: Table IX's own tasks with every request's start SOC drawn anew in
   [0.45, 0.49] (seeded): a re-plan of known tasks from a SOC not asked before, so only what
   does not depend on the current SOC (the fresh battery's rows and walks from SOC 1.0, each
-  task's preparation) can be reused (on a third copy of the table).
+  task's preparation) can be reused (on a third copy of the table);
+- ``optimal-replan``: ``optimal-12``'s tasks with every request's start SOC drawn anew in
+  [0.55, 0.65] (seeded): the exact policy's re-plan, which can reuse only the full battery's
+  subset DP and its groups (``planner.schedule.subset_memo``), not the one from the current
+  SOC (on a fourth copy of the table).
 
 Figures are process CPU time (``time.process_time``) per plan, the median of ``--rounds``
 rounds of ``--repeat`` plans each, after one warm-up plan. ``--baseline-ref REF`` runs the same
@@ -57,7 +61,15 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_api import BODIES, TABLE_IX_TASKS  # noqa: E402
 
-PHASES = ("all-go", "table-ix-047", "hlf-10-047", "optimal-12", "fresh-047", "replan-047")
+PHASES = (
+    "all-go",
+    "table-ix-047",
+    "hlf-10-047",
+    "optimal-12",
+    "fresh-047",
+    "replan-047",
+    "optimal-replan",
+)
 #: The bodies of bench_api, and one of ten tasks (module docstring).
 PLAN_BODIES: dict[str, dict[str, Any]] = {
     **BODIES,
@@ -68,7 +80,7 @@ PLAN_BODIES: dict[str, dict[str, Any]] = {
     },
 }
 #: Plans per round are divided by this for the exact policy (each plan is ~100× an hlf one).
-SLOW = {"optimal-12": 10}
+SLOW = {"optimal-12": 10, "optimal-replan": 10}
 
 
 def _fresh_body(rng: random.Random) -> dict[str, Any]:
@@ -91,8 +103,10 @@ def child(data_dir: str) -> None:
     # otherwise evict the repeated bodies' prepared tasks between rounds
     fresh_table, _ = load_table(Settings(data_dir=Path(data_dir)))
     replan_table, _ = load_table(Settings(data_dir=Path(data_dir)))
+    exact_table, _ = load_table(Settings(data_dir=Path(data_dir)))
     rng = random.Random(17)
     rng_replan = random.Random(47)
+    rng_exact = random.Random(60)
 
     def one(phase: str) -> None:
         on = table
@@ -101,6 +115,9 @@ def child(data_dir: str) -> None:
         elif phase == "replan-047":
             raw = {**BODIES["table-ix-047"], "initial_soc": rng_replan.uniform(0.45, 0.49)}
             on = replan_table
+        elif phase == "optimal-replan":
+            raw = {**BODIES["optimal-12"], "initial_soc": rng_exact.uniform(0.55, 0.65)}
+            on = exact_table
         else:
             raw = PLAN_BODIES[phase]
         body = PlanRequest.model_validate(raw)

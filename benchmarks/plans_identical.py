@@ -62,7 +62,46 @@ def requests(cases: int) -> list[dict[str, Any]]:
             }
         )
         out[-1]["initial_soc"] = out[-1]["body"]["initial_soc"]
+    return out + exact_replans()
+
+
+def exact_replans() -> list[dict[str, Any]]:
+    """Requests of the exact policies (11 and 12 tasks: first-fit sorties) that meet the
+    remembered subset DPs (``planner.schedule.subset_memo``): a request, the same tasks renamed
+    from a new SOC, the same tasks in another order, and the first request again."""
+    rng = random.Random(17)
+    out: list[dict[str, Any]] = []
+    for case in range(4):
+        n = 12 - case % 2
+        spec = [
+            (
+                rng.choice([0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]),
+                float(rng.randrange(100, 1001, 25)),
+            )
+            for _ in range(n)
+        ]
+        policy = "optimal" if case < 3 else "worst"
+        soc = round(rng.uniform(0.4, 0.8), 4)
+        mult = 1.12 if case == 2 else 1.0
+        first = _exact_request(spec, soc, "a", policy, mult)
+        out += [
+            first,
+            _exact_request(spec, round(rng.uniform(0.4, 0.8), 4), "b", policy, mult),
+            _exact_request(spec[::-1], soc, "c", policy, mult),
+            first,
+        ]
     return out
+
+
+def _exact_request(
+    spec: list[tuple[float, float]], soc: float, tag: str, policy: str, mult: float
+) -> dict[str, Any]:
+    tasks = [{"id": f"{tag}{i}", "payload_kg": w, "distance_m": d} for i, (w, d) in enumerate(spec)]
+    body = {"tasks": tasks, "initial_soc": soc, "reserve_soc": 0.1, "policy": policy}
+    return {
+        "body": body, "initial_soc": soc, "sigma": 0.019, "resistance_factor": 1.0,
+        "correction": [mult, 0.05 if mult != 1.0 else 0.1, int(mult != 1.0)],
+    }  # fmt: skip
 
 
 def child(data_dir: str, cases: int) -> None:

@@ -29,8 +29,9 @@ from planner.errors import ParameterError
 from planner.schedule.cost import CostModel
 from planner.schedule.order_check import brute_force_order, check_monotonicity
 from planner.schedule.order_fixed import fixed_order_feasible, fixed_order_values
-from planner.schedule.subset_dp import EXACT_LIMIT, SubsetDP, shared_dp, subset_dp
+from planner.schedule.subset_dp import EXACT_LIMIT, SubsetDP, subset_dp
 from planner.schedule.subset_dp import step as _step  # noqa: F401 (kept for callers)
+from planner.schedule.subset_memo import shared_dp
 from planner.schedule.tasks import Task
 from planner.types import FloatArray, IntArray
 
@@ -153,7 +154,7 @@ def optimal_order(cost: CostModel, tasks: Sequence[Task], soc0: float) -> OrderR
     heaviest-longest-first improved by adjacent swaps (up to :data:`LOCAL_SEARCH_LIMIT` tasks),
     else plain heaviest-longest-first. If no order completes every task, the tasks of the best
     completable subset come first and the rest follow heaviest-longest-first. The DP is shared
-    with the plan's sorties (:func:`planner.schedule.subset_dp.shared_dp`).
+    with the plan's sorties (:func:`planner.schedule.subset_memo.shared_dp`).
     """
     n = len(tasks)
     if n <= EXACT_LIMIT:

@@ -21,7 +21,7 @@ from planner.schedule.cost import CostModel
 from planner.schedule.order import EXACT_LIMIT, exact_order_of, hlf_order
 from planner.schedule.plan import SORTIE_EXACT_LIMIT, PlannedTask, Sortie, _order_for
 from planner.schedule.sortie_cover import cover_table
-from planner.schedule.subset_dp import shared_dp
+from planner.schedule.subset_memo import shared_dp
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task, TaskId
 from planner.types import IntArray

@@ -21,7 +21,6 @@ from __future__ import annotations
 import functools
 import threading
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
 
 import numpy as np
 
@@ -32,12 +31,16 @@ from planner.schedule.task_ends_compiled import dp_kernels
 from planner.schedule.tasks import Task
 from planner.types import BoolArray, FloatArray, IntArray
 
-__all__ = ["EXACT_LIMIT", "SubsetDP", "popcount", "shared_dp", "step", "subset_dp"]
+__all__ = ["EXACT_LIMIT", "SubsetDP", "popcount", "step", "subset_dp"]
 
 #: Largest task count for which ``optimal`` and ``worst`` are exact (2ⁿ DP states).
 EXACT_LIMIT = 14
 
 Ends = Callable[[IntArray, FloatArray], FloatArray]
+Key = tuple[int, float]
+#: Group answers remembered per DP (assumption: a plan reads a few dozen groups; a DP
+#: remembered across requests meets the groups of every re-plan of its tasks).
+_ANSWERS_MAX = 1024
 
 
 def step(cost: CostModel, task: Task, soc: FloatArray) -> FloatArray:
@@ -107,6 +110,12 @@ class SubsetDP:
         self.done: BoolArray = np.zeros(size, dtype=bool)
         self.done[0] = True
         self._ends: Ends | None = None
+        # held while the DP is filled (a remembered DP is shared by the service's threads)
+        self.lock = threading.Lock()
+        # the answers of best_of / worst_of per group (a group's subsets never change once
+        # filled); bounded by _ANSWERS_MAX
+        self._answers: dict[tuple[str, tuple[int, ...]], tuple[tuple[int, ...], Key]] = {}
+        self._groups: set[tuple[int, ...]] = set()  # the groups filled so far (sorted members)
 
     def run(self, ends: Ends, compiled: bool | None = None) -> None:
         """Fill the DP, layer by layer; ``ends`` answers a layer's queries. With numba (the
@@ -157,6 +166,9 @@ class SubsetDP:
             return
         if self.mode != "max":
             raise ParameterError("subset DP: only a 'max' DP is filled group by group")
+        group = tuple(sorted(members))
+        if group in self._groups:
+            return
         kern = dp_kernels() if compiled is not False else None
         for jk, sk in self._new_layers(members):
             end = np.asarray(ends(jk, self.value[sk]), dtype=np.float64)
@@ -165,6 +177,10 @@ class SubsetDP:
                 reduce_fn(jk, sk, end, self.value, self.last, self.ends_table, True)
             else:
                 self._reduce_numpy(jk, sk, end)
+        self.complete = bool(self.done.all())  # every subset computed: the whole DP's answer
+        if len(self._groups) >= _ANSWERS_MAX:
+            self._groups.clear()
+        self._groups.add(group)
 
     #: Up to this many members a group's new subsets are listed in Python (cheaper than the
     #: array set-up for the few dozen subsets of a sortie); beyond, with numpy.
@@ -299,7 +315,30 @@ class SubsetDP:
         order.reverse()
         return order
 
-    def best_of(self, members: Sequence[int]) -> tuple[list[int], tuple[int, float]]:
+    def best_of(self, members: Sequence[int]) -> tuple[list[int], Key]:
+        """:meth:`_best_of`, remembered per group (the group's subsets must be filled)."""
+        return self._answer("max", members, self._best_of)
+
+    def worst_of(self, members: Sequence[int]) -> tuple[list[int], Key]:
+        """:meth:`_worst_of`, remembered per group."""
+        return self._answer("min", members, self._worst_of)
+
+    def _answer(
+        self,
+        kind: str,
+        members: Sequence[int],
+        compute: Callable[[Sequence[int]], tuple[list[int], Key]],
+    ) -> tuple[list[int], Key]:
+        key = (kind, tuple(members))
+        hit = self._answers.get(key)
+        if hit is None:
+            path, k = compute(key[1])
+            if len(self._answers) >= _ANSWERS_MAX:
+                self._answers.clear()
+            hit = self._answers[key] = (tuple(path), k)
+        return list(hit[0]), hit[1]
+
+    def _best_of(self, members: Sequence[int]) -> tuple[list[int], Key]:
         """``optimal``'s answer for the group: the path (group positions) to its best
         completable subset of the most tasks, and the key ``(k, s_k)``."""
         full = 0
@@ -316,7 +355,7 @@ class SubsetDP:
         g = int(cand[np.argmax(val[cand])])
         return self.group_path(members, int(gm[g])), (best_k, float(val[g]))
 
-    def worst_of(self, members: Sequence[int]) -> tuple[list[int], tuple[int, float]]:
+    def _worst_of(self, members: Sequence[int]) -> tuple[list[int], Key]:
         """``worst``'s answer for the group (a ``"min"`` DP): the tasks up to and including the
         earliest failure that can be forced (group positions), else the path to the lowest
         final SOC; and the key ``(k, s_k)``."""
@@ -367,50 +406,4 @@ def subset_dp(
         dp.fill(fast.ends, members)
         return dp
     dp.run(fast.ends if fast is not None else _per_task_ends(cost, tasks))
-    return dp
-
-
-_RECENT = threading.local()  # per thread: the DPs of the last task list, by identity
-#: DPs kept per thread (assumption: a plan asks for two, from its SOC and from a full battery).
-_RECENT_SIZE = 2
-
-
-def shared_dp(
-    cost: CostModel,
-    tasks: Sequence[Task],
-    soc0: float,
-    mode: str,
-    members: Sequence[int] | None = None,
-) -> SubsetDP:
-    """:func:`subset_dp`, shared by the callers of one plan: a plan's order and its sorties ask
-    for the DP of the same task list object from the same start SOC. ``members``: the group
-    whose subsets the caller reads (None: all the tasks); a DP filled group by group computes
-    those it does not hold yet.
-
-    The last few DPs of this thread are kept with the very objects they were computed from
-    (the cost model, the task list and each of its frozen tasks, compared by identity: a new
-    request validates its tasks into new objects, so nothing is shared between requests; a list
-    changed in between is recomputed). The answer is the one of :func:`subset_dp`.
-    """
-    recent: list[Any] | None = getattr(_RECENT, "entries", None)
-    if recent is None:
-        recent = _RECENT.entries = []
-    for c, t, items, s0, m, hit in recent:
-        if (
-            c is cost
-            and t is tasks
-            and s0 == soc0
-            and m == mode
-            and len(items) == len(tasks)
-            and all(a is b for a, b in zip(items, tasks, strict=True))
-        ):
-            found: SubsetDP = hit
-            if not found.complete:
-                assert found._ends is not None
-                found.fill(found._ends, range(len(tasks)) if members is None else members)
-            return found
-    dp = subset_dp(cost, tasks, soc0, mode, members)
-    # only the DPs of this task list stay (an earlier request's are dropped, not kept alive)
-    recent[:] = [e for e in recent if e[1] is tasks][-(_RECENT_SIZE - 1) :]
-    recent.append((cost, tasks, tuple(tasks), float(soc0), mode, dp))
     return dp

@@ -71,9 +71,12 @@ class _Flat:
         self.cost = cost
         self.lock = threading.Lock()
         self.nk = cost._gs.shape[0] - 1
+        self.generation = 0
         self.clear()
 
     def clear(self) -> None:
+        # the task rows are numbered anew: a TableEnds made before finds them again
+        self.generation += 1
         self.rows: dict[tuple[float, float], int] = {}
         self.curves: list[Curves] = []
         self.pid = np.full((0, self.nk), -1, dtype=np.int64)  # (task row, interval) → pair
@@ -96,8 +99,8 @@ class _Flat:
         self.win_f0 = np.empty(0)
         self.win_f1 = np.empty(0)
 
-    def row(self, task: Task) -> tuple[int, Curves]:
-        key = (float(task.payload_kg), float(task.distance_m))
+    def row(self, key: tuple[float, float]) -> tuple[int, Curves]:
+        """The task row of ``(payload_kg, distance_m)``, gathered on first use."""
         r = self.rows.get(key)
         if r is None:
             r = self.rows[key] = len(self.curves)
@@ -196,10 +199,12 @@ class TableEnds:
         # numba's kernels (task_ends_compiled) unless ``compiled`` is False or numba is absent
         self._whole = ends_kernels() if compiled is not False else None
         self._flat = flat = _flat(cost)
+        self._keys = [(float(t.payload_kg), float(t.distance_m)) for t in tasks]
         with flat.lock:
             if flat.seg_key.shape[0] + flat.win_key.shape[0] > _FLAT_LIMIT:
                 flat.clear()
-            rows = [flat.row(t) for t in tasks]
+            rows = [flat.row(key) for key in self._keys]
+            self._generation = flat.generation
         self._rows = np.asarray([r for r, _ in rows], dtype=np.int64)
         self._c = [c for _, c in rows]
         self._gs = cost._gs
@@ -209,6 +214,15 @@ class TableEnds:
         self._u = np.ascontiguousarray(np.stack([c.u for c in self._c]))
         self._m = np.ascontiguousarray(np.stack([c.m for c in self._c]))
         self._cut = np.ascontiguousarray(np.stack([c.cut for c in self._c]))
+
+    def _current_rows(self) -> None:
+        """Find the task rows again if the registry was cleared since (a TableEnds may outlive
+        one request: a remembered subset DP keeps its own). Called with the registry's lock."""
+        flat = self._flat
+        if self._generation != flat.generation:
+            rows = [flat.row(key)[0] for key in self._keys]
+            self._rows = np.asarray(rows, dtype=np.int64)
+            self._generation = flat.generation
 
     # ---- queries ---------------------------------------------------------------------------
 
@@ -250,6 +264,7 @@ class TableEnds:
         status = np.empty(n, dtype=np.int64)
         flat = self._flat
         with flat.lock:
+            self._current_rows()
             while True:  # twice at most: the missing pairs are gathered, then found
                 locate(q, s, self._rows, self._gs, flat.pid, flat.pair_start, flat.seg_t,
                        flat.seg_wid, k, fs, seg, status)  # fmt: skip
@@ -280,6 +295,7 @@ class TableEnds:
         """(ΔSOC, cut-off) strictly inside SOC intervals: ``TableCostModel._inner_speeds`` and
         ``_at_speeds`` for all the tasks at once."""
         flat = self._flat
+        self._current_rows()
         qr = self._rows[q]
         pid = flat.pid[qr, k]
         if (pid < 0).any():

@@ -284,7 +284,7 @@ def test_dp_filled_group_by_group_is_the_whole_dp(
 def test_shared_dp_fills_what_each_group_needs(default_table: DeltaSocTable) -> None:
     # shared_dp asked for groups of one task list from a full battery computes only their
     # subsets, then the rest when asked for all the tasks; its answers are the whole DP's.
-    from planner.schedule.subset_dp import shared_dp
+    from planner.schedule.subset_memo import shared_dp
 
     cost = TableCostModel(default_table)
     tasks = _random_set(random.Random(5), 10)

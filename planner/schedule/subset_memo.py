@@ -1,0 +1,173 @@
+"""The subset DPs of the exact policies, shared by the callers of a plan and remembered across
+requests by their exact inputs.
+
+A plan of the ``optimal`` or ``worst`` policy asks for two DPs (:mod:`planner.schedule.subset_dp`):
+one from the current SOC (its own order, the current battery's first-fit trials) and one from a
+full battery (the fresh sorties' trials, filled group by group). A DP is a pure function of the
+cost model, the mode, the start SOC and each task's payload and distance, in list order (the
+ΔSOC table answers a task by its payload and distance; ties are broken by list index). So on the
+service's table model (exactly a :class:`TableCostModel`) a DP is remembered by these inputs:
+
+- a re-plan of the same tasks from a new SOC finds the full battery's DP, with every group an
+  earlier request filled, and each group's answer (:meth:`SubsetDP.best_of`);
+- the same request again finds both.
+
+The memo is bounded by the bytes its DPs hold (:data:`MEMO_BYTES` per model, the least recently
+used dropped first) and by :data:`MEMO_MODELS` models; each model is kept beside its DPs, so a
+reused ``id`` cannot match. A DP is filled under its own lock (the service plans in several
+threads); a subset once filled never changes, so readers of a filled group need no lock.
+
+Any other cost model keeps the request-local sharing: the last DPs of this thread, matched by
+the identity of the cost model, the task list and each of its tasks.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Any
+
+from planner.schedule.cost import CostModel
+from planner.schedule.subset_dp import SubsetDP, subset_dp
+from planner.schedule.table_cost import TableCostModel
+from planner.schedule.task_ends import table_ends
+from planner.schedule.tasks import Task
+
+__all__ = ["MEMO_BYTES", "MEMO_MODELS", "clear_memo", "memo_bytes", "shared_dp"]
+
+#: Bytes of remembered DPs per model (assumption: a DP of 12 tasks holds about 0.46 MB, so
+#: about 17 of them; a re-plan reuses the full battery's).
+MEMO_BYTES = 8_000_000
+#: Models whose DPs are remembered (assumption: the service plans on one table at a time).
+MEMO_MODELS = 4
+
+_DPKey = tuple[str, float, tuple[tuple[float, float], ...]]
+
+
+class _ModelMemo:
+    def __init__(self, cost: TableCostModel) -> None:
+        self.cost = cost  # kept beside its DPs: a reused id cannot match
+        self.dps: OrderedDict[_DPKey, SubsetDP] = OrderedDict()
+        self.nbytes = 0
+
+
+_MEMO: dict[int, _ModelMemo] = {}
+_MEMO_LOCK = threading.Lock()
+
+
+def _nbytes(dp: SubsetDP) -> int:
+    return int(dp.value.nbytes + dp.last.nbytes + dp.done.nbytes + dp.ends_table.nbytes)
+
+
+def clear_memo() -> None:
+    """Forget every remembered DP (tests)."""
+    with _MEMO_LOCK:
+        _MEMO.clear()
+
+
+def memo_bytes(cost: TableCostModel) -> int:
+    """Bytes of the DPs remembered for ``cost`` (0 if none)."""
+    with _MEMO_LOCK:
+        hit = _MEMO.get(id(cost))
+        return hit.nbytes if hit is not None and hit.cost is cost else 0
+
+
+def _remembered(cost: TableCostModel, tasks: Sequence[Task], soc0: float, mode: str) -> SubsetDP:
+    """The remembered DP of these inputs, or a new empty one, remembered from now on."""
+    key: _DPKey = (
+        mode,
+        float(soc0),
+        tuple((float(t.payload_kg), float(t.distance_m)) for t in tasks),
+    )
+    with _MEMO_LOCK:
+        memo = _MEMO.get(id(cost))
+        if memo is None or memo.cost is not cost:
+            if len(_MEMO) >= MEMO_MODELS:
+                _MEMO.pop(next(iter(_MEMO)))
+            memo = _MEMO[id(cost)] = _ModelMemo(cost)
+        dp = memo.dps.get(key)
+        if dp is not None:
+            memo.dps.move_to_end(key)
+            return dp
+        dp = SubsetDP(len(tasks), float(soc0), mode)
+        memo.dps[key] = dp
+        memo.nbytes += _nbytes(dp)
+        while memo.nbytes > MEMO_BYTES and len(memo.dps) > 1:
+            _, old = memo.dps.popitem(last=False)
+            memo.nbytes -= _nbytes(old)
+        return dp
+
+
+def _filled(
+    cost: TableCostModel,
+    tasks: Sequence[Task],
+    soc0: float,
+    mode: str,
+    members: Sequence[int] | None,
+) -> SubsetDP:
+    dp = _remembered(cost, tasks, soc0, mode)
+    if dp.complete:
+        return dp
+    n = len(tasks)
+    with dp.lock:
+        if dp.complete:
+            return dp
+        if dp._ends is None:
+            fast = table_ends(cost, tasks)
+            assert fast is not None
+            dp._ends = fast.ends
+        if mode == "max" and ((members is not None and len(members) < n) or int(dp.done.sum()) > 1):
+            dp.fill(dp._ends, range(n) if members is None else members)
+        else:
+            dp.run(dp._ends)
+    return dp
+
+
+_RECENT = threading.local()  # per thread: the DPs of the last task list, by identity
+#: DPs kept per thread (assumption: a plan asks for two, from its SOC and from a full battery).
+_RECENT_SIZE = 2
+
+
+def shared_dp(
+    cost: CostModel,
+    tasks: Sequence[Task],
+    soc0: float,
+    mode: str,
+    members: Sequence[int] | None = None,
+) -> SubsetDP:
+    """:func:`subset_dp`, shared by the callers of one plan (its order and its sorties ask for
+    the DP of the same task list from the same start SOC) and, on the table model, remembered
+    across requests (module docstring). ``members``: the group whose subsets the caller reads
+    (None: all the tasks); a DP filled group by group computes those it does not hold yet.
+    The answer is the one of :func:`subset_dp`.
+
+    Other cost models: the last few DPs of this thread are kept with the very objects they were
+    computed from (the cost model, the task list and each of its frozen tasks, compared by
+    identity: a new request validates its tasks into new objects, so nothing is shared between
+    requests; a list changed in between is recomputed).
+    """
+    if type(cost) is TableCostModel and tasks:
+        return _filled(cost, tasks, soc0, mode, members)
+    recent: list[Any] | None = getattr(_RECENT, "entries", None)
+    if recent is None:
+        recent = _RECENT.entries = []
+    for c, t, items, s0, m, hit in recent:
+        if (
+            c is cost
+            and t is tasks
+            and s0 == soc0
+            and m == mode
+            and len(items) == len(tasks)
+            and all(a is b for a, b in zip(items, tasks, strict=True))
+        ):
+            found: SubsetDP = hit
+            if not found.complete:
+                assert found._ends is not None
+                found.fill(found._ends, range(len(tasks)) if members is None else members)
+            return found
+    dp = subset_dp(cost, tasks, soc0, mode, members)
+    # only the DPs of this task list stay (an earlier request's are dropped, not kept alive)
+    recent[:] = [e for e in recent if e[1] is tasks][-(_RECENT_SIZE - 1) :]
+    recent.append((cost, tasks, tuple(tasks), float(soc0), mode, dp))
+    return dp
