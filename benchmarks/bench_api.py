@@ -20,7 +20,8 @@ Bodies: ``all-go`` (Table IX from SOC 1.0: every task GO, one sortie), ``table-i
 IX from SOC 0.47, docs/examples/table_ix.json: NO-GO tasks and sortie advice), and
 ``optimal-12`` (12 tasks, policy ``optimal``, from SOC 0.6: exact order search and sorties);
 with the poisson arrivals also ``replan-047`` (Table IX from a start SOC drawn anew for each
-request in [0.45, 0.49]) and ``fresh-047`` (the distances drawn anew too, :data:`DRAWN`): the
+request in [0.45, 0.49]), ``fresh-047`` (the distances drawn anew too) and ``optimal-replan``
+(``optimal-12`` from a SOC drawn in [0.55, 0.65]; all three in :data:`DRAWN`): the
 planner remembers answers by their exact inputs, so a body sent again and again finds them; a
 re-plan from a new SOC, or a new delivery set, does not.
 Targets (issue 17): ≤ 2 ms server CPU per plan of ≤ 12 tasks with sorties; p99 ≤ 20 ms at
@@ -105,6 +106,7 @@ BODIES: dict[str, dict[str, Any]] = {
     "optimal-12": {"tasks": TWELVE_TASKS, "initial_soc": 0.6, "policy": "optimal"},
     "replan-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
     "fresh-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
+    "optimal-replan": {"tasks": TWELVE_TASKS, "initial_soc": 0.6, "policy": "optimal"},
 }
 #: Bodies with values drawn anew for every request (only with ``--arrivals poisson``: wrk
 #: writes each request's body): the template, and each placeholder's range (uniform).
@@ -112,7 +114,9 @@ BODIES: dict[str, dict[str, Any]] = {
 #: SOC; no answer from an identical earlier request can be reused, only what does not depend
 #: on the SOC. ``fresh-047``: every distance too (Table IX's + [0, 40] m, as
 #: ``benchmarks/bench_plan_cpu.py``'s ``fresh-047``): a new delivery set whose tasks the
-#: planner has never seen, so nothing prepared per task is reused.
+#: planner has never seen, so nothing prepared per task is reused. ``optimal-replan``:
+#: ``optimal-12`` from a start SOC drawn anew in [0.55, 0.65] (as ``bench_plan_cpu.py``'s):
+#: the exact search remembers its answers by exact inputs, a new SOC finds none.
 DRAWN: dict[str, tuple[dict[str, Any], dict[str, tuple[float, float]]]] = {
     "replan-047": (
         {**BODIES["replan-047"], "initial_soc": "__SOC__"},
@@ -131,6 +135,10 @@ DRAWN: dict[str, tuple[dict[str, Any], dict[str, tuple[float, float]]]] = {
                 for i, t in enumerate(TABLE_IX_TASKS)
             },
         },
+    ),
+    "optimal-replan": (
+        {**BODIES["optimal-replan"], "initial_soc": "__SOC__"},
+        {"__SOC__": (0.55, 0.65)},
     ),
 }
 
