@@ -3,7 +3,8 @@
 For ``--cases`` seeded random requests (1–12 tasks of Table IX's payloads and distances in
 the table's range, every policy, start SOCs 0.15–1.0, reserve 0.1 or 0.15, the executor's rule
 with σ 0 or 0.019, a consumption multiplier 1 or 1.12 with its σ, a pack at R ×1 or ×4 for
-the voltage rule; a third of the cases are re-plans of the case before from a new SOC) each
+the voltage rule; a third of the cases are re-plans of the case before from a new SOC; and
+``--cases``/3 more of tasks never seen, at any payload and distance in the range) each
 checkout plans every request in one process (the request path's per-process memos in use,
 as in the service) and prints the documents as JSON; the two lists must be equal, every
 float to the last bit (JSON writes the shortest repr that reads back the same double).
@@ -62,7 +63,7 @@ def requests(cases: int) -> list[dict[str, Any]]:
             }
         )
         out[-1]["initial_soc"] = out[-1]["body"]["initial_soc"]
-    return out + exact_replans()
+    return out + exact_replans() + fresh_requests(cases // 3)
 
 
 def exact_replans() -> list[dict[str, Any]]:
@@ -90,6 +91,40 @@ def exact_replans() -> list[dict[str, Any]]:
             _exact_request(spec[::-1], soc, "c", policy, mult),
             first,
         ]
+    return out
+
+
+def fresh_requests(cases: int) -> list[dict[str, Any]]:
+    """Tasks never seen: distances anywhere in the table's range (not on a 25 m grid), so every
+    task of every request is prepared anew (``TableCostModel._prepare``, its windows)."""
+    rng = random.Random(2027)
+    out: list[dict[str, Any]] = []
+    for _ in range(cases):
+        n = rng.randint(1, 10)
+        tasks = [
+            {
+                "id": str(i + 1),
+                "payload_kg": round(rng.uniform(0.1, 0.4), 6),
+                "distance_m": round(rng.uniform(100.0, 1000.0), 6),
+            }
+            for i in range(n)
+        ]
+        soc = round(rng.uniform(0.15, 1.0), 4)
+        mult = rng.choice([1.0, 1.12])
+        out.append(
+            {
+                "body": {
+                    "tasks": tasks,
+                    "initial_soc": soc,
+                    "reserve_soc": rng.choice([0.1, 0.15]),
+                    "policy": rng.choice(["hlf", "given", "optimal", "worst"]),
+                },
+                "initial_soc": soc,
+                "sigma": rng.choice([0.0, 0.019]),
+                "correction": [mult, 0.05 if mult != 1.0 else 0.1, int(mult != 1.0)],
+                "resistance_factor": rng.choice([1.0, 4.0]),
+            }
+        )
     return out
 
 

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import bisect
 import itertools
+from typing import Any
 
 import numpy as np
 
 from planner.schedule.table_curves import _REFINE_POINTS, _SCAN_POINTS, TableCurves
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
+from planner.schedule.table_kernels import kernels
 from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
 
@@ -71,10 +73,41 @@ class TableBest(TableCurves):
     def _node(self, c: Curves, node: int) -> tuple[float, float, bool]:
         hit = c.at_node.get(node)
         if hit is None:
-            v, d, h = self._best_direct(c, np.array([self._gs_list[node]]))
-            hit = (float(v[0]), float(d[0]), bool(h[0]))
+            kern = kernels()
+            if kern is None:
+                v, d, h = self._best_direct(c, np.array([self._gs_list[node]]))
+                hit = (float(v[0]), float(d[0]), bool(h[0]))
+            else:
+                hit = self._node_compiled(kern, c, node)
             c.at_node[node] = hit
         return hit
+
+    def _node_compiled(self, kern: Any, c: Curves, node: int) -> tuple[float, float, bool]:
+        """:meth:`_best_direct` at SOC node ``node``, compiled (the same arithmetic: the node
+        is the start (weight 0) of its interval, or the end (weight 1) of the last one)."""
+        gs = self._gs_list
+        k = min(node, len(gs) - 2)
+        fs = (gs[node] - gs[k]) / (gs[k + 1] - gs[k])
+        j = int(c.node_best[k] if fs <= 0.0 else c.node_best[k + 1])
+        f_best = (1.0 - fs) * float(c.scan_f[k, j]) + fs * float(c.scan_f[k + 1, j])
+        v, d, h = kern.direct(
+            c.u[k],
+            c.u[k + 1],
+            c.m[k],
+            c.m[k + 1],
+            c.cut[k],
+            c.cut[k + 1],
+            fs,
+            float(c.scan_v[j]),
+            f_best,
+            c.v_min,
+            c.v_max,
+            _SCAN_POINTS,
+            self._gv,
+            np.empty(_REFINE_POINTS),
+            np.empty(_REFINE_POINTS),
+        )
+        return float(v), float(d), bool(h)
 
     def _interior(self, c: Curves, k: int, fs: float) -> tuple[float, float, bool]:
         """(speed, ΔSOC, cut-off) strictly inside SOC interval ``k`` (weight ``fs``), in
@@ -152,6 +185,12 @@ class TableBest(TableCurves):
                     return v2 if f2 <= f_best else v
             if key in c.refines:
                 c.refine_lines[key] = None  # seen once
+            kern = kernels()
+            if kern is not None:  # the same blend and argmin compiled
+                p, f2p = kern.blend_min(ref.f0, ref.f1, t)
+                if f2p <= f_best:
+                    v = float(ref.v[p])
+                return v
             f2a = (1.0 - t) * ref.f0 + t * ref.f1
             p = int(np.argmin(f2a))
             if f2a[p] <= f_best:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from planner.schedule.table_envelope import (
     bracket,
     lower_envelope,
 )
+from planner.schedule.table_kernels import kernels
 from planner.table import SocTable
 from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
@@ -122,25 +124,40 @@ class TableCurves:
         wd = np.array([1.0 - fd, fd])
         weights = ww[:, None] * wd[None, :]  # (2, 2)
         block = self._u_all[iw : iw + 2, i_d : i_d + 2]  # (2, 2, V, K)
-        u = np.einsum("abvk,ab->kv", block, weights)
-        m = np.einsum("abvk,ab->kv", self._m_all[iw : iw + 2, i_d : i_d + 2], weights)
+        # C order: the compiled kernels read the rows (the values are the einsum's)
+        u = np.ascontiguousarray(np.einsum("abvk,ab->kv", block, weights))
+        m = np.ascontiguousarray(
+            np.einsum("abvk,ab->kv", self._m_all[iw : iw + 2, i_d : i_d + 2], weights)
+        )
         used = weights > 0
-        cut = np.any(
-            self._cut_all[iw : iw + 2, i_d : i_d + 2] & used[:, :, None, None], axis=(0, 1)
-        ).T  # (K, V)
+        cut = np.ascontiguousarray(
+            np.any(
+                self._cut_all[iw : iw + 2, i_d : i_d + 2] & used[:, :, None, None], axis=(0, 1)
+            ).T
+        )  # (K, V)
         scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
         scan_i, t = bracket(self._gv, scan_v)
-        scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
-        scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
-        classic = table.best_speed(w, d, float(self._gs[-1]), classic=True)
-        n_nodes = scan_f.shape[0]
-        node_best = np.array(
-            [
-                int(np.argmin(np.where(allowed(scan_bad[k]), scan_f[k], np.inf)))
-                for k in range(n_nodes)
-            ],
-            dtype=np.int64,
-        )
+        kern = kernels()
+        if kern is not None:  # the same arithmetic compiled (planner.schedule.table_kernels)
+            n_nodes = u.shape[0]
+            scan_f = np.empty((n_nodes, _SCAN_POINTS))
+            scan_bad = np.empty((n_nodes, _SCAN_POINTS), dtype=bool)
+            node_best = np.empty(n_nodes, dtype=np.int64)
+            kern.scan(u, m, cut, self._gv, scan_v, scan_i, t, scan_f, scan_bad, node_best)
+            classic_v, classic_d = self._classic_compiled(kern, w, d, scan_v, scan_i, t)
+        else:
+            scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
+            scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
+            classic = table.best_speed(w, d, float(self._gs[-1]), classic=True, max_speed_mps=v_max)
+            classic_v, classic_d = float(classic.speed_mps), float(classic.delta_soc)
+            n_nodes = scan_f.shape[0]
+            node_best = np.array(
+                [
+                    int(np.argmin(np.where(allowed(scan_bad[k]), scan_f[k], np.inf)))
+                    for k in range(n_nodes)
+                ],
+                dtype=np.int64,
+            )
         floor = float(np.min(scan_f)) - 1e-6  # the refinement gains far less than 1e-6
         return Curves(
             u,
@@ -152,8 +169,8 @@ class TableCurves:
             scan_i,
             v_min,
             v_max,
-            float(classic.speed_mps),
-            float(classic.delta_soc),
+            classic_v,
+            classic_d,
             node_best,
             {},
             floor,
@@ -161,6 +178,58 @@ class TableCurves:
             {},
             {},
         )
+
+    def _classic_compiled(
+        self,
+        kern: Any,
+        w: float,
+        d: float,
+        scan_v: FloatArray,
+        scan_i: IntArray,
+        t: FloatArray,
+    ) -> tuple[float, float]:
+        """The table's classic best speed and ΔSOC at the top of the SOC axis
+        (:meth:`SocTable.best_speed` with ``classic=True``), compiled: its scan speeds are
+        ``scan_v`` (the same ``linspace`` of the payload's speed range), its refinement the
+        window of :meth:`TableBest._best_direct` on the classic columns, with no cut-off cell.
+        """
+        col_u, col_m, _ = self.table.speed_columns(w, d, float(self._gs[-1]), classic=True)
+        col_u, col_m = np.ascontiguousarray(col_u), np.ascontiguousarray(col_m)
+        f = np.empty((1, _SCAN_POINTS))
+        none = np.zeros((1, col_u.shape[0]), dtype=bool)
+        best = np.empty(1, dtype=np.int64)
+        kern.scan(
+            col_u[None, :],
+            col_m[None, :],
+            none,
+            self._gv,
+            scan_v,
+            scan_i,
+            t,
+            f,
+            np.empty((1, _SCAN_POINTS), dtype=bool),
+            best,
+        )
+        k = int(best[0])
+        v_min, v_max = float(scan_v[0]), float(scan_v[-1])
+        v, delta, _ = kern.direct(
+            col_u,
+            col_u,
+            col_m,
+            col_m,
+            none[0],
+            none[0],
+            0.0,
+            float(scan_v[k]),
+            float(f[0, k]),
+            v_min,
+            v_max,
+            _SCAN_POINTS,
+            self._gv,
+            np.empty(_REFINE_POINTS),
+            np.empty(_REFINE_POINTS),
+        )
+        return float(v), float(delta)
 
     def _hermite(self, u: FloatArray, m: FloatArray, v: FloatArray, i: IntArray) -> FloatArray:
         """ΔSOC = u(v)/v; ``u``, ``m`` (R, V) node values and slopes, ``v``, ``i`` (R, P) speeds
@@ -235,6 +304,23 @@ class TableCurves:
             ref = Refine(empty, empty, empty, False)
         else:
             # the same points as _best_direct: lo + i·(hi − lo)/(n − 1), the last one hi
+            kern = kernels()
+            if kern is not None:  # the same arithmetic compiled
+                v2, f = np.empty(_REFINE_POINTS), np.empty((2, _REFINE_POINTS))
+                kern.refine(
+                    c.u[kk],
+                    c.u[kk + 1],
+                    c.m[kk],
+                    c.m[kk + 1],
+                    c.cut[kk],
+                    c.cut[kk + 1],
+                    self._gv,
+                    lo,
+                    hi,
+                    v2,
+                    f,
+                )
+                return self._keep(c, key, Refine(v2, f[0], f[1], True))
             v2 = np.asarray(
                 lo + np.arange(_REFINE_POINTS) * ((hi - lo) / (_REFINE_POINTS - 1)), np.float64
             )
@@ -247,6 +333,10 @@ class TableCurves:
             if not bad2.all():
                 f[:, bad2] = np.inf
             ref = Refine(v2, f[0], f[1], True)
+        return self._keep(c, key, ref)
+
+    def _keep(self, c: Curves, key: tuple[int, int], ref: Refine) -> Refine:
+        """``ref`` kept as the window ``key`` of ``c`` (within :data:`_REFINE_CACHE`)."""
         if self._refine_count < _REFINE_CACHE:
             c.refines[key] = ref
             self._refine_count += 1

@@ -196,7 +196,8 @@ def line_envelope(f0: FloatArray, f1: FloatArray) -> tuple[list[float], list[int
     window as t grows) and the crossings are the breakpoints, else the convex-hull sweep.
     """
     a = np.asarray(f0, dtype=np.float64)
-    b = np.asarray(f1, dtype=np.float64) - a
+    with np.errstate(invalid="ignore"):  # inf − inf: a point out of the competition
+        b = np.asarray(f1, dtype=np.float64) - a
     idx = np.flatnonzero(np.isfinite(a) & np.isfinite(b))
     if idx.size == 0:
         return [0.0], []

@@ -166,6 +166,15 @@ class DeltaSocTable:
         cut = np.any(self.hit_cutoff[sl] & used[:, :, None, :], axis=(0, 1, 3))
         return col_u, col_m, cut
 
+    def speed_columns(
+        self, payload_kg: float, distance_m: float, soc: float, *, classic: bool = False
+    ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """The interpolant's column in speed at one task and start SOC: ``u = v·ΔSOC`` and
+        ``du/dv`` at the speed nodes, blended over the payload, distance and SOC corners, and
+        the cut-off flag of each speed node (any corner in use). Arguments inside the axes
+        (not checked); for callers that evaluate the same interpolant (``planner.schedule``)."""
+        return self._corner_columns(float(payload_kg), float(distance_m), float(soc), classic)
+
     def _eval_speed(
         self, col_u: FloatArray, col_m: FloatArray, v: FloatArray
     ) -> tuple[FloatArray, np.ndarray]:
@@ -256,14 +265,22 @@ class DeltaSocTable:
         return self.at_speed(payload_kg, distance_m, speed_mps, soc, classic=classic).delta_soc
 
     def best_speed(
-        self, payload_kg: float, distance_m: float, soc: float, *, classic: bool = False
+        self,
+        payload_kg: float,
+        distance_m: float,
+        soc: float,
+        *,
+        classic: bool = False,
+        max_speed_mps: float | None = None,
     ) -> SpeedChoice:
         """Speed minimising ΔSOC for a task, refined between the grid speeds.
 
         The interpolant's ΔSOC(v) is scanned densely over the feasible speeds
         ``[v_min, min(v_max_axis, v_max(payload))]`` and refined around its minimum (speed
         resolution ≈ 1e-5 of the range). Speeds whose interpolation cell hit cut-off are used
-        only when every speed does (``hits_cutoff`` is then True).
+        only when every speed does (``hits_cutoff`` is then True). ``max_speed_mps``: the
+        payload's :meth:`max_speed_mps` when the caller already has it (it solves the power
+        model); computed when None.
 
         Raises
         ------
@@ -275,7 +292,7 @@ class DeltaSocTable:
         w = self._check_inside("payload_kg", payload_kg)
         d = self._check_inside("distance_m", distance_m)
         s = self._check_inside("soc", soc)
-        vmax = self.max_speed_mps(w)
+        vmax = self.max_speed_mps(w) if max_speed_mps is None else float(max_speed_mps)
         vmin = self.axes.speed_mps[0]
         gv = self._grid[2]
         col_u, col_m, cut = self._corner_columns(w, d, s, classic)

@@ -1,0 +1,225 @@
+"""numba kernels of :mod:`planner.schedule.table_kernels` (imported only when numba is
+installed; see that module for what they compute and why their answers are the numpy path's)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba  # type: ignore[import-untyped,unused-ignore]
+import numpy as np
+
+from planner.types import BoolArray, FloatArray, IntArray
+
+_njit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _jit(fn: F) -> F:
+    return cast(F, _njit(fn))
+
+
+@_jit
+def _interval(gv: FloatArray, x: float) -> int:
+    """``clip(searchsorted(gv, x, side="right") − 1, 0, len − 2)``."""
+    a, b = 0, gv.shape[0]
+    while a < b:
+        mid = (a + b) // 2
+        if gv[mid] <= x:
+            a = mid + 1
+        else:
+            b = mid
+    i = a - 1
+    if i < 0:
+        i = 0
+    if i > gv.shape[0] - 2:
+        i = gv.shape[0] - 2
+    return i
+
+
+@_jit
+def _herm(u0: float, m0: float, u1: float, m1: float, h: float, t: float) -> float:
+    """:func:`planner.table.interp.hermite_value`, its order of operations."""
+    t2 = t * t
+    t3 = t * t * t
+    return (
+        (2 * t3 - 3 * t2 + 1) * u0
+        + (t3 - 2 * t2 + t) * h * m0
+        + (-2 * t3 + 3 * t2) * u1
+        + (t3 - t2) * h * m1
+    )
+
+
+@_jit
+def _argmin(f: FloatArray, n: int) -> int:
+    """``numpy.argmin(f[:n])``: the first lowest, or the first NaN."""
+    best = 0
+    if f[0] != f[0]:
+        return 0
+    for p in range(1, n):
+        x = f[p]
+        if x != x:
+            return p
+        if x < f[best]:
+            best = p
+    return best
+
+
+@_jit
+def scan(
+    u: FloatArray,
+    m: FloatArray,
+    cut: BoolArray,
+    gv: FloatArray,
+    scan_v: FloatArray,
+    scan_i: IntArray,
+    scan_t: FloatArray,
+    scan_f: FloatArray,
+    scan_bad: BoolArray,
+    node_best: IntArray,
+) -> None:
+    """The dense scan of every SOC node (``_prepare``): fills ``scan_f`` (K, S) with
+    ``hermite(u, m)(v)/v``, ``scan_bad`` with the cut-off cells in use and ``node_best`` with
+    each node's argmin over the allowed scan speeds."""
+    n_k, n_s = scan_f.shape
+    row = np.empty(n_s)
+    for k in range(n_k):
+        n_bad = 0
+        for p in range(n_s):
+            i = scan_i[p]
+            v = scan_v[p]
+            h = gv[i + 1] - gv[i]
+            t = (v - gv[i]) / h
+            scan_f[k, p] = _herm(u[k, i], m[k, i], u[k, i + 1], m[k, i + 1], h, t) / v
+            tb = scan_t[p]
+            bad = (cut[k, i] and tb < 1) or (cut[k, i + 1] and tb > 0)
+            scan_bad[k, p] = bad
+            if bad:
+                n_bad += 1
+        for p in range(n_s):
+            row[p] = math.inf if (scan_bad[k, p] and n_bad < n_s) else scan_f[k, p]
+        node_best[k] = _argmin(row, n_s)
+
+
+@_jit
+def refine(
+    u0: FloatArray,
+    u1: FloatArray,
+    m0: FloatArray,
+    m1: FloatArray,
+    c0: BoolArray,
+    c1: BoolArray,
+    gv: FloatArray,
+    lo: float,
+    hi: float,
+    v2: FloatArray,
+    f: FloatArray,
+) -> None:
+    """A refinement window (``_refined``): ``v2`` its points ``lo + i·(hi − lo)/(P − 1)`` (the
+    last one ``hi``), ``f`` (2, P) ΔSOC on rows ``(u0, m0)`` and ``(u1, m1)``, ``inf`` where
+    the cell reaches cut-off at either node (``c0 | c1``) unless every point's does."""
+    n = v2.shape[0]
+    step = (hi - lo) / (n - 1)
+    bad = np.empty(n, dtype=np.bool_)
+    n_bad = 0
+    for p in range(n):
+        v = lo + p * step if p < n - 1 else hi
+        v2[p] = v
+        i = _interval(gv, v)
+        h = gv[i + 1] - gv[i]
+        t = (v - gv[i]) / h
+        f[0, p] = _herm(u0[i], m0[i], u0[i + 1], m0[i + 1], h, t) / v
+        f[1, p] = _herm(u1[i], m1[i], u1[i + 1], m1[i + 1], h, t) / v
+        b = ((c0[i] or c1[i]) and t < 1) or ((c0[i + 1] or c1[i + 1]) and t > 0)
+        bad[p] = b
+        if b:
+            n_bad += 1
+    if n_bad < n:
+        for p in range(n):
+            if bad[p]:
+                f[0, p] = math.inf
+                f[1, p] = math.inf
+
+
+@_jit
+def blend_min(f0: FloatArray, f1: FloatArray, t: float) -> tuple[int, float]:
+    """``p = argmin((1 − t)·f0 + t·f1)`` and that value (``_refine_speed``)."""
+    n = f0.shape[0]
+    a = 1.0 - t
+    best = 0
+    best_f = a * f0[0] + t * f1[0]
+    if best_f != best_f:
+        return 0, best_f
+    for p in range(1, n):
+        x = a * f0[p] + t * f1[p]
+        if x != x:
+            return p, x
+        if x < best_f:
+            best, best_f = p, x
+    return best, best_f
+
+
+@_jit
+def direct(
+    uk: FloatArray,
+    uk1: FloatArray,
+    mk: FloatArray,
+    mk1: FloatArray,
+    ck: BoolArray,
+    ck1: BoolArray,
+    fs: float,
+    v_best: float,
+    f_best: float,
+    v_min: float,
+    v_max: float,
+    n_scan: int,
+    gv: FloatArray,
+    v2: FloatArray,
+    f2: FloatArray,
+) -> tuple[float, float, bool]:
+    """``_best_direct`` of one start SOC (SOC interval rows ``k``, ``k + 1``, weight ``fs``;
+    the scan's winner ``v_best`` with ΔSOC ``f_best``): (speed, ΔSOC, cut-off)."""
+    lo_w, hi_w = 1.0 - fs, fs
+    lo_used, hi_used = fs < 1.0, fs > 0.0
+    step = (v_max - v_min) / (n_scan - 1)
+    lo = max(v_min, v_best - step)
+    hi = min(v_max, v_best + step)
+    n = v2.shape[0]
+    dv = (hi - lo) / (n - 1)
+    bad = np.empty(n, dtype=np.bool_)
+    n_bad = 0
+    for p in range(n):
+        v = lo + p * dv if p < n - 1 else hi
+        v2[p] = v
+        i = _interval(gv, v)
+        h = gv[i + 1] - gv[i]
+        t = (v - gv[i]) / h
+        a0 = lo_w * uk[i] + hi_w * uk1[i]
+        a1 = lo_w * uk[i + 1] + hi_w * uk1[i + 1]
+        b0 = lo_w * mk[i] + hi_w * mk1[i]
+        b1 = lo_w * mk[i + 1] + hi_w * mk1[i + 1]
+        f2[p] = _herm(a0, b0, a1, b1, h, t) / v
+        c0 = (lo_used and ck[i]) or (hi_used and ck1[i])
+        c1 = (lo_used and ck[i + 1]) or (hi_used and ck1[i + 1])
+        b = (c0 and t < 1) or (c1 and t > 0)
+        bad[p] = b
+        if b:
+            n_bad += 1
+    if n_bad < n:
+        for p in range(n):
+            if bad[p]:
+                f2[p] = math.inf
+    j2 = _argmin(f2, n)
+    v = v2[j2] if (hi > lo and f2[j2] <= f_best) else v_best
+    i = _interval(gv, v)
+    h = gv[i + 1] - gv[i]
+    t = (v - gv[i]) / h
+    a0 = lo_w * uk[i] + hi_w * uk1[i]
+    a1 = lo_w * uk[i + 1] + hi_w * uk1[i + 1]
+    b0 = lo_w * mk[i] + hi_w * mk1[i]
+    b1 = lo_w * mk[i + 1] + hi_w * mk1[i + 1]
+    delta = _herm(a0, b0, a1, b1, h, t) / v
+    c0 = (lo_used and ck[i]) or (hi_used and ck1[i])
+    c1 = (lo_used and ck[i + 1]) or (hi_used and ck1[i + 1])
+    return v, delta, bool((c0 and t < 1) or (c1 and t > 0))

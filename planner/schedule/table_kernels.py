@@ -1,0 +1,55 @@
+"""The per-task preparation of :class:`planner.schedule.table_cost.TableCostModel` compiled
+with numba (optional extra ``fast``): what a task never seen costs.
+
+A task seen for the first time needs its dense speed scan at every SOC node
+(:meth:`TableCurves._prepare`), the refinement windows its first queries fall in
+(:meth:`TableCurves._refined`), the queries exactly on a SOC node
+(:meth:`TableBest._best_direct`) and the table's classic best speed. In numpy each is some
+20–60 small array operations of 1–5 µs each. These kernels are the same floating-point
+operations in the same order, element by element (``bracket``, :func:`hermite_value`'s
+polynomial, the blends, ``argmin``'s first-lowest with NaN first), compiled without
+``fastmath`` (IEEE arithmetic, no reassociation, no fused multiply-adds), so their answers are
+the numpy path's to the last bit (``tests/planner/test_table_kernels.py`` compares them with
+``==``). Without numba (or with ``SOCPLAN_NO_NUMBA=1``) the numpy path runs. The compiled code
+is cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+import numpy as np
+
+from planner.schedule.numba_once import compiled_once
+
+__all__ = ["kernels"]
+
+
+def _build() -> ModuleType:
+    from planner.schedule import _table_kernels as kern
+
+    _warm(kern)
+    return kern
+
+
+def _warm(k: ModuleType) -> None:
+    """One call of each kernel on the argument types used, so that compilation happens here."""
+    gv = np.array([1.0, 2.0, 3.0])
+    u = np.ones((2, 3))
+    cut = np.zeros((2, 3), dtype=np.bool_)
+    sv = np.array([1.0, 1.5, 3.0])
+    si = np.array([0, 0, 1], dtype=np.int64)
+    k.scan(u, u, cut, gv, sv, si, np.array([0.0, 0.5, 1.0]), np.empty((2, 3)),
+           np.empty((2, 3), dtype=np.bool_), np.empty(2, dtype=np.int64))  # fmt: skip
+    k.refine(u[0], u[1], u[0], u[1], cut[0], cut[1], gv, 1.0, 2.0, np.empty(3), np.empty((2, 3)))
+    k.blend_min(u[0], u[1], 0.5)
+    k.direct(u[0], u[1], u[0], u[1], cut[0], cut[1], 0.0, 1.5, 1.0, 1.0, 3.0, 3, gv,
+             np.empty(3), np.empty(3))  # fmt: skip
+
+
+_load = compiled_once("planner.schedule.table_kernels", _build)
+
+
+def kernels() -> ModuleType | None:
+    """The compiled kernels (``scan``, ``refine``, ``blend_min``, ``direct``), or None."""
+    return _load()

@@ -1,0 +1,109 @@
+"""The compiled preparation of tasks never seen (:mod:`planner.schedule.table_kernels`) against
+the numpy path, to the last bit (issue 17, session 8).
+
+Both paths evaluate the same interpolant with the same floating-point operations in the same
+order, so everything a task's preparation holds (the scan, its cut-off flags, each node's
+winner, the classic best speed, the refinement windows) and every answer (scalar and
+vectorised best speeds, at nodes and inside intervals) must be equal with ``==``: no tolerance.
+The tasks include payloads and distances between the table's nodes, the payload axis' ends and
+the cut-off corner (low SOC, heavy, far), where the cut-off flags decide.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Any
+
+import numpy as np
+import pytest
+
+import planner.schedule.table_best as table_best
+import planner.schedule.table_curves as table_curves
+from planner.schedule.table_cost import TableCostModel
+from planner.schedule.table_kernels import kernels
+from planner.table import DeltaSocTable
+
+
+def _numpy_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(table_curves, "kernels", lambda: None)
+    monkeypatch.setattr(table_best, "kernels", lambda: None)
+
+
+def _answers(model: TableCostModel, tasks: list[tuple[float, float]], socs: list[float]) -> Any:
+    out: list[Any] = []
+    lo, hi = model.soc_range
+    for w, d in tasks:
+        c = model._curves(w, d)
+        out.append(
+            (c.scan_f.tobytes(), c.scan_bad.tobytes(), c.node_best.tolist(), c.scan_i.tolist())
+        )
+        out.append((c.classic_speed_mps, c.classic_delta_soc, c.delta_floor, c.v_min, c.v_max))
+        for s in socs:
+            if lo <= s <= hi:
+                got = model.best_speed(w, d, s)
+                out.append((s, got.speed_mps, got.delta_soc, got.soc_end, got.hits_cutoff))
+        classic = model.best_speed(w, d, 0.5, classic=True)
+        out.append((classic.speed_mps, classic.delta_soc))
+        inside = np.array([s for s in socs if lo <= s <= hi] * 2)  # > _ONE_BY_ONE: vectorised
+        end, hits = model.best_end_soc(w, d, inside)
+        out.append((end.tobytes(), hits.tobytes()))
+        for key, ref in sorted(c.refines.items()):
+            out.append((key, ref.v.tobytes(), ref.f0.tobytes(), ref.f1.tobytes(), ref.active))
+        out.append(sorted(c.at_node.items()))
+    return out
+
+
+def _model(table: DeltaSocTable, cut: np.ndarray | None) -> TableCostModel:
+    model = TableCostModel(table)
+    if cut is not None:
+        model._cut_all = cut  # the same cut-off cells for both paths
+    return model
+
+
+@pytest.mark.parametrize(("seed", "random_cut"), [(1, False), (2, False), (3, True), (4, True)])
+def test_compiled_preparation_is_the_numpy_path_to_the_last_bit(
+    default_table: DeltaSocTable, seed: int, random_cut: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # random_cut: a third of the table's cells flagged cut-off at random (both paths read the
+    # same flags), so that the flags decide in most refinement windows and node queries; the
+    # table's own cells reach cut-off only at low SOC for heavy or far tasks
+    if kernels() is None:
+        pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
+    axes = default_table.axes
+    rng = random.Random(seed)
+    w_lo, w_hi = axes.payload_kg[0], axes.payload_kg[-1]
+    d_lo, d_hi = axes.distance_m[0], axes.distance_m[-1]
+    tasks = [(rng.uniform(w_lo, w_hi), rng.uniform(d_lo, d_hi)) for _ in range(10)]
+    tasks += [(w_hi, d_hi), (w_lo, d_lo), (axes.payload_kg[1], rng.uniform(d_lo, d_hi))]
+    socs = [rng.uniform(0.0, 1.0) for _ in range(25)] + [float(s) for s in axes.soc]
+    socs += [rng.uniform(axes.soc[0], axes.soc[3]) for _ in range(15)]  # near cut-off
+    rng.shuffle(socs)
+    cut = None
+    if random_cut:
+        cut = np.random.default_rng(seed).random(default_table.hit_cutoff.shape) < 0.33
+    compiled = _answers(_model(default_table, cut), tasks, socs)
+    with monkeypatch.context() as m:
+        _numpy_path(m)
+        numpy_path = _answers(_model(default_table, cut), tasks, socs)
+    assert len(compiled) == len(numpy_path)
+    for a, b in zip(compiled, numpy_path, strict=True):
+        assert a == b
+
+
+def test_table_classic_best_speed_is_the_prepared_one(default_table: DeltaSocTable) -> None:
+    # the compiled classic best speed against the table's own query (numpy), and the table's
+    # query with the payload's maximum speed given against it computed
+    rng = random.Random(7)
+    axes = default_table.axes
+    model = TableCostModel(default_table)
+    top = float(axes.soc[-1])
+    for _ in range(8):
+        w = rng.uniform(axes.payload_kg[0], axes.payload_kg[-1])
+        d = rng.uniform(axes.distance_m[0], axes.distance_m[-1])
+        ref = default_table.best_speed(w, d, top, classic=True)
+        given = default_table.best_speed(
+            w, d, top, classic=True, max_speed_mps=default_table.max_speed_mps(w)
+        )
+        assert ref == given
+        c = model._curves(w, d)
+        assert (c.classic_speed_mps, c.classic_delta_soc) == (ref.speed_mps, ref.delta_soc)
