@@ -1,7 +1,8 @@
 """Imported by the service's work-pool forkserver (``api.workers.PRELOAD``).
 
-numba's kernels of the exact orders (:mod:`planner.schedule.task_ends_compiled`) and of the
-scan envelope's walk (:mod:`planner.schedule.envelope_walk`) are compiled, or loaded from their
+numba's kernels of the exact orders (:mod:`planner.schedule.task_ends_compiled`), of the
+scan envelope's walk (:mod:`planner.schedule.envelope_walk`) and of a new task's preparation
+(:mod:`planner.schedule.table_kernels`) are compiled, or loaded from their
 disk cache, once there. Every worker forked from it has them, so its first plan does not pay
 the load (1–4 s measured on the loaded 2-CPU machine; a first compile in a fresh checkout takes
 longer). Without numba, or with ``SOCPLAN_NO_NUMBA`` set, importing it does nothing. It never
@@ -15,11 +16,12 @@ import warnings
 __all__: list[str] = []
 
 try:
-    from planner.schedule import envelope_walk
+    from planner.schedule import envelope_walk, table_kernels
     from planner.schedule.task_ends_compiled import dp_kernels
 
     dp_kernels()
     envelope_walk.available()
+    table_kernels.kernels()
 except Exception as exc:  # the workers then load them on first use, or use numpy
     warnings.warn(
         f"planner.schedule: kernels not preloaded ({exc!r})", RuntimeWarning, stacklevel=1
