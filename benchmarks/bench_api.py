@@ -142,6 +142,12 @@ DRAWN: dict[str, tuple[dict[str, Any], dict[str, tuple[float, float]]]] = {
     ),
 }
 
+#: The mix phase (poisson only): the issue's three bodies as a service meets them, a plan from a
+#: full battery, Table IX's re-plan from a SOC near 0.47 and the exact policy's 12 tasks from a
+#: SOC near 0.6, each SOC drawn per request (:data:`DRAWN`); each request is one of the three,
+#: chosen uniformly (assumption: equal shares).
+MIX = ("all-go", "replan-047", "optimal-replan")
+
 HELLO_APP = """
 import socket, sys
 import uvicorn
@@ -207,17 +213,24 @@ def prepare_service(
     return sizes
 
 
-def phases(args: argparse.Namespace, arrivals: str) -> list[tuple[str, str, Any, Any]]:
-    """(phase name, path, body, drawn values) of one service, in order: health, then each body
-    (those of :data:`DRAWN` only with the poisson arrivals, as their template)."""
-    out: list[tuple[str, str, Any, Any]] = [("GET /v1/health", "/v1/health", None, None)]
+def _drawn_or_fixed(name: str) -> tuple[Any, Any]:
+    """(body or template, drawn values or None) of body ``name``."""
+    return DRAWN[name] if name in DRAWN else (BODIES[name], None)
+
+
+def phases(args: argparse.Namespace, arrivals: str) -> list[tuple[str, str, Any, Any, Any]]:
+    """(phase name, path, body, drawn values, mix) of one service, in order: health, each body
+    (those of :data:`DRAWN` only with the poisson arrivals, as their template), then with the
+    poisson arrivals the ``--mix`` of bodies (each request one of them, chosen at random)."""
+    out: list[tuple[str, str, Any, Any, Any]] = [("GET /v1/health", "/v1/health", None, None, None)]
     for name in args.bodies.split(","):
-        if name in DRAWN:
-            if arrivals == "poisson":
-                template, drawn = DRAWN[name]
-                out.append((f"POST /v1/plans {name}", "/v1/plans", template, drawn))
+        if name in DRAWN and arrivals != "poisson":
             continue
-        out.append((f"POST /v1/plans {name}", "/v1/plans", BODIES[name], None))
+        body, drawn = _drawn_or_fixed(name)
+        out.append((f"POST /v1/plans {name}", "/v1/plans", body, drawn, None))
+    if args.mix and arrivals == "poisson":
+        mix = [_drawn_or_fixed(name) for name in args.mix.split(",")]
+        out.append((f"POST /v1/plans mix of {args.mix}", "/v1/plans", None, None, mix))
     return out
 
 
@@ -290,6 +303,12 @@ def main(argv: list[str] | None = None) -> int:
         "poisson = wrk with C connections, each waiting an exponential time of mean C/R s "
         "before each request (close to a Poisson stream of R/s)",
     )
+    ap.add_argument(
+        "--mix",
+        default=",".join(MIX),
+        help="comma-separated bodies of the mix phase (poisson arrivals only; each request one "
+        "of them, chosen uniformly at random); empty: no mix phase",
+    )
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args(argv)
     if shutil.which("hey") is None:
@@ -297,6 +316,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if "poisson" in args.arrivals.split(",") and shutil.which("wrk") is None:
         print("bench_api: --arrivals poisson needs `wrk` (apt-get install -y wrk)", file=sys.stderr)
+        return 2
+    names = args.bodies.split(",") + (args.mix.split(",") if args.mix else [])
+    if bad_bodies := set(names) - set(BODIES):
+        print(
+            f"bench_api: unknown bodies {sorted(bad_bodies)}; known {list(BODIES)}", file=sys.stderr
+        )
         return 2
     if bad := set(args.arrivals.split(",")) - set(ARRIVALS):
         print(f"bench_api: --arrivals: unknown {sorted(bad)}; known {ARRIVALS}", file=sys.stderr)
@@ -347,12 +372,12 @@ def main(argv: list[str] | None = None) -> int:
                             hey_phase(url, body and BODIES[body], args.rate, args.duration,
                                       args.connections, hello.pid, arrivals)
                         )  # fmt: skip
-                    for name, path, body, drawn in phases(args, arrivals):
+                    for name, path, body, drawn, mix in phases(args, arrivals):
                         for label, sport, proc in procs:
                             runs.setdefault(f"{label} {name}{tag}", []).append(
                                 hey_phase(f"http://127.0.0.1:{sport}{path}", body, args.rate,
                                           args.duration, args.connections, proc.pid, arrivals,
-                                          drawn=drawn)
+                                          drawn=drawn, mix=mix)
                             )  # fmt: skip
         finally:
             for _, _, proc in procs:
@@ -385,12 +410,15 @@ def main(argv: list[str] | None = None) -> int:
         "after (other processes inflate the tail)"
     )
     for name, r in results.items():
-        if " POST /v1/plans " in name:
-            ok = r["p99_ms"] <= 20.0 and r["cpu_ms"] <= 2.0
+        if " POST /v1/plans " in name and name in results:
+            planned = r["codes"].get("201", 0)
+            ok = r["p99_ms"] <= 20.0 and r["cpu_ms"] <= 2.0 and planned == r["requests"]
             print(
                 f"{name}: p99 {r['p99_ms']:.1f} ms, CPU {r['cpu_ms']:.2f} ms/req, ratio p99 to "
-                f"hello POST {r['p99_ms'] / results[hello_post_of(name)]['p99_ms']:.2f}"
-                f" -> target (p99 <= 20 ms, CPU <= 2 ms) {'met' if ok else 'missed'}"
+                f"hello POST {r['p99_ms'] / results[hello_post_of(name)]['p99_ms']:.2f}, "
+                f"{planned} of {r['requests']} answered 201"
+                f" -> target (p99 <= 20 ms, CPU <= 2 ms, every request planned) "
+                f"{'met' if ok else 'missed'}"
             )
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=1))

@@ -20,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -171,6 +171,7 @@ def hey_phase(
     arrivals: str = "burst",
     *,
     drawn: Mapping[str, tuple[float, float]] | None = None,
+    mix: Sequence[tuple[Any, Mapping[str, tuple[float, float]] | None]] | None = None,
 ) -> dict[str, Any]:
     """One load phase: :func:`hey_stats` plus the answered rate [1/s] and, with ``pid``, the
     server's CPU per answer [ms] (``cpu_ms``).
@@ -200,20 +201,21 @@ def hey_phase(
     ``drawn`` (poisson only) makes ``body`` a template: each string value ``"__NAME__"`` in it
     whose ``__NAME__`` is a key of ``drawn`` becomes a number drawn uniformly in that key's
     range, anew for every request (wrk's ``request()``, :data:`WRK_SCRIPT`).
+
+    ``mix`` (poisson only, instead of ``body``): several (body, drawn) pairs; each request is
+    one of them, chosen uniformly at random by wrk.
     """
     if arrivals not in ARRIVALS:
         raise ValueError(f"arrivals must be one of {ARRIVALS}, not {arrivals!r}")
     if drawn and (arrivals != "poisson" or body is None):
         raise ValueError("drawn: values drawn per request need a body and wrk (poisson)")
+    if mix is not None and (arrivals != "poisson" or body is not None or drawn or not mix):
+        raise ValueError("mix: several bodies need wrk (poisson), without body and drawn")
+    pairs = list(mix) if mix is not None else [] if body is None else [(body, drawn)]
     tmp = None
-    if body is not None:
+    if pairs:
         tmp = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
-        text = json.dumps(body)
-        for name in drawn or {}:  # the template wrk fills in per request
-            if f'"{name}"' not in text:
-                raise ValueError(f"drawn: {name!r} is not a value of the body")
-            text = text.replace(f'"{name}"', name)
-        tmp.write(text)
+        tmp.write(WRK_NEXT_BODY.join(_template(b, d) for b, d in pairs))
         tmp.close()
     body_file = None if tmp is None else tmp.name
     c0 = cpu_s(pid) if pid is not None else 0.0
@@ -226,7 +228,8 @@ def hey_phase(
             stats = hey_stats(out)
         else:
             stats = _wrk_poisson(url, body_file, rate_hz, duration_s,
-                                 POISSON_CONNECTIONS_PER * connections, drawn)  # fmt: skip
+                                 POISSON_CONNECTIONS_PER * connections,
+                                 [d for _, d in pairs])  # fmt: skip
     finally:
         if tmp is not None:
             os.unlink(tmp.name)
@@ -238,36 +241,61 @@ def hey_phase(
     return stats
 
 
+def _template(body: Any, drawn: Mapping[str, tuple[float, float]] | None) -> str:
+    """``body``'s JSON text with each ``"NAME"`` of ``drawn`` unquoted (wrk fills it in)."""
+    text = json.dumps(body)
+    for name in drawn or {}:
+        if f'"{name}"' not in text:
+            raise ValueError(f"drawn: {name!r} is not a value of the body")
+        text = text.replace(f'"{name}"', name)
+    return text
+
+
+#: Between the bodies of a mix in wrk's body file (:data:`WRK_SCRIPT`).
+WRK_NEXT_BODY = "\n--SOCPLAN-NEXT-BODY--\n"
+
 #: The arrival patterns of :func:`hey_phase`.
 ARRIVALS = ("burst", "poisson")
 #: wrk's connections per hey connection with ``arrivals="poisson"``: each waits 5× longer
 #: between its requests, so its own answer's latency takes 5× less of the offered rate.
 POISSON_CONNECTIONS_PER = 5
 
-#: wrk's script for ``arrivals="poisson"``: the body from ``SOCPLAN_WRK_BODY`` (POSTed as
-#: JSON; with ``SOCPLAN_WRK_DRAWN`` = ``"NAME lo hi;NAME lo hi"`` each ``NAME`` in it replaced
-#: by a number drawn uniformly in [lo, hi] for each request), an exponential wait of mean
+#: wrk's script for ``arrivals="poisson"``: the bodies from ``SOCPLAN_WRK_BODY`` (POSTed as
+#: JSON; several are separated by :data:`WRK_NEXT_BODY`, and each request is one of them chosen
+#: uniformly; with ``SOCPLAN_WRK_DRAWN`` = ``"NAME lo hi;NAME lo hi|..."``, one spec per body,
+#: each ``NAME`` in it replaced by a number drawn uniformly in [lo, hi] for each request),
+#: an exponential wait of mean
 #: ``SOCPLAN_WRK_MEAN_MS`` before every request (seeded by ``SOCPLAN_WRK_SEED``), the answers
 #: counted by status; one JSON line at the end.
 WRK_SCRIPT = """
 local mean_ms = tonumber(os.getenv("SOCPLAN_WRK_MEAN_MS"))
 local body_file = os.getenv("SOCPLAN_WRK_BODY")
+local SEP = "\\n--SOCPLAN-NEXT-BODY--\\n"
+local SEP_PATTERN = "\\n%-%-SOCPLAN%-NEXT%-BODY%-%-\\n"
+local templates, specs = {}, {}
 if body_file and body_file ~= "" then
   local f = assert(io.open(body_file, "rb"))
-  wrk.body = f:read("*a")
+  local text = f:read("*a") .. SEP
   f:close()
+  for part in text:gmatch("(.-)" .. SEP_PATTERN) do table.insert(templates, part) end
+  wrk.body = templates[1]
   wrk.method = "POST"
   wrk.headers["Content-Type"] = "application/json"
 end
-local drawn = {}
-for name, lo, hi in (os.getenv("SOCPLAN_WRK_DRAWN") or ""):gmatch("([^ ;]+) ([^ ;]+) ([^ ;]+)") do
-  table.insert(drawn, {name, tonumber(lo), tonumber(hi)})
+for spec in ((os.getenv("SOCPLAN_WRK_DRAWN") or "") .. "|"):gmatch("([^|]*)|") do
+  local drawn = {}
+  for name, lo, hi in spec:gmatch("([^ ;]+) ([^ ;]+) ([^ ;]+)") do
+    table.insert(drawn, {name, tonumber(lo), tonumber(hi)})
+  end
+  table.insert(specs, drawn)
 end
-if #drawn > 0 then  -- the body is a template: each NAME drawn per request
-  local template = wrk.body
+local any_drawn = false
+for _, d in ipairs(specs) do any_drawn = any_drawn or #d > 0 end
+if #templates > 1 or any_drawn then  -- one body per request, its NAMEs drawn
   function request()
-    local body = template
-    for _, d in ipairs(drawn) do
+    local k = #templates > 1 and math.random(#templates) or 1
+    local body = templates[k]
+    for _, d in ipairs(specs[k] or {}) do
       local x = string.format("%.6f", d[2] + (d[3] - d[2]) * math.random())
       body = body:gsub(d[1], x)
     end
@@ -300,7 +328,7 @@ def _wrk_poisson(
     rate_hz: float,
     duration_s: float,
     connections: int,
-    drawn: Mapping[str, tuple[float, float]] | None = None,
+    drawn: Sequence[Mapping[str, tuple[float, float]] | None] = (),
 ) -> dict[str, Any]:
     """:func:`hey_stats`'s figures from one wrk run with exponential waits (``"poisson"``)."""
     with tempfile.NamedTemporaryFile("w", suffix=".lua") as script:
@@ -308,9 +336,10 @@ def _wrk_poisson(
         script.flush()
         env = {**os.environ, "SOCPLAN_WRK_MEAN_MS": f"{connections / rate_hz * 1e3:g}",
                "SOCPLAN_WRK_BODY": body_file or "", "SOCPLAN_WRK_SEED": "17"}  # fmt: skip
-        if drawn:
-            pairs = (f"{k} {lo!r} {hi!r}" for k, (lo, hi) in drawn.items())
-            env["SOCPLAN_WRK_DRAWN"] = ";".join(pairs)
+        if any(drawn):  # one spec per body
+            env["SOCPLAN_WRK_DRAWN"] = "|".join(
+                ";".join(f"{k} {lo!r} {hi!r}" for k, (lo, hi) in (d or {}).items()) for d in drawn
+            )
         cmd = ["wrk", "-t1", f"-c{connections}", f"-d{duration_s:g}s", "--timeout", "20s",
                "-s", script.name, url]  # fmt: skip
         run = subprocess.run(cmd, capture_output=True, text=True, env=env)
