@@ -3,7 +3,8 @@
 For ``--cases`` seeded random requests (1–12 tasks of Table IX's payloads and distances in
 the table's range, every policy, start SOCs 0.15–1.0, reserve 0.1 or 0.15, the executor's rule
 with σ 0 or 0.019, a consumption multiplier 1 or 1.12 with its σ, a pack at R ×1 or ×4 for
-the voltage rule; a third of the cases are re-plans of the case before from a new SOC; and
+the voltage rule; a third of the cases are re-plans of the case before from a new SOC, some
+are earlier requests sent again, as they are or with one task's distance changed; and
 ``--cases``/3 more of tasks never seen, at any payload and distance in the range) each
 checkout plans every request in one process (the request path's per-process memos in use,
 as in the service) and prints the documents as JSON; the two lists must be equal, every
@@ -37,6 +38,18 @@ def requests(cases: int) -> list[dict[str, Any]]:
     for case in range(cases):
         if case % 3 == 2:  # a re-plan of the case before from a new SOC
             out.append({**out[-1], "initial_soc": round(rng.uniform(0.15, 1.0), 4)})
+            continue
+        if case % 7 == 6:  # an earlier request sent again (the rows kept across requests)
+            out.append(dict(rng.choice(out)))
+            continue
+        if case % 7 == 5:  # an earlier request again with one task moved (the same ids)
+            again = rng.choice(out)
+            tasks = [dict(t) for t in again["body"]["tasks"]]
+            j = rng.randrange(len(tasks))
+            tasks[j]["distance_m"] = min(tasks[j]["distance_m"] + 25.0, 1000.0) - (
+                50.0 if tasks[j]["distance_m"] >= 1000.0 else 0.0
+            )
+            out.append({**again, "body": {**again["body"], "tasks": tasks}})
             continue
         n = rng.choice([11, 12]) if case % 10 == 0 else rng.randint(1, 10)
         tasks = [

@@ -16,20 +16,37 @@ alone would hold equal: the same operations on the same inputs, in the same orde
 
 The memo lives as long as its owner keeps it, one plan request (:func:`plan_cost` makes one):
 the objects it holds keep the identities it is keyed by alive.
+
+**Across requests** (:class:`SharedRows`): on the service's shared table model a row is also
+a pure function of the tasks' *contents* along its prefix (each task's id, payload, distance
+and other fields: the id enters the reasons of the rows after a cut-off), the start SOC, the
+reserve, the ground time and the safety rule's contents (its policy, σ, multiplier,
+block, resistance factor and model). Every request re-plans the fresh battery from SOC 1.0
+(each task alone, the fresh sorties), and a repeated request asks every row again; so the
+roots of one such key are kept between requests, keyed by task contents, in
+:data:`SHARED_ROWS` (bounded: the last :attr:`SharedRows.roots` roots, each dropped when it
+holds more than :attr:`SharedRows.nodes` rows; the cost model and the safety model are kept
+with each root, so a reused ``id`` cannot match). A row found there is the row a fresh
+computation gives (``tests/planner/test_chain_memo.py`` compares whole plans with tolerance
+0); its :class:`PlannedTask` is made anew when the request's task is another (equal) object.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import threading
+from collections import OrderedDict
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from planner.schedule.cost import CostModel
 from planner.schedule.decision import Decision, decide, no_prediction
 from planner.schedule.plan_rows import ClassicPrediction, PlannedTask
 from planner.schedule.recovery import Carry
+from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task
 
-__all__ = ["ChainMemo", "chain", "chains"]
+__all__ = ["SHARED_ROWS", "ChainMemo", "SharedRows", "chain", "chains"]
 
 #: The chain's state after a row: (effective SOC or None once unreachable, carried charge,
 #: classic SOC, the reason given to unreachable rows, cumulative table ΔSOC).
@@ -54,26 +71,103 @@ class _Node:
         self.classic, self.state = classic, state
         self.detail: Decision | None = None  # raw with the safety rule applied
         self.row: PlannedTask | None = None  # detail after the "follows a NO-GO" rule
-        self.children: dict[int, _Node] = {}
+        self.children: dict[Any, _Node] = {}
+
+
+def _task_key(task: Task) -> tuple[Any, ...]:
+    """A task's contents (every field; the rows depend on no other property of it)."""
+    if type(task) is Task:
+        return (
+            task.id, task.payload_kg, task.distance_m, task.bearing_deg, task.destination,
+            task.dwell_s, task.cruise_alt_m,
+        )  # fmt: skip
+    return ("object", id(task))  # another kind of task: by identity (kept by its nodes)
+
+
+def _safety_key(safety: Any) -> tuple[Any, ...] | None:
+    """The contents of a bound :class:`planner.safety.SafetyInputs` (its model by identity),
+    or None when there is none; raises TypeError for a rule that cannot be keyed."""
+    if safety is None:
+        return ()
+    from planner.safety import SafetyInputs
+
+    if type(safety) is not SafetyInputs:
+        raise TypeError("not keyed")
+    key = (
+        safety.policy, safety.sigma_soc, safety.correction, safety.blocked_reason,
+        id(safety.model), safety.resistance_factor,
+    )  # fmt: skip
+    hash(key)
+    return key
+
+
+class SharedRows:
+    """The roots of chains kept across requests (module docstring): ``roots`` roots, least
+    recently used dropped first; a root with more than ``nodes`` rows is started anew.
+    ``enabled = False`` keeps nothing (the tests' reference)."""
+
+    def __init__(self, roots: int = 16, nodes: int = 2048) -> None:
+        self.roots, self.nodes = roots, nodes
+        self.enabled = True
+        # key -> [cost model, safety model, level, rows in it]
+        self._by_key: OrderedDict[tuple[Any, ...], list[Any]] = OrderedDict()
+        self.lock = threading.RLock()
+
+    def root(
+        self, cost: CostModel, reserve_soc: float, ground_time_s: float, soc0: float, safety: Any
+    ) -> list[Any] | None:
+        """The shared root entry ``[cost, safety model, level, rows]`` of this key, or None
+        when these chains are not shared (another cost model than the service's table model,
+        a rule that cannot be keyed). The caller holds :attr:`lock`."""
+        if not self.enabled or type(cost) is not TableCostModel:
+            return None
+        try:
+            skey = _safety_key(safety)
+        except TypeError:
+            return None
+        key = (id(cost), float(reserve_soc), float(ground_time_s), float(soc0), skey)
+        model = None if safety is None else safety.model
+        entry = self._by_key.get(key)
+        if entry is None or entry[0] is not cost or entry[1] is not model or entry[3] > self.nodes:
+            entry = self._by_key[key] = [cost, model, {}, 0]
+            while len(self._by_key) > self.roots:
+                self._by_key.popitem(last=False)
+        self._by_key.move_to_end(key)
+        return entry
+
+    def clear(self) -> None:
+        with self.lock:
+            self._by_key.clear()
+
+
+#: The chains' rows kept across requests (module docstring).
+SHARED_ROWS = SharedRows()
 
 
 class ChainMemo:
     """The rows of every chain of one request, by prefix (module docstring)."""
 
     def __init__(self) -> None:
-        self._roots: dict[tuple[int, float, float, float, int], dict[int, _Node]] = {}
+        self._roots: dict[tuple[int, float, float, float, int], tuple[dict[Any, _Node], Any]] = {}
         self._classic: dict[int, dict[tuple[float, float], tuple[float, float]]] = {}
         self._keep: list[object] = []  # the cost models and rules the roots are keyed by
 
     def root(
         self, cost: CostModel, reserve_soc: float, ground_time_s: float, soc0: float, safety: Any
-    ) -> dict[int, _Node]:
+    ) -> dict[Any, _Node]:
+        return self._root(cost, reserve_soc, ground_time_s, soc0, safety)[0]
+
+    def _root(
+        self, cost: CostModel, reserve_soc: float, ground_time_s: float, soc0: float, safety: Any
+    ) -> tuple[dict[Any, _Node], Any]:
+        """(the root's level, its :class:`SharedRows` entry or None)."""
         key = (id(cost), float(reserve_soc), float(ground_time_s), float(soc0), id(safety))
-        level = self._roots.get(key)
-        if level is None:
-            level = self._roots[key] = {}
+        found = self._roots.get(key)
+        if found is None:
+            entry = SHARED_ROWS.root(cost, reserve_soc, ground_time_s, soc0, safety)
+            found = self._roots[key] = ({} if entry is None else entry[2], entry)
             self._keep.extend((cost, safety))
-        return level
+        return found
 
     def classic_cache(self, cost: CostModel) -> dict[tuple[float, float], tuple[float, float]]:
         found = self._classic.get(id(cost))
@@ -208,27 +302,59 @@ def chains(
 ) -> list[tuple[PlannedTask, ...]]:
     """:func:`chain` of several ``(tasks, order, initial_soc)`` at once: the safety rule's
     validity bound and the profiles of its voltage forecast are one vectorised call each for
-    all the rows not in ``memo`` yet."""
+    all the rows not in ``memo`` (or :data:`SHARED_ROWS`) yet."""
     memo = ChainMemo() if memo is None else memo
+    with _held(cost):
+        return _chains(cost, jobs, reserve_soc, ground_time_s, safety, memo)
+
+
+@contextmanager
+def _held(cost: CostModel) -> Iterator[None]:
+    # the shared rows are read and grown by one chain call at a time (the service plans in
+    # several threads): a row is published with its decision
+    if type(cost) is not TableCostModel:
+        yield
+        return
+    with SHARED_ROWS.lock:
+        try:
+            yield
+        except BaseException:  # rows may be left without their decision: keep none
+            SHARED_ROWS._by_key.clear()
+            raise
+
+
+def _chains(
+    cost: CostModel,
+    jobs: Sequence[tuple[Sequence[Task], Sequence[int], float]],
+    reserve_soc: float,
+    ground_time_s: float,
+    safety: Any,
+    memo: ChainMemo,
+) -> list[tuple[PlannedTask, ...]]:
     classic_cache = memo.classic_cache(cost)
     model = _model(cost, safety)
-    paths: list[list[_Node]] = []
+    paths: list[list[tuple[_Node, Task]]] = []
     fresh: list[_Node] = []
     for tasks, order, soc0 in jobs:
-        level = memo.root(cost, reserve_soc, ground_time_s, soc0, safety)
+        level, entry = memo._root(cost, reserve_soc, ground_time_s, soc0, safety)
         state: _State = (soc0, Carry(soc0), soc0, "", 0.0)
-        path: list[_Node] = []
+        path: list[tuple[_Node, Task]] = []
+        created = 0
         for i in order:
             task = tasks[i]
-            node = level.get(id(task))
-            if node is None or node.task is not task:
+            key = _task_key(task)
+            node = level.get(key)
+            if node is None:
                 raw, cum, classic, after = _step(
                     cost, task, state, not path, reserve_soc, ground_time_s, classic_cache, model
                 )
-                node = level[id(task)] = _Node(task, len(path), raw, cum, classic, after)
+                node = level[key] = _Node(task, len(path), raw, cum, classic, after)
                 fresh.append(node)
-            path.append(node)
+                created += 1
+            path.append((node, task))
             state, level = node.state, node.children
+        if entry is not None:
+            entry[3] += created
         paths.append(path)
     if safety is not None and fresh:
         raws = [n.raw for n in fresh]
@@ -243,13 +369,16 @@ def chains(
     out = []
     for path in paths:
         rows: list[PlannedTask] = []
-        for n in path:
+        for n, task in path:
             if n.row is None:
                 detail = n.detail
                 assert detail is not None
                 if rows and not rows[-1].go and detail.go:  # a NO-GO (cut-off, out of range) stops
                     detail = no_prediction(detail.soc_start, "follows a NO-GO task", reserve_soc)
                 n.row = PlannedTask(n.task, detail, n.classic)
-            rows.append(n.row)
+            row = n.row
+            if row.task is not task:  # a row of an earlier request: this request's task
+                row = PlannedTask(task, row.decision_detail, row.classic)
+            rows.append(row)
         out.append(tuple(rows))
     return out

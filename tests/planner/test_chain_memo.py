@@ -29,8 +29,8 @@ def _random_set(rng: random.Random, n: int) -> list[Task]:
     ]
 
 
-def _unshared(self: ChainMemo, *args: Any) -> dict[int, Any]:
-    return {}  # a new root for every chain: no row is shared
+def _unshared(self: ChainMemo, *args: Any) -> tuple[dict[Any, Any], None]:
+    return {}, None  # a new root for every chain: no row is shared, in or across requests
 
 
 def _safety(rng: random.Random) -> SafetyInputs:
@@ -65,16 +65,19 @@ def test_plans_with_shared_rows_equal_plans_without(
         }
         a = plan(tasks, cost, **kw).to_dict()
         with monkeypatch.context() as m:
-            m.setattr(chaining_module.ChainMemo, "root", _unshared)
+            m.setattr(chaining_module.ChainMemo, "_root", _unshared)
             b = plan(tasks, cost, **kw).to_dict()
         assert a == b, f"case {case} ({n} tasks, {policy})"
         checked_first_fit += a["sortie_method"] == "first-fit (heuristic)"
     assert checked_first_fit >= 1  # the trials of first-fit were exercised
 
 
-def test_chains_share_prefixes_within_and_across_calls(default_table: DeltaSocTable) -> None:
+def test_chains_share_prefixes_within_and_across_calls(
+    default_table: DeltaSocTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # Random chains with common prefixes, some in one call, some in later calls on the same
     # memo: each equals that chain computed alone, and its shared rows are the very objects.
+    monkeypatch.setattr(chaining_module.SHARED_ROWS, "enabled", False)
     cost = TableCostModel(default_table)
     rng = random.Random(77)
     tasks = _random_set(rng, 8)
@@ -92,3 +95,59 @@ def test_chains_share_prefixes_within_and_across_calls(default_table: DeltaSocTa
             assert [r.to_dict() for r in rows] == [r.to_dict() for r in alone]
         prefix, full = got[3], got[0]
         assert all(x is y for x, y in zip(prefix, full, strict=False))
+
+
+@pytest.mark.parametrize("seed", range(1, 4))
+def test_rows_kept_across_requests_are_the_rows_of_a_fresh_plan(
+    default_table: DeltaSocTable, seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Requests as the service sees them: new task objects every time, the same tasks re-planned
+    # from new start SOCs and sent again, tasks with the same ids but another payload or
+    # distance, other reserves, ground times and rules. Each plan with the rows kept across
+    # requests (a small store: roots and rows dropped often) must equal, with tolerance 0, the
+    # same plan with nothing kept (a fresh request: SHARED_ROWS off).
+    shared = chaining_module.SharedRows(roots=4, nodes=60)
+    monkeypatch.setattr(chaining_module, "SHARED_ROWS", shared)
+    cost = TableCostModel(default_table)
+    rng = random.Random(950 + seed)
+    base = _random_set(rng, rng.randint(3, 9))
+    rules = [
+        None,
+        SafetyInputs(sigma_soc=0.019),
+        SafetyInputs(sigma_soc=0.0),
+        SafetyInputs(sigma_soc=0.0, resistance_factor=4.0),
+        _safety(rng),
+    ]
+    hits = 0
+    kw: dict[str, Any] = {}
+    for case in range(16):
+        if case % 4 == 3:  # the request before again, one task changed (the same ids)
+            j = rng.randrange(len(base))
+            t = base[j]
+            base[j] = Task(t.id, t.payload_kg, t.distance_m + 25.0)
+        elif case % 4 == 2:  # the request before again, under another rule
+            kw["safety"] = rules[(rules.index(kw["safety"]) + 1) % len(rules)]
+        elif case % 4 == 1:  # the request before again
+            pass
+        else:
+            kw = {
+                "policy": rng.choice(["hlf", "given", "optimal", "worst"]),
+                "initial_soc": rng.choice([1.0, 0.47, round(rng.uniform(0.3, 1.0), 4)]),
+                "reserve_soc": rng.choice([0.1, 0.15]),
+                "ground_time_s": rng.choice([0.0, 120.0]),
+                "safety": rng.choice(rules),
+            }
+        tasks = [Task(t.id, t.payload_kg, t.distance_m) for t in base]  # new objects
+        before = sum(e[3] for e in shared._by_key.values())
+        a = plan(tasks, cost, **kw)
+        hits += sum(e[3] for e in shared._by_key.values()) <= before + len(tasks)
+        shared.enabled = False
+        b = plan(tasks, cost, **kw)
+        shared.enabled = True
+        assert a.to_dict() == b.to_dict(), f"case {case}"
+        # every row holds this request's own task object (an equal one kept is not used)
+        by_id = {t.id: t for t in tasks}
+        rows = [*a.tasks, *(r for s in a.sorties for r in s.tasks)]
+        assert all(r.task is by_id[r.id] for r in rows)
+        assert len(shared._by_key) <= shared.roots
+    assert hits >= 3  # rows were found kept, not only computed

@@ -21,7 +21,7 @@ from planner.safety import ConsumptionCorrection, SafetyInputs, voltage_pieces
 from planner.safety import validity as validity_module
 from planner.safety import voltage as voltage_module
 from planner.safety.row_memo import RowMemo
-from planner.schedule import Task, plan
+from planner.schedule import Task, chaining, plan
 from planner.schedule.table_cost import TableCostModel
 from planner.table import DeltaSocTable
 
@@ -47,6 +47,7 @@ def test_replans_with_remembered_rows_equal_replans_computed_afresh(
     pieces_memo, peak_memo = RowMemo(), RowMemo()
     monkeypatch.setattr(voltage_pieces, "PIECES_MEMO", pieces_memo)
     monkeypatch.setattr(validity_module, "PEAK_POWER_MEMO", peak_memo)
+    monkeypatch.setattr(chaining.SHARED_ROWS, "enabled", False)  # every row computed
     for case in range(3):
         policy = rng.choice(["hlf", "given", "optimal", "worst"])
         n = rng.choice([11, 12]) if case == 0 else rng.randint(2, 9)
