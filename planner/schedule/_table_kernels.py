@@ -10,6 +10,7 @@ from typing import Any, TypeVar, cast
 import numba  # type: ignore[import-untyped,unused-ignore]
 import numpy as np
 
+from planner.schedule import envelope_walk
 from planner.types import BoolArray, FloatArray, IntArray
 
 _njit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
@@ -79,19 +80,35 @@ def scan(
     scan_bad: BoolArray,
     node_best: IntArray,
 ) -> None:
-    """The dense scan of every SOC node (``_prepare``): fills ``scan_f`` (K, S) with
+    """The dense scan of every SOC node (``_prepare``): fills ``scan_i``, ``scan_t`` with each
+    scan speed's interval and position in it (``bracket``), ``scan_f`` (K, S) with
     ``hermite(u, m)(v)/v``, ``scan_bad`` with the cut-off cells in use and ``node_best`` with
-    each node's argmin over the allowed scan speeds."""
+    each node's argmin over the allowed scan speeds. The Hermite basis of each scan speed
+    (:func:`_herm`'s factors, ``h`` folded in the order it multiplies) is the same in every
+    row, so it is computed once per speed."""
     n_k, n_s = scan_f.shape
+    b00, b10, b01, b11 = np.empty(n_s), np.empty(n_s), np.empty(n_s), np.empty(n_s)
+    for p in range(n_s):
+        i = _interval(gv, scan_v[p])  # bracket(gv, scan_v): written to scan_i, scan_t
+        scan_i[p] = i
+        h = gv[i + 1] - gv[i]
+        t = (scan_v[p] - gv[i]) / h
+        scan_t[p] = t
+        t2 = t * t
+        t3 = t * t * t
+        b00[p] = 2 * t3 - 3 * t2 + 1
+        b10[p] = (t3 - 2 * t2 + t) * h
+        b01[p] = -2 * t3 + 3 * t2
+        b11[p] = (t3 - t2) * h
     row = np.empty(n_s)
     for k in range(n_k):
         n_bad = 0
         for p in range(n_s):
             i = scan_i[p]
-            v = scan_v[p]
-            h = gv[i + 1] - gv[i]
-            t = (v - gv[i]) / h
-            scan_f[k, p] = _herm(u[k, i], m[k, i], u[k, i + 1], m[k, i + 1], h, t) / v
+            value = (
+                b00[p] * u[k, i] + b10[p] * m[k, i] + b01[p] * u[k, i + 1] + b11[p] * m[k, i + 1]
+            )
+            scan_f[k, p] = value / scan_v[p]
             tb = scan_t[p]
             bad = (cut[k, i] and tb < 1) or (cut[k, i + 1] and tb > 0)
             scan_bad[k, p] = bad
@@ -223,3 +240,42 @@ def direct(
     c0 = (lo_used and ck[i]) or (hi_used and ck1[i])
     c1 = (lo_used and ck[i + 1]) or (hi_used and ck1[i + 1])
     return v, delta, bool((c0 and t < 1) or (c1 and t > 0))
+
+
+_walk = _jit(envelope_walk._walk)
+
+
+@_jit
+def scan_envelope(
+    fa: FloatArray, fb: FloatArray, bad_a: BoolArray, bad_b: BoolArray, ts: FloatArray, js: IntArray
+) -> int:
+    """One SOC interval's scan envelope (``TableCurves._scan_envelope``): the lines
+    ``fa + (fb − fa)·t`` of the scan speeds in competition (not hitting cut-off at either node,
+    or all when every one does), walked as :func:`planner.schedule.envelope_walk.walk` walks
+    them; writes the breakpoints into ``ts`` and the winning scan indices into ``js`` and
+    returns how many, or −1 when a line is not finite (the numpy walk then runs)."""
+    n = fa.shape[0]
+    count = 0
+    for p in range(n):
+        if not (bad_a[p] or bad_b[p]):
+            count += 1
+    every = count == 0
+    if every:
+        count = n
+    idx = np.empty(count, dtype=np.int64)
+    a = np.empty(count)
+    b = np.empty(count)
+    q = 0
+    for p in range(n):
+        if every or not (bad_a[p] or bad_b[p]):
+            idx[q] = p
+            a[q] = fa[p]
+            b[q] = fb[p] - fa[p]
+            if not (math.isfinite(a[q]) and math.isfinite(b[q])):
+                return -1
+            q += 1
+    local = np.empty(count + 1, dtype=np.int64)
+    m = _walk(a, b, ts, local)
+    for r in range(m):
+        js[r] = idx[local[r]]
+    return m

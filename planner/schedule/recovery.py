@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.battery import KimQiaoRateCapacity
-from planner.drone.profile import delivery_profile, sample_segments, segment_table, step_counts
+from planner.drone.profile import delivery_profile, sample_segments, step_counts
+from planner.drone.task_segments import task_segments
 from planner.errors import ParameterError
 from planner.table import DroneModel
 
@@ -107,6 +108,23 @@ def unavailable_fraction(
     return got
 
 
+#: (rate-capacity model, dt) → its (decay, gain) over one step, each entry with its model
+_STEP_COEFFICIENTS: dict[tuple[int, float], tuple[KimQiaoRateCapacity, float, float]] = {}
+
+
+def _step_coefficients(kq: KimQiaoRateCapacity, dt_s: float) -> tuple[float, float]:
+    """``kq.step_coefficients(dt_s)`` as floats, remembered (a pure function of both)."""
+    key = (id(kq), float(dt_s))
+    hit = _STEP_COEFFICIENTS.get(key)
+    if hit is None or hit[0] is not kq:
+        d_, g_ = kq.step_coefficients(dt_s)
+        hit = (kq, float(d_), float(g_))
+        if len(_STEP_COEFFICIENTS) >= 64:
+            _STEP_COEFFICIENTS.clear()
+        _STEP_COEFFICIENTS[key] = hit
+    return hit[1], hit[2]
+
+
 def _geometric_prefix(x: np.ndarray, n: np.ndarray, log_r: float) -> np.ndarray:
     """``F(x) = Σ_j r^(n−1−j)·|[j, j+1] ∩ [0, x]|`` for 0 ≤ x ≤ n (x in steps), r = e^log_r.
 
@@ -132,13 +150,15 @@ def _decay_weighted_sums(
     (:func:`_geometric_prefix`). Rows (N, S). Valid for powers ≥ 0 (the sampled profile is
     clamped at 0 cell by cell; the caller samples rows with a negative segment)."""
     n = n_steps.astype(np.float64)[:, None]
-    bounds = np.concatenate(
-        [np.zeros((durations_s.shape[0], 1)), np.cumsum(durations_s, axis=1)], axis=1
-    )
+    # the ufuncs np.cumsum, np.diff and .sum call, called directly (their values; a plan asks
+    # this for a few rows at a time, where each wrapper costs as much as the arithmetic)
+    bounds = np.empty((durations_s.shape[0], durations_s.shape[1] + 1))
+    bounds[:, 0] = 0.0
+    np.add.accumulate(durations_s, axis=1, out=bounds[:, 1:])
     x = np.minimum(bounds / dt_s, n)
     f = _geometric_prefix(x, n, math.log(decay))
-    weighted = (powers_w * np.diff(f, axis=1)).sum(axis=1)
-    total = (powers_w * np.diff(x, axis=1)).sum(axis=1)
+    weighted = np.add.reduce(powers_w * np.subtract(f[:, 1:], f[:, :-1]), axis=1)
+    total = np.add.reduce(powers_w * np.subtract(x[:, 1:], x[:, :-1]), axis=1)
     return weighted, total
 
 
@@ -161,14 +181,15 @@ def unavailable_fractions(
     is infeasible (the scalar function raises there).
     """
     speeds = np.asarray(speeds_mps, dtype=np.float64).ravel()
-    durations, powers, _, feasible = segment_table(
+    durations, powers, feasible = task_segments(  # segment_table's rows, for less
         model.airframe, payload_kg, distance_m, speeds, model.mission
     )
     out: list[TaskSplit | None] = [None] * speeds.shape[0]
     ok = np.flatnonzero(feasible)
     if ok.size == 0:
         return out
-    durations, powers = durations[ok], powers[ok]
+    if ok.size < speeds.shape[0]:
+        durations, powers = durations[ok], powers[ok]
     n_steps = step_counts(durations, model.dt_s)
     rc = model.pack.cell.rate_capacity
     kq = rc if model.rate_capacity and isinstance(rc, KimQiaoRateCapacity) else None
@@ -176,10 +197,11 @@ def unavailable_fractions(
         for row, i in enumerate(ok.tolist()):
             out[i] = TaskSplit(0.0, float(int(n_steps[row]) * model.dt_s), 0.0, 0.0)
         return out
-    d_, g_ = kq.step_coefficients(model.dt_s)
-    decay, gain = float(d_), float(g_)
+    decay, gain = _step_coefficients(kq, model.dt_s)
     weighted, total = _decay_weighted_sums(durations, powers, n_steps, model.dt_s, decay)
-    negative = np.flatnonzero(np.any((powers < 0) & (durations > 0), axis=1))
+    negative = np.zeros(0, dtype=np.int64)
+    if powers.min() < 0:  # a calibrated descent can recuperate (all rows here are feasible)
+        negative = np.flatnonzero(np.any((powers < 0) & (durations > 0), axis=1))
     if negative.size:
         sampled, _ = sample_segments(durations[negative], powers[negative], model.dt_s)
         for k, row in enumerate(negative.tolist()):
@@ -187,12 +209,13 @@ def unavailable_fractions(
             power = np.maximum(sampled[k, :n], 0.0)
             weighted[row] = float(power @ decay ** np.arange(n - 1, -1, -1, dtype=np.float64))
             total[row] = float(power.sum())
+    steps, weighted_l, total_l = n_steps.tolist(), weighted.tolist(), total.tolist()
     for row, i in enumerate(ok.tolist()):
-        duration = float(int(n_steps[row]) * model.dt_s)
-        if not total[row] > 0:
+        duration = float(steps[row] * model.dt_s)
+        if not total_l[row] > 0:
             out[i] = TaskSplit(0.0, duration, 0.0, 0.0)
             continue
-        ratio = gain / model.dt_s * float(weighted[row]) / float(total[row])
+        ratio = gain / model.dt_s * weighted_l[row] / total_l[row]
         out[i] = TaskSplit(ratio / (1.0 + ratio), duration, kq.k_per_s, relax_s)
     return out
 

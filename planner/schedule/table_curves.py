@@ -10,6 +10,7 @@ protocol in :mod:`planner.schedule.table_cost`. Pure computation.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import OrderedDict
 from typing import Any
@@ -39,6 +40,13 @@ _REFINE_CACHE = 8192  # refinement windows kept per table (≈ 5 kB each)
 _LINES_CACHE = 4096  # their lines' envelopes for scalar queries (≤ 6.5 kB each)
 
 
+def _bracket1(axis: list[float], x: float) -> tuple[int, float]:
+    """:func:`bracket` of one value on an axis given as floats (the same interval and
+    fraction: ``bisect_right`` is ``searchsorted(side="right")``, the same IEEE arithmetic)."""
+    i = min(max(bisect.bisect_right(axis, x) - 1, 0), len(axis) - 2)
+    return i, (x - axis[i]) / (axis[i + 1] - axis[i])
+
+
 def _table_nodes(table: SocTable) -> tuple[FloatArray, FloatArray]:
     """(u, du/dv) of the battery-aware interpolant at every table node, shape (W, D, V, S)."""
     u, m = table.interpolant_nodes(classic=False)
@@ -60,6 +68,8 @@ class TableCurves:
         self._gv = np.asarray(axes.speed_mps, dtype=np.float64)
         self._gs = np.asarray(axes.soc, dtype=np.float64)
         self._gs_list = [float(x) for x in self._gs]
+        self._gw_list = [float(x) for x in self._gw]
+        self._gd_list = [float(x) for x in self._gd]
         self._gv_list = [float(x) for x in self._gv]
         # The interpolant's node values u = v·ΔSOC and speed slopes du/dv per table cell (the
         # slopes treat cut-off cells specially, so they are taken from the table, not redone).
@@ -118,8 +128,8 @@ class TableCurves:
                 f"[{self._gd[0]:g}, {self._gd[-1]:g}]"
             )
         v_min = float(self._gv[0])
-        (iw,), (fw,) = bracket(self._gw, np.array([w]))
-        (i_d,), (fd,) = bracket(self._gd, np.array([d]))
+        iw, fw = _bracket1(self._gw_list, w)  # bracket's arithmetic on floats
+        i_d, fd = _bracket1(self._gd_list, d)
         ww = np.array([1.0 - fw, fw])
         wd = np.array([1.0 - fd, fd])
         weights = ww[:, None] * wd[None, :]  # (2, 2)
@@ -136,9 +146,9 @@ class TableCurves:
             ).T
         )  # (K, V)
         scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
-        scan_i, t = bracket(self._gv, scan_v)
         kern = kernels()
         if kern is not None:  # the same arithmetic compiled (planner.schedule.table_kernels)
+            scan_i, t = np.empty(_SCAN_POINTS, dtype=np.int64), np.empty(_SCAN_POINTS)
             n_nodes = u.shape[0]
             scan_f = np.empty((n_nodes, _SCAN_POINTS))
             scan_bad = np.empty((n_nodes, _SCAN_POINTS), dtype=bool)
@@ -146,6 +156,7 @@ class TableCurves:
             kern.scan(u, m, cut, self._gv, scan_v, scan_i, t, scan_f, scan_bad, node_best)
             classic_v, classic_d = self._classic_compiled(kern, w, d, scan_v, scan_i, t)
         else:
+            scan_i, t = bracket(self._gv, scan_v)
             scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
             scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
             classic = table.best_speed(w, d, float(self._gs[-1]), classic=True, max_speed_mps=v_max)
@@ -204,8 +215,8 @@ class TableCurves:
             none,
             self._gv,
             scan_v,
-            scan_i,
-            t,
+            scan_i.copy(),  # written again, with the same values
+            t.copy(),
             f,
             np.empty((1, _SCAN_POINTS), dtype=bool),
             best,
@@ -285,6 +296,16 @@ class TableCurves:
     def _scan_envelope(self, c: Curves, kk: int) -> tuple[FloatArray, IntArray]:
         env = c.envelopes.get(kk)
         if env is None:
+            kern = kernels()
+            if kern is not None:  # the same lines and walk compiled
+                n = c.scan_f.shape[1]
+                ts, js = np.empty(n + 1), np.empty(n + 1, dtype=np.int64)
+                got = kern.scan_envelope(
+                    c.scan_f[kk], c.scan_f[kk + 1], c.scan_bad[kk], c.scan_bad[kk + 1], ts, js
+                )
+                if got >= 0:
+                    env = c.envelopes[kk] = (ts[:got], js[:got])
+                    return env
             ok = allowed(c.scan_bad[kk] | c.scan_bad[kk + 1])
             env = lower_envelope(c.scan_f[kk], c.scan_f[kk + 1] - c.scan_f[kk], ok)
             c.envelopes[kk] = env

@@ -43,6 +43,7 @@ def _warm(k: ModuleType) -> None:
            np.empty((2, 3), dtype=np.bool_), np.empty(2, dtype=np.int64))  # fmt: skip
     k.refine(u[0], u[1], u[0], u[1], cut[0], cut[1], gv, 1.0, 2.0, np.empty(3), np.empty((2, 3)))
     k.blend_min(u[0], u[1], 0.5)
+    k.scan_envelope(u[0], u[1], cut[0], cut[1], np.empty(4), np.empty(4, dtype=np.int64))
     k.direct(u[0], u[1], u[0], u[1], cut[0], cut[1], 0.0, 1.5, 1.0, 1.0, 3.0, 3, gv,
              np.empty(3), np.empty(3))  # fmt: skip
 
@@ -51,5 +52,6 @@ _load = compiled_once("planner.schedule.table_kernels", _build)
 
 
 def kernels() -> ModuleType | None:
-    """The compiled kernels (``scan``, ``refine``, ``blend_min``, ``direct``), or None."""
+    """The compiled kernels (``scan``, ``refine``, ``blend_min``, ``direct``,
+    ``scan_envelope``), or None."""
     return _load()

@@ -194,7 +194,11 @@ def test_negative_segment_power_is_clamped_step_by_step(
         pw[:, 2] = -150.0  # landing loaded recuperates
         return dur, pw, om, ok
 
-    monkeypatch.setattr(rec, "segment_table", with_negative)
+    def task_rows(af, w, d, v, mission):  # type: ignore[no-untyped-def]
+        dur, pw, _, ok = with_negative(af, w, d, v, mission)
+        return dur, pw, ok
+
+    monkeypatch.setattr(rec, "task_segments", task_rows)
     speeds = np.array([8.0, 9.5])
     got = rec.unavailable_fractions(model, 0.25, 700.0, speeds, relax_s=100.0)
     dur, pw, _, _ = with_negative(model.airframe, 0.25, 700.0, speeds, model.mission)

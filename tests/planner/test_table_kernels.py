@@ -3,7 +3,7 @@ the numpy path, to the last bit (issue 17, session 8).
 
 Both paths evaluate the same interpolant with the same floating-point operations in the same
 order, so everything a task's preparation holds (the scan, its cut-off flags, each node's
-winner, the classic best speed, the refinement windows) and every answer (scalar and
+winner, the scan envelopes, the classic best speed, the refinement windows) and every answer (scalar and
 vectorised best speeds, at nodes and inside intervals) must be equal with ``==``: no tolerance.
 The tasks include payloads and distances between the table's nodes, the payload axis' ends and
 the cut-off corner (low SOC, heavy, far), where the cut-off flags decide.
@@ -50,6 +50,7 @@ def _answers(model: TableCostModel, tasks: list[tuple[float, float]], socs: list
         for key, ref in sorted(c.refines.items()):
             out.append((key, ref.v.tobytes(), ref.f0.tobytes(), ref.f1.tobytes(), ref.active))
         out.append(sorted(c.at_node.items()))
+        out.append(sorted((k, ts.tobytes(), js.tobytes()) for k, (ts, js) in c.envelopes.items()))
     return out
 
 
