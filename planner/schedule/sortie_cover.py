@@ -8,6 +8,10 @@ walk over the set's submasks, from the largest down, meets with a strict improve
 :data:`_PYTHON_UP_TO` tasks the sets are walked one by one in Python; beyond, one vectorised
 step per set size over every (set, subset) pair (about 3ⁿ/2 pairs, listed once per n), with the
 same minimum and the same tie rule (``tests/planner/test_sorties_partition.py``).
+
+The table is a pure function of ``n`` and the fresh battery's feasible subsets, which every
+re-plan of the same tasks asks again (the fresh battery's walk is from SOC 1.0 whatever the
+current SOC): the last :data:`_KEPT` tables are remembered by those exact inputs.
 """
 
 from __future__ import annotations
@@ -26,12 +30,23 @@ __all__ = ["cover_table"]
 _PYTHON_UP_TO = 7
 
 
+#: Cover tables remembered (at most 16 kB each, at 10 tasks), by ``(n, feasible subsets)``.
+_KEPT = 64
+_TABLES: dict[tuple[int, tuple[bool, ...]], tuple[list[int], list[int]]] = {}
+
+
 def cover_table(n: int, feas_fresh: list[bool]) -> tuple[list[int], list[int]]:
     """(cover, choice) over the 2ⁿ sets (module docstring); a set no battery sequence covers
-    has cover ``n + 1`` and choice 0."""
-    if n <= _PYTHON_UP_TO:
-        return _cover_python(n, feas_fresh)
-    return _cover_numpy(n, feas_fresh)
+    has cover ``n + 1`` and choice 0. The lists may be remembered and shared: read them only."""
+    key = (n, tuple(feas_fresh))
+    found = _TABLES.get(key)
+    if found is None:
+        found = _cover_python(n, feas_fresh) if n <= _PYTHON_UP_TO else _cover_numpy(n, feas_fresh)
+        if len(_TABLES) >= _KEPT:
+            _TABLES.clear()
+        if _KEPT > 0:  # 0: nothing remembered (the tests' reference)
+            _TABLES[key] = found
+    return found
 
 
 def _cover_python(n: int, feas_fresh: list[bool]) -> tuple[list[int], list[int]]:

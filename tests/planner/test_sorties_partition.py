@@ -62,6 +62,7 @@ def test_exact_partition_is_the_submask_walk(path: str, monkeypatch: pytest.Monk
     from planner.schedule.sorties import _exact_partition
 
     monkeypatch.setattr(sortie_cover, "_PYTHON_UP_TO", 99 if path == "python" else 0)
+    monkeypatch.setattr(sortie_cover, "_KEPT", 0)  # every table computed on this path
     rng = random.Random(23)
     for case in range(60):
         n = rng.randint(1, 10) if case % 4 else 10
@@ -137,3 +138,30 @@ def test_remembered_walks_are_the_walks_of_each_group(default_table: DeltaSocTab
             want = fixed_order_feasible(cost, group, rank, soc0, reserve)
             assert got == want, (case, policy, n)
     assert remembered >= 24  # the second ask of every case at least
+
+
+def test_remembered_cover_tables_are_the_tables(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Patterns asked again and again in random order (a re-plan asks its fresh battery's
+    # again), with the memo bounded to 5 tables: each answer == the table computed afresh.
+    from planner.schedule import sortie_cover
+
+    monkeypatch.setattr(sortie_cover, "_TABLES", {})
+    monkeypatch.setattr(sortie_cover, "_KEPT", 5)
+    rng = random.Random(31)
+    patterns = []
+    for n in (3, 6, 9):  # per size a pattern and two that differ from it in one subset
+        fresh = [rng.random() < 0.5 for _ in range(1 << n)]
+        fresh[0] = True
+        patterns.append((n, fresh))
+        for _ in range(2):
+            other = list(fresh)
+            j = rng.randrange(1, 1 << n)
+            other[j] = not other[j]
+            patterns.append((n, other))
+    for _ in range(4):
+        for n, fresh in rng.sample(patterns, len(patterns)):
+            got = sortie_cover.cover_table(n, list(fresh))
+            want = sortie_cover._cover_python(n, fresh)
+            assert got == want
+            assert len(sortie_cover._TABLES) <= 5
+    assert sortie_cover._TABLES  # the memo was in use
