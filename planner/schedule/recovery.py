@@ -40,6 +40,7 @@ __all__ = [
     "relaxation_time_s",
     "unavailable_fraction",
     "unavailable_fractions",
+    "unavailable_rows",
 ]
 
 
@@ -180,11 +181,31 @@ def unavailable_fractions(
     sampled and clamped step by step as the profile is. None for a speed at which the profile
     is infeasible (the scalar function raises there).
     """
+    return [
+        None if r is None else TaskSplit(*r)
+        for r in unavailable_rows(model, payload_kg, distance_m, speeds_mps, relax_s=relax_s)
+    ]
+
+
+#: A :class:`TaskSplit`'s fields, as :func:`unavailable_rows` gives them
+_Row = tuple[float, float, float, float]
+
+
+def unavailable_rows(
+    model: DroneModel,
+    payload_kg: float,
+    distance_m: float,
+    speeds_mps: np.ndarray,
+    *,
+    relax_s: float,
+) -> list[tuple[float, float, float, float] | None]:
+    """:func:`unavailable_fractions` as the fields of each :class:`TaskSplit` (a caller that
+    keeps a block of speeds makes the split of the one it is asked only)."""
     speeds = np.asarray(speeds_mps, dtype=np.float64).ravel()
     durations, powers, feasible = task_segments(  # segment_table's rows, for less
         model.airframe, payload_kg, distance_m, speeds, model.mission
     )
-    out: list[TaskSplit | None] = [None] * speeds.shape[0]
+    out: list[_Row | None] = [None] * speeds.shape[0]
     ok = np.flatnonzero(feasible)
     if ok.size == 0:
         return out
@@ -195,7 +216,7 @@ def unavailable_fractions(
     kq = rc if model.rate_capacity and isinstance(rc, KimQiaoRateCapacity) else None
     if kq is None:
         for row, i in enumerate(ok.tolist()):
-            out[i] = TaskSplit(0.0, float(int(n_steps[row]) * model.dt_s), 0.0, 0.0)
+            out[i] = (0.0, float(int(n_steps[row]) * model.dt_s), 0.0, 0.0)
         return out
     decay, gain = _step_coefficients(kq, model.dt_s)
     weighted, total = _decay_weighted_sums(durations, powers, n_steps, model.dt_s, decay)
@@ -213,10 +234,10 @@ def unavailable_fractions(
     for row, i in enumerate(ok.tolist()):
         duration = float(steps[row] * model.dt_s)
         if not total_l[row] > 0:
-            out[i] = TaskSplit(0.0, duration, 0.0, 0.0)
+            out[i] = (0.0, duration, 0.0, 0.0)
             continue
         ratio = gain / model.dt_s * weighted_l[row] / total_l[row]
-        out[i] = TaskSplit(ratio / (1.0 + ratio), duration, kq.k_per_s, relax_s)
+        out[i] = (ratio / (1.0 + ratio), duration, kq.k_per_s, relax_s)
     return out
 
 

@@ -34,7 +34,7 @@ from planner.schedule.recovery import (
     TaskSplit,
     relaxation_time_s,
     unavailable_fraction,
-    unavailable_fractions,
+    unavailable_rows,
 )
 from planner.schedule.table_best import TableBest
 from planner.schedule.table_curves import _REFINE_POINTS, _SCAN_POINTS
@@ -73,9 +73,9 @@ class TableCostModel(TableBest):
         super().__init__(table)
         self._splits: OrderedDict[tuple[float, float, float], TaskSplit] = OrderedDict()
         self._relax_s: float | None = None
-        self._window_splits: OrderedDict[tuple[float, float, int, int], list[TaskSplit | None]] = (
-            OrderedDict()
-        )
+        self._window_splits: OrderedDict[
+            tuple[float, float, int, int], list[tuple[float, float, float, float] | None]
+        ] = OrderedDict()
         self._speeds_of_window: dict[tuple[float, float, int], FloatArray] = {}
         self._at_speed: dict[tuple[float, float, float, float], TaskCost] = {}
 
@@ -193,7 +193,7 @@ class TableCostModel(TableBest):
         """The split at ``v`` when ``v`` is a speed of a refinement window of the prepared task
         (every best speed is a scan speed or a refinement point): the splits of the block of
         :data:`_SPLIT_BLOCK` neighbouring window speeds are computed at once
-        (:func:`unavailable_fractions`, for about the cost of two single ones) and kept, since
+        (:func:`unavailable_rows`, for about the cost of two single ones) and kept, since
         a search asks many nearby speeds of the same window (5 vehicles × 30 tasks: ~10 speeds
         in ~3 blocks per window). None when ``v`` is no window speed."""
         c = self._cache.get((w, d))
@@ -216,7 +216,7 @@ class TableCostModel(TableBest):
                 got = self._window_splits.get(key)
                 if got is None:
                     assert self._relax_s is not None
-                    got = unavailable_fractions(
+                    got = unavailable_rows(
                         self.table.model,
                         w,
                         d,
@@ -226,7 +226,8 @@ class TableCostModel(TableBest):
                     self._window_splits[key] = got
                     if len(self._window_splits) > _WINDOW_SPLIT_CACHE:
                         self._window_splits.popitem(last=False)
-                return got[pos - first]
+                row = got[pos - first]
+                return None if row is None else TaskSplit(*row)
         return None
 
     def _window_speeds(self, c: Curves, j: int) -> FloatArray:
