@@ -26,7 +26,8 @@ bodies of ``benchmarks/bench_api.py``:
   SOC (on a fourth copy of the table).
 
 Figures are process CPU time (``time.process_time``) per plan, the median of ``--rounds``
-rounds of ``--repeat`` plans each, after one warm-up plan. ``--baseline-ref REF`` runs the same
+rounds of ``--repeat`` plans each, after one warm-up plan (:data:`WARMUP`: 20 for
+``optimal-replan``). ``--baseline-ref REF`` runs the same
 measurement on git ref REF (a temporary worktree) in a second process, the two interleaved
 round by round (the machine's load hits both alike), and prints the ratio before/after.
 The table is built once into a temporary data directory shared by both.
@@ -81,6 +82,10 @@ PLAN_BODIES: dict[str, dict[str, Any]] = {
 }
 #: Plans per round are divided by this for the exact policy (each plan is ~100× an hlf one).
 SLOW = {"optimal-12": 10, "optimal-replan": 10}
+#: Warm-up plans per phase (1 unless listed): the exact re-plan's first plans from new SOCs
+#: prepare the table's refinement windows of the SOC intervals they reach (the first five cost
+#: about 3x the later ones, measured); its figure is the steady state of a vehicle re-planning.
+WARMUP = {"optimal-replan": 20}
 
 
 def _fresh_body(rng: random.Random) -> dict[str, Any]:
@@ -124,7 +129,8 @@ def child(data_dir: str) -> None:
         plan_document(body, on, no_vehicle_safety(), body.initial_soc)
 
     for phase in PHASES:
-        one(phase)  # warm-up (imports, the table adapter, each task's curves)
+        for _ in range(WARMUP.get(phase, 1)):
+            one(phase)  # warm-up (imports, the table adapter, each task's curves)
     print("ready", flush=True)
     for line in sys.stdin:
         phase, n = line.split()

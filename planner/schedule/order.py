@@ -129,6 +129,8 @@ def subset_values(
 
 
 def _append_rest(order: list[int], tasks: Sequence[Task]) -> tuple[int, ...]:
+    if len(order) == len(tasks):  # every task on the path (``order`` is a permutation)
+        return tuple(order)
     done = set(order)
     return tuple(order + [i for i in hlf_order(tasks) if i not in done])
 

@@ -23,6 +23,7 @@ the identity of the cost model, the task list and each of its tasks.
 
 from __future__ import annotations
 
+import operator
 import threading
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -73,13 +74,30 @@ def memo_bytes(cost: TableCostModel) -> int:
         return hit.nbytes if hit is not None and hit.cost is cost else 0
 
 
+_LAST_KEY = threading.local()  # per thread: the last task list's key, by identity
+
+
+def _tasks_key(tasks: Sequence[Task]) -> tuple[tuple[float, float], ...]:
+    """Each task's (payload, distance) in list order; the last list's is found by the
+    identity of the list and of each of its tasks (a plan asks about 20 times for its own)."""
+    last: tuple[Any, tuple[Task, ...], tuple[tuple[float, float], ...]] | None = getattr(
+        _LAST_KEY, "last", None
+    )
+    if (
+        last is not None
+        and last[0] is tasks
+        and len(last[1]) == len(tasks)
+        and all(map(operator.is_, last[1], tasks))
+    ):
+        return last[2]
+    key = tuple([(float(t.payload_kg), float(t.distance_m)) for t in tasks])
+    _LAST_KEY.last = (tasks, tuple(tasks), key)
+    return key
+
+
 def _remembered(cost: TableCostModel, tasks: Sequence[Task], soc0: float, mode: str) -> SubsetDP:
     """The remembered DP of these inputs, or a new empty one, remembered from now on."""
-    key: _DPKey = (
-        mode,
-        float(soc0),
-        tuple((float(t.payload_kg), float(t.distance_m)) for t in tasks),
-    )
+    key: _DPKey = (mode, float(soc0), _tasks_key(tasks))
     with _MEMO_LOCK:
         memo = _MEMO.get(id(cost))
         if memo is None or memo.cost is not cost:
