@@ -106,7 +106,7 @@ class SharedRows:
     recently used dropped first; a root with more than ``nodes`` rows is started anew.
     ``enabled = False`` keeps nothing (the tests' reference)."""
 
-    def __init__(self, roots: int = 16, nodes: int = 2048) -> None:
+    def __init__(self, roots: int = 8, nodes: int = 512) -> None:
         self.roots, self.nodes = roots, nodes
         self.enabled = True
         # key -> [cost model, safety model, level, rows in it]
