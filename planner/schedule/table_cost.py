@@ -77,6 +77,7 @@ class TableCostModel(TableBest):
             tuple[float, float, int, int], list[tuple[float, float, float, float] | None]
         ] = OrderedDict()
         self._speeds_of_window: dict[tuple[float, float, int], FloatArray] = {}
+        self._asked_near: set[tuple[float, float, int]] = set()  # (task, scan speed) asked
         self._at_speed: dict[tuple[float, float, float, float], TaskCost] = {}
 
     # ---- protocol ------------------------------------------------------------------------
@@ -195,12 +196,20 @@ class TableCostModel(TableBest):
         :data:`_SPLIT_BLOCK` neighbouring window speeds are computed at once
         (:func:`unavailable_rows`, for about the cost of two single ones) and kept, since
         a search asks many nearby speeds of the same window (5 vehicles × 30 tasks: ~10 speeds
-        in ~3 blocks per window). None when ``v`` is no window speed."""
+        in ~3 blocks per window). None when ``v`` is no window speed, and at the first ask near
+        scan speed ``j0`` (the caller then computes this speed alone, the same numbers: a plan
+        of new tasks asks each window about once, and a block costs more than one speed)."""
         c = self._cache.get((w, d))
         if c is None or not c.v_max > c.v_min:
             return None
         step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
         j0 = round((v - c.v_min) / step)
+        near = (w, d, j0)
+        if near not in self._asked_near:
+            if len(self._asked_near) >= _WINDOW_SPLIT_CACHE:
+                self._asked_near.clear()
+            self._asked_near.add(near)
+            return None
         for j in (j0, j0 - 1, j0 + 1):
             if not 0 <= j < _SCAN_POINTS:
                 continue

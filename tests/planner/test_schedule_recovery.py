@@ -214,3 +214,28 @@ def test_negative_segment_power_is_clamped_step_by_step(
         )
         assert split is not None
         assert split.unavailable_share == pytest.approx(ratio / (1 + ratio), rel=1e-12)
+
+
+def test_window_splits_equal_the_scalar_split_first_ask_and_after(
+    default_table: DeltaSocTable,
+) -> None:
+    # The model's split at a best speed: the first ask near a scan speed is computed alone,
+    # later ones from the window's block of speeds; both must be the scalar function's numbers.
+    from planner.schedule.table_cost import TableCostModel
+
+    model = default_table.model
+    rng = np.random.default_rng(41)
+    cost = TableCostModel(default_table)
+    asked = []
+    for _ in range(5):
+        w, d = float(rng.choice([0.1, 0.25, 0.4])), float(rng.uniform(100.0, 1000.0))
+        for soc in rng.uniform(0.3, 1.0, 12):
+            v = cost.best_speed(w, d, float(soc)).speed_mps
+            asked.append((w, d, v))
+    blocks = 0
+    for w, d, v in asked + asked[::-1]:
+        cost._splits.clear()  # not the per-speed memo: the window's path each time
+        got = cost.unavailable_split(w, d, v)
+        assert got == unavailable_fraction(model, w, d, v), (w, d, v)
+        blocks = len(cost._window_splits)
+    assert blocks > 0  # the second asks were answered from blocks
