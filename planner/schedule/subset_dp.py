@@ -297,10 +297,20 @@ class SubsetDP:
         if not np.isfinite(target):
             return -1
         table = self.ends_table
-        for b, j in enumerate(members):
+        # ``last`` is the lowest task index whose transition reaches the value (both
+        # reductions keep the first of equal ones in increasing task index), so only a member
+        # listed before it with a higher task index can be the group's first.
+        low = int(self.last[mask])
+        pos = list(members).index(low) if low >= 0 and mask >> low & 1 else -1
+        if pos < 0:  # not reached by a transition recorded here: scan the whole group
+            pos = len(members)
+        for b in range(pos):
+            j = members[b]
             bit = 1 << j
-            if mask & bit and table[j, mask ^ bit] == target:
+            if j > low and mask & bit and table[j, mask ^ bit] == target:
                 return b
+        if pos < len(members):
+            return pos
         return -1
 
     def group_path(self, members: Sequence[int], mask: int) -> list[int]:
