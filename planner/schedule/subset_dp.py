@@ -143,10 +143,13 @@ class SubsetDP:
                     continue
                 jk, sk = jj[:c], src[:c]
                 start = value[sk]
-                end = np.full(c, -np.inf)
-                live = np.flatnonzero(np.isfinite(start))
-                if live.size:
-                    end[live] = ends(jk[live], start[live])
+                if is_max:  # every source listed is completable (finite)
+                    end = np.asarray(ends(jk, start), dtype=np.float64)
+                else:
+                    end = np.full(c, -np.inf)
+                    live = np.flatnonzero(np.isfinite(start))
+                    if live.size:
+                        end[live] = ends(jk[live], start[live])
                 reduce_fn(jk, sk, end, value, self.last, self.ends_table, is_max)
         if self.mode == "min":
             value[np.isposinf(value)] = -np.inf
