@@ -35,25 +35,26 @@ at the ends and the knots inside.
 
 :func:`rested_voltage_upper` is the mirror image: an upper bound of the same minimum (every
 step draws at least ``P/V_max``), so that a route certainly below the cut-off plus the margin
-is a NO-GO without the simulation. Pure computation.
+is a NO-GO without the simulation. The ranges and the slack are in
+:mod:`planner.safety.voltage_ranges`; a cell whose curves are all SOC tables takes
+:mod:`planner.safety.voltage_bound_tables` (the same numbers, fewer steps). Pure computation.
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol, cast
 
-from planner.battery.parameters import (
-    ChenExpFit,
-    KimQiaoRateCapacity,
-    PackParams,
-    SocTable,
-    UsableCapacityTable,
-)
+from planner.battery.parameters import PackParams, SocTable
 from planner.battery.parameters.cell import CAPACITANCE_FLOOR_F, RESISTANCE_FLOOR_OHM
+from planner.safety.voltage_bound_tables import bound_on_tables
+from planner.safety.voltage_ranges import (
+    BOUND_SLACK_V,
+    VoltageBound,
+    curve_range,
+    unavailable_max_as,
+)
+from planner.safety.voltage_ranges import Piece as _Piece
 
 __all__ = [
     "BOUND_SLACK_V",
@@ -62,89 +63,6 @@ __all__ = [
     "rested_voltage_bound",
     "rested_voltage_upper",
 ]
-
-#: Room left for floating point between the bound and the simulation [V] (assumption: both
-#: are sums of a few dozen double-precision terms of ~10 V, each exact to ~1e-15 relative;
-#: 1 µV is nine orders of magnitude above that and far below any decision's resolution).
-BOUND_SLACK_V = 1e-6
-
-
-class _Piece(Protocol):
-    @property
-    def name(self) -> str: ...
-    @property
-    def power_w(self) -> float: ...
-    @property
-    def duration_s(self) -> float: ...
-
-
-@dataclass(frozen=True, slots=True)
-class VoltageBound:
-    """The bound: ``min_voltage_v`` [V], ``where`` (the piece it is lowest in) and
-    ``soc_low``, the lowest SOC_eff the route can reach under the hypothesis [1]."""
-
-    min_voltage_v: float
-    where: str
-    soc_low: float
-
-
-def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
-    """``np.interp`` of one number (linear, clamped at the ends) in plain floats."""
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[-1]:
-        return ys[-1]
-    k = bisect.bisect_right(xs, x)
-    x0, x1, y0, y1 = xs[k - 1], xs[k], ys[k - 1], ys[k]
-    return y0 + (y1 - y0) * (x - x0) / (x1 - x0)
-
-
-def curve_range(curve: object, lo: float, hi: float) -> tuple[float, float] | None:
-    """``(min, max)`` bounds of a cell curve on the SOC interval ``[lo, hi]`` (None: a curve
-    kind this module cannot bound)."""
-    if isinstance(curve, SocTable):
-        xs, ys = curve.soc, curve.values
-        a, b = bisect.bisect_right(xs, lo), bisect.bisect_left(xs, hi)
-        pts = [_interp(lo, xs, ys), _interp(hi, xs, ys), *ys[a:b]]  # the ends, the knots inside
-        return min(pts), max(pts)
-    if isinstance(curve, ChenExpFit):
-        e_lo = curve.a0 * math.exp(-curve.a1 * lo)
-        e_hi = curve.a0 * math.exp(-curve.a1 * hi)
-        a2, a3, a4, a5 = curve.a2, curve.a3, curve.a4, curve.a5
-
-        def cubic(s: float) -> float:
-            return a2 + s * (a3 + s * (-a4 + s * a5))
-
-        pts = [cubic(lo), cubic(hi)]
-        # stationary points of the cubic: a3 − 2·a4·s + 3·a5·s² = 0
-        if a5 != 0.0:
-            disc = 4.0 * a4 * a4 - 12.0 * a5 * a3
-            if disc >= 0.0:
-                r = math.sqrt(disc)
-                pts += [cubic(s) for s in ((2.0 * a4 - r) / (6.0 * a5),
-                                           (2.0 * a4 + r) / (6.0 * a5)) if lo < s < hi]  # fmt: skip
-        elif a4 != 0.0:
-            s = a3 / (2.0 * a4)
-            if lo < s < hi:
-                pts.append(cubic(s))
-        return min(e_lo, e_hi) + min(pts), max(e_lo, e_hi) + max(pts)
-    return None
-
-
-def _unavailable_max_as(pack: PackParams, current_a: float) -> float | None:
-    """Largest unavailable charge at currents up to ``current_a`` from a rested pack [A·s]."""
-    rc = pack.cell.rate_capacity
-    if rc is None:
-        return 0.0
-    if isinstance(rc, KimQiaoRateCapacity):
-        return (1.0 - rc.c) / rc.c * current_a / rc.k_per_s
-    if isinstance(rc, UsableCapacityTable):
-        r_max = current_a / pack.capacity_ah
-        xs, ys = rc.c_rate, rc.usable_frac
-        fr = [_interp(0.0, xs, ys), _interp(r_max, xs, ys)]
-        fr += [f for x, f in zip(xs, ys, strict=True) if x <= r_max]
-        return (1.0 - min(fr)) * pack.capacity_as
-    return None
 
 
 def rested_voltage_bound(
@@ -174,7 +92,7 @@ def rested_voltage_bound(
     s0 = min(max(float(soc_eff), 0.0), 1.0)
     tables = (cell.voc_v, cell.r_series_ohm, cell.r_ts_ohm, cell.r_tl_ohm)
     if all(type(c) is SocTable for c in tables):
-        return _bound_on_tables(pack, pieces, s0, multiplier, target_v, probe_s)
+        return bound_on_tables(pack, pieces, s0, multiplier, target_v, probe_s)
     q = float(pack.capacity_as)
     r_scale = pack.n_series / pack.n_parallel * (1.0 + pack.resistance_growth_frac)
     floor_rc = float(cell.rc_soc_floor)
@@ -192,7 +110,7 @@ def rested_voltage_bound(
         i_j = p / target_v
         i_prev = max(i_prev, i_j)
         charge += p * (d + probe_s) / target_v
-        unavail = _unavailable_max_as(pack, i_prev)
+        unavail = unavailable_max_as(pack, i_prev)
         if unavail is None:
             return None
         s_lo = s0 - (charge + unavail) / q
@@ -208,117 +126,6 @@ def rested_voltage_bound(
         ocv_min = pack.n_series * ocv[0]
         r0_max = r_scale * max(r0[1], RESISTANCE_FLOOR_OHM)
         rrc_max = r_scale * (max(rts[1], RESISTANCE_FLOOR_OHM) + max(rtl[1], RESISTANCE_FLOOR_OHM))
-        e = ocv_min - i_prev * rrc_max
-        disc = e * e - 4.0 * r0_max * p
-        if not (e > 0.0 and disc >= 0.0):
-            return None
-        v_j = 0.5 * (e + math.sqrt(disc))
-        if not v_j >= target_v + BOUND_SLACK_V:
-            return None
-        if p > 0.0 and v_j < v_low:
-            v_low, where = v_j, str(piece.name)
-    if not math.isfinite(v_low):
-        return None
-    return VoltageBound(v_low - BOUND_SLACK_V, where, s_lo)
-
-
-class _Ends:
-    """One SOC table's range on intervals ``[lo, hi]`` with a fixed ``hi``: ``curve_range``'s
-    points (the value at ``lo``, the value at ``hi``, the knots inside, in that order), its
-    value and knot index at ``hi`` found once."""
-
-    __slots__ = ("hi_index", "hi_value", "xs", "ys")
-
-    def __init__(self, table: SocTable, hi: float) -> None:
-        self.xs, self.ys = table.soc, table.values
-        self.hi_value = _interp(hi, self.xs, self.ys)
-        self.hi_index = bisect.bisect_left(self.xs, hi)
-
-    def _lo(self, lo: float) -> tuple[float, int]:
-        xs, ys = self.xs, self.ys
-        k = bisect.bisect_right(xs, lo)  # the knots inside start here (and _interp's k)
-        if lo <= xs[0]:
-            return ys[0], k
-        if lo >= xs[-1]:
-            return ys[-1], k
-        x0, x1, y0, y1 = xs[k - 1], xs[k], ys[k - 1], ys[k]
-        return y0 + (y1 - y0) * (lo - x0) / (x1 - x0), k
-
-    def low(self, lo: float) -> float:
-        """``curve_range(table, lo, hi)[0]``: the same comparisons as ``min`` of its points."""
-        m, k = self._lo(lo)
-        if self.hi_value < m:
-            m = self.hi_value
-        inside = self.ys[k : self.hi_index]
-        if inside:
-            y = min(inside)
-            if y < m:
-                m = y
-        return m
-
-    def high(self, lo: float) -> float:
-        """``curve_range(table, lo, hi)[1]``: the same comparisons as ``max`` of its points."""
-        m, k = self._lo(lo)
-        if self.hi_value > m:
-            m = self.hi_value
-        inside = self.ys[k : self.hi_index]
-        if inside:
-            y = max(inside)
-            if y > m:
-                m = y
-        return m
-
-
-def _bound_on_tables(
-    pack: PackParams,
-    pieces: Sequence[_Piece],
-    s0: float,
-    multiplier: float,
-    target_v: float,
-    probe_s: float,
-) -> VoltageBound | None:
-    """:func:`rested_voltage_bound` of a cell whose curves are SOC tables: the same numbers,
-    with each curve's end at ``s0`` found once per route instead of once per piece, and only
-    the side of each range the bound uses (``min`` of a list is its first smallest element
-    whichever other elements are compared, so the value is the one ``curve_range`` gives)."""
-    cell = pack.cell
-    q = float(pack.capacity_as)
-    r_scale = pack.n_series / pack.n_parallel * (1.0 + pack.resistance_growth_frac)
-    floor_rc = float(cell.rc_soc_floor)
-    inv_eta = 1.0 / float(pack.converter_efficiency)
-    b = min(max(s0, floor_rc), 1.0)
-    tables = cast(
-        tuple[SocTable, SocTable, SocTable, SocTable],
-        (cell.voc_v, cell.r_series_ohm, cell.r_ts_ohm, cell.r_tl_ohm),
-    )  # the caller checked
-    ocv_t, r0_t = _Ends(tables[0], s0), _Ends(tables[1], s0)
-    rts_t, rtl_t = _Ends(tables[2], b), _Ends(tables[3], b)
-    charge = 0.0
-    i_prev = 0.0  # largest current bound so far [A]
-    v_low, where = math.inf, ""
-    s_lo = s0
-    for piece in pieces:
-        d = float(piece.duration_s)
-        if d <= 0.0:
-            continue
-        p = float(piece.power_w) * float(multiplier) * inv_eta
-        if not (math.isfinite(p) and p >= 0.0):
-            return None  # regeneration or a bad number: not bounded here
-        i_j = p / target_v
-        i_prev = max(i_prev, i_j)
-        charge += p * (d + probe_s) / target_v
-        unavail = _unavailable_max_as(pack, i_prev)
-        if unavail is None:
-            return None
-        s_lo = s0 - (charge + unavail) / q
-        if not s_lo > 0.0:
-            return None
-        a = min(max(s_lo, floor_rc), 1.0)
-        ocv_min = pack.n_series * ocv_t.low(s_lo)
-        r0_max = r_scale * max(r0_t.high(s_lo), RESISTANCE_FLOOR_OHM)
-        rrc_max = r_scale * (
-            max(rts_t.high(a), RESISTANCE_FLOOR_OHM) + max(rtl_t.high(a), RESISTANCE_FLOOR_OHM)
-        )
         e = ocv_min - i_prev * rrc_max
         disc = e * e - 4.0 * r0_max * p
         if not (e > 0.0 and disc >= 0.0):
