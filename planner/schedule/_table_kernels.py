@@ -279,3 +279,86 @@ def scan_envelope(
     for r in range(m):
         js[r] = idx[local[r]]
     return m
+
+
+@_jit
+def line_envelope(f0: FloatArray, f1: FloatArray, ts: FloatArray, js: IntArray) -> int:
+    """:func:`planner.schedule.table_envelope.line_envelope`: writes the breakpoints into
+    ``ts`` and the lowest lines into ``js``, returns how many lines (``ts`` holds one more
+    breakpoint than that only when no line is finite: then 0 lines, ``ts[0] = 0``). The same
+    order of the lines (by slope, steepest first, then value at 0, then index: ``lexsort``
+    as three stable sorts), the same crossings, the same hull sweep when they do not
+    increase."""
+    n = f0.shape[0]
+    a = np.empty(n)
+    b = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        a[i] = f0[i]
+        b[i] = f1[i] - f0[i]
+        if math.isfinite(a[i]) and math.isfinite(b[i]):
+            idx[count] = i
+            count += 1
+    ts[0] = 0.0
+    if count == 0:
+        return 0
+    idx = idx[:count]
+    # lexsort((idx, a[idx], -b[idx])): stable sorts by the keys, the primary last
+    order = idx[np.argsort(a[idx], kind="mergesort")]
+    neg = np.empty(count)
+    for q in range(count):
+        neg[q] = -b[order[q]]
+    order = order[np.argsort(neg, kind="mergesort")]
+    hull = np.empty(count, dtype=np.int64)
+    h = 0
+    for q in range(count):
+        if q == 0 or b[order[q]] != b[order[q - 1]]:
+            hull[h] = order[q]
+            h += 1
+    cross = np.empty(max(h - 1, 0))
+    for q in range(h - 1):
+        cross[q] = (a[hull[q + 1]] - a[hull[q]]) / (b[hull[q]] - b[hull[q + 1]])
+    increasing = True
+    for q in range(1, h - 1):
+        if not cross[q] > cross[q - 1]:
+            increasing = False
+            break
+    if not increasing:  # the convex-hull sweep (table_envelope._hull_sweep)
+        sweep = np.empty(h, dtype=np.int64)
+        starts = np.empty(h)
+        m = 0
+        for q in range(h):
+            i = hull[q]
+            start = -math.inf
+            while m > 0:
+                j = sweep[m - 1]
+                start = (a[i] - a[j]) / (b[j] - b[i])
+                if start <= starts[m - 1]:
+                    m -= 1
+                    start = -math.inf
+                    continue
+                break
+            sweep[m] = i
+            starts[m] = start
+            m += 1
+        hull = sweep[:m].copy()
+        h = m
+        cross = starts[1:m].copy()
+    # starts = [-inf, cross...]; k0 = last start <= 0, k1 = first start >= 1
+    k0 = 0
+    for q in range(h - 1):
+        if cross[q] <= 0.0:
+            k0 = q + 1
+    k1 = h
+    for q in range(h - 1):
+        if cross[q] >= 1.0:
+            k1 = q + 1
+            break
+    r = 1
+    for q in range(k0 + 1, k1):
+        ts[r] = cross[q - 1]
+        r += 1
+    for q in range(k0, k1):
+        js[q - k0] = hull[q]
+    return k1 - k0

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from planner.schedule import envelope_walk
+from planner.schedule.table_kernels import kernels
 from planner.types import BoolArray, FloatArray, IntArray
 
 __all__ = [
@@ -195,6 +196,18 @@ def line_envelope(f0: FloatArray, f1: FloatArray) -> tuple[list[float], list[int
     (a refinement window's lines nearly always are: the best point moves steadily along the
     window as t grows) and the crossings are the breakpoints, else the convex-hull sweep.
     """
+    kern = kernels()
+    if kern is not None:  # the same sort, crossings and sweep compiled (table_kernels)
+        x0 = np.ascontiguousarray(f0, dtype=np.float64)
+        x1 = np.ascontiguousarray(f1, dtype=np.float64)
+        ts, js = np.empty(x0.shape[0] + 1), np.empty(x0.shape[0], dtype=np.int64)
+        m = int(kern.line_envelope(x0, x1, ts, js))
+        return ts[: max(m, 1)].tolist(), js[:m].tolist()
+    return _numpy_line_envelope(f0, f1)
+
+
+def _numpy_line_envelope(f0: FloatArray, f1: FloatArray) -> tuple[list[float], list[int]]:
+    """:func:`line_envelope` in numpy."""
     a = np.asarray(f0, dtype=np.float64)
     with np.errstate(invalid="ignore"):  # inf − inf: a point out of the competition
         b = np.asarray(f1, dtype=np.float64) - a

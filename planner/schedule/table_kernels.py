@@ -44,6 +44,8 @@ def _warm(k: ModuleType) -> None:
     k.refine(u[0], u[1], u[0], u[1], cut[0], cut[1], gv, 1.0, 2.0, np.empty(3), np.empty((2, 3)))
     k.blend_min(u[0], u[1], 0.5)
     k.scan_envelope(u[0], u[1], cut[0], cut[1], np.empty(4), np.empty(4, dtype=np.int64))
+    k.line_envelope(np.array([1.0, 2.0, 0.5]), np.array([2.0, 0.0, 1.0]), np.empty(4),
+                    np.empty(3, dtype=np.int64))  # fmt: skip
     k.direct(u[0], u[1], u[0], u[1], cut[0], cut[1], 0.0, 1.5, 1.0, 1.0, 3.0, 3, gv,
              np.empty(3), np.empty(3))  # fmt: skip
 
@@ -53,5 +55,5 @@ _load = compiled_once("planner.schedule.table_kernels", _build)
 
 def kernels() -> ModuleType | None:
     """The compiled kernels (``scan``, ``refine``, ``blend_min``, ``direct``,
-    ``scan_envelope``), or None."""
+    ``scan_envelope``, ``line_envelope``), or None."""
     return _load()

@@ -3,8 +3,9 @@ the numpy path, to the last bit (issue 17, session 8).
 
 Both paths evaluate the same interpolant with the same floating-point operations in the same
 order, so everything a task's preparation holds (the scan, its cut-off flags, each node's
-winner, the scan envelopes, the classic best speed, the refinement windows) and every answer (scalar and
-vectorised best speeds, at nodes and inside intervals) must be equal with ``==``: no tolerance.
+winner, the scan envelopes, the classic best speed, the refinement windows and their lines)
+and every answer (scalar and vectorised best speeds, at nodes and inside intervals) must be
+equal with ``==``: no tolerance.
 The tasks include payloads and distances between the table's nodes, the payload axis' ends and
 the cut-off corner (low SOC, heavy, far), where the cut-off flags decide.
 """
@@ -108,3 +109,25 @@ def test_table_classic_best_speed_is_the_prepared_one(default_table: DeltaSocTab
         assert ref == given
         c = model._curves(w, d)
         assert (c.classic_speed_mps, c.classic_delta_soc) == (ref.speed_mps, ref.delta_soc)
+
+
+def test_compiled_line_envelope_is_the_numpy_one() -> None:
+    # random lines (crossings out of order: the hull sweep), rounded ones (equal slopes and
+    # values: the lexsort's ties), lines out of the competition (inf), and none
+    from planner.schedule import table_envelope
+
+    if kernels() is None:
+        pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
+    rng = np.random.default_rng(8)
+    for trial in range(600):
+        n = int(rng.integers(0, 40))
+        f0, f1 = rng.normal(size=n), rng.normal(size=n)
+        if trial % 3 == 0:
+            f0, f1 = np.round(f0, 1), np.round(f1, 1)
+        if trial % 5 == 0 and n:
+            f0[rng.integers(0, n)] = np.inf
+        if trial % 7 == 0:  # a refinement window's shape: the best point moving along it
+            x = np.linspace(-1.0, 1.0, n)
+            f0, f1 = (x - 0.3) ** 2, (x + 0.2) ** 2
+        got = table_envelope.line_envelope(f0, f1)
+        assert got == table_envelope._numpy_line_envelope(f0, f1), trial
