@@ -13,14 +13,17 @@ light requests stay fast while they run (docs/security.md, "A flood of requests"
   as long again for one). Past it the answer is 503 with ``Retry-After`` naming the setting, and
   the worker is **killed** (SIGKILL, by its pid) and replaced at the next request: nothing keeps
   burning CPU for an answer nobody will read.
-- **Start-up**: each worker is a one-process :class:`concurrent.futures.ProcessPoolExecutor`
-  (one per slot, so that one overdue computation can be killed alone), forked from a
-  ``forkserver`` that has imported the planner once (the service's own process has threads: it
-  is never forked). The forkserver starts with the service (``work_pool_prestart``), workers
-  on first use; the ΔSOC table and the settings are handed to each worker once, by its
-  initializer, never with a request. As with any ``multiprocessing`` start method but fork, a
-  script that creates the app must guard its entry point (``if __name__ == "__main__":``);
-  ``socplan serve`` and ``python -m api`` do.
+- **Start-up**: each worker is one process (one per slot, so that one overdue computation can
+  be killed alone), forked from a ``forkserver`` that has imported the planner once (the
+  service's own process has threads: it is never forked), and joined to the service by a socket
+  pair (:mod:`api.worker_wire`: one framed pickle each way per job, read and written on the
+  event loop). The forkserver starts with the service (``work_pool_prestart``), workers on
+  first use; the ΔSOC table and the settings are handed to each worker once, when it starts,
+  never with a request. As with any ``multiprocessing`` start method but fork, a script that
+  creates the app must guard its entry point (``if __name__ == "__main__":``); ``socplan
+  serve`` and ``python -m api`` do.
+- **A request that goes away** (its client disconnected) leaves its job to finish or reach its
+  deadline in the worker; the worker is taken by no other job until then.
 
 A job is a module-level function ``job(payload)`` (picklable by reference) that runs in the
 worker and returns a JSON-ready value; it reaches the table through :func:`worker_table`.
@@ -37,24 +40,17 @@ import logging
 import multiprocessing
 import os
 import signal
+import socket
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 
+from api import worker_wire
 from api.errors import ServiceBusy
-from api.worker_process import (
-    LOCAL_JOB,
-    Job,
-    init_worker,
-    raise_or_return,
-    run_job,
-    worker_table,
-)
+from api.worker_process import LOCAL_JOB, Job, raise_or_return, run_job, worker_table
 
 logger = logging.getLogger(__name__)
 logger.addHandler(logging.NullHandler())
@@ -96,24 +92,36 @@ def _forkserver_up() -> None:
 
 
 class _Slot:
-    """One worker process (a one-process executor) and its pid."""
+    """One worker process, its pid and the service's end of its socket."""
 
     def __init__(self, index: int) -> None:
         self.index = index
-        self.executor: ProcessPoolExecutor | None = None
+        self.process: Any = None  # a multiprocessing Process (forkserver)
+        self.sock: socket.socket | None = None
         self.pid: int | None = None
 
     def kill(self) -> None:
-        """SIGKILL the worker and drop its executor; the next use starts a new one."""
-        executor, pid = self.executor, self.pid
-        self.executor = self.pid = None
+        """SIGKILL the worker and close its socket; the next use starts a new one."""
+        process, sock, pid = self.process, self.sock, self.pid
+        self.process = self.sock = self.pid = None
         if pid is not None:
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        if executor is not None:
-            executor.shutdown(wait=False, cancel_futures=True)
+        if sock is not None:
+            sock.close()
+        if process is not None:  # its exit status, off the event loop
+            threading.Thread(
+                target=_reap, args=(process,), name="work-pool-reap", daemon=True
+            ).start()
+
+
+def _reap(process: Any) -> None:
+    """Wait for a killed worker's exit status (bounded), then free its handle."""
+    process.join(timeout=START_TIMEOUT_S)
+    if process.exitcode is not None:
+        process.close()
 
 
 class WorkPool:
@@ -194,26 +202,36 @@ class WorkPool:
                     return
             self._free.append(slot)
 
-    async def _start(self, slot: _Slot) -> ProcessPoolExecutor:
-        if slot.executor is None or slot.pid is None:
-            context = _context()
+    async def _start(self, slot: _Slot) -> socket.socket:
+        if slot.sock is None or slot.pid is None:
             table, settings = self._init_args()
-            slot.executor = ProcessPoolExecutor(
-                max_workers=1,
-                mp_context=context,
-                initializer=init_worker,
-                initargs=(table, settings, os.getpid()),
+            ours, theirs = socket.socketpair()
+            process = _context().Process(
+                target=worker_wire.serve,
+                args=(theirs, table, settings, os.getpid()),
+                name=f"socplan-worker-{slot.index}",
+                daemon=True,
             )
-            # The first submit forks the worker (a round trip to the forkserver, which may still
-            # be importing): in a thread, never on the event loop.
-            first = await run_in_threadpool(slot.executor.submit, os.getpid)
             try:
-                slot.pid = await asyncio.wait_for(asyncio.wrap_future(first), START_TIMEOUT_S)
-            except TimeoutError:
+                # A round trip to the forkserver (which may still be importing): in a thread,
+                # never on the event loop.
+                await run_in_threadpool(process.start)
+            except BaseException:
+                ours.close()
+                raise
+            finally:
+                theirs.close()  # the worker has its own copy
+            slot.process, slot.sock = process, ours
+            ours.setblocking(False)
+            try:
+                slot.pid = await asyncio.wait_for(worker_wire.receive(ours), START_TIMEOUT_S)
+            except (TimeoutError, worker_wire.WorkerGone):
+                slot.pid = process.pid
                 slot.kill()
-                raise BrokenProcessPool("the worker did not start") from None
+                raise worker_wire.WorkerGone("the worker did not start") from None
             logger.info("work pool: worker %d started (pid %d)", slot.index, slot.pid)
-        return slot.executor
+        assert slot.sock is not None
+        return slot.sock
 
     # -- the one entry point -----------------------------------------------------------------
 
@@ -231,21 +249,21 @@ class WorkPool:
         if self._closed:
             raise ServiceBusy("the service is shutting down")
         slot = await self._acquire(self.deadline_s)
-        try:
-            outcome = await self._run_in(slot, job, payload)
-        finally:
-            self._release(slot)
-        return raise_or_return(outcome)
+        # The exchange with the worker holds the slot until its answer is read (or the deadline
+        # kills the worker), even when the request goes away: a later job must never read an
+        # earlier job's answer from the socket.
+        exchange = asyncio.ensure_future(self._run_in(slot, job, payload))
+        exchange.add_done_callback(lambda _: self._release(slot))
+        exchange.add_done_callback(_retrieve)  # the request that went away reads no error
+        return raise_or_return(await asyncio.shield(exchange))
 
     async def _run_in(self, slot: _Slot, job: Job, payload: Any) -> tuple[str, Any]:
         name = getattr(job, "__name__", repr(job))
         try:
-            executor = await self._start(slot)
+            sock = await self._start(slot)
             t0 = time.monotonic()
-            future = asyncio.wrap_future(executor.submit(run_job, job, payload))
-            future.add_done_callback(_retrieve)  # a killed worker's error is expected
-            outcome: tuple[str, Any] = await asyncio.wait_for(
-                asyncio.shield(future), self.deadline_s
+            outcome: tuple[Any, ...] = await asyncio.wait_for(
+                _exchange(sock, (job, payload)), self.deadline_s
             )
         except TimeoutError:
             pid = slot.pid
@@ -263,14 +281,17 @@ class WorkPool:
                 "and was stopped; retry later or send a smaller request",
                 retry_after_s=max(1, round(self.deadline_s / 4)),
             ) from None
-        except BrokenProcessPool as exc:
+        except (worker_wire.WorkerGone, OSError) as exc:
             slot.kill()
             self.stats["crashed"] += 1
             logger.error("work pool: worker %d died during %s: %s", slot.index, name, exc)
             raise ServiceBusy("the worker computing this request died; retry") from None
+        if outcome[0] == "raised":  # not a request error: the service's 500, as in process
+            logger.error("work pool: %s raised in worker %d:\n%s", name, slot.index, outcome[2])
+            raise outcome[1]
         self.stats["done"] += 1
         logger.debug("work pool: %s in %.3f s", name, time.monotonic() - t0)
-        return outcome
+        return (outcome[0], outcome[1])
 
     def worker_pids(self) -> list[int]:
         """Pids of the worker processes started and not killed."""
@@ -287,6 +308,13 @@ class WorkPool:
             waiter.cancel()
         for slot in slots:
             slot.kill()
+
+
+async def _exchange(sock: socket.socket, message: Any) -> tuple[Any, ...]:
+    """One job: its message to the worker, the worker's answer back."""
+    await worker_wire.send(sock, message)
+    answer: tuple[Any, ...] = await worker_wire.receive(sock)
+    return answer
 
 
 def _retrieve(future: asyncio.Future[Any]) -> None:

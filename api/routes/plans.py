@@ -95,7 +95,9 @@ async def create_plan(body: PlanRequest, request: Request) -> Response:
         # About a millisecond of CPU: cheaper on the event loop than a thread-pool round trip.
         return _create_plan(body, ctx, store, request)
     result = await compute(request.app.state, plan_job, (body, ctx.safety, ctx.soc, ctx.table_path))
-    return await run_in_threadpool(_store_plan, body, ctx.annotate(result), store, request)
+    # Stored on the event loop as an inline plan is (about a millisecond: the encoding and the
+    # committed insert); a thread-pool round trip cost more CPU than it kept off the loop.
+    return _store_plan(body, ctx.annotate(result), store, request)
 
 
 # The body is validated from its bytes when it is valid JSON (api.json_body_route); any other

@@ -96,6 +96,83 @@ def test_a_full_queue_is_503_naming_the_setting_before_any_work() -> None:
     assert stats["queue_full"] == 1 and stats["done"] == 3
 
 
+def test_concurrent_jobs_each_get_their_own_answer() -> None:
+    # 2 workers, 40 jobs at once: every answer must be its own job's (one socket per worker,
+    # one job at a time on it)
+    async def scenario() -> tuple[list[Any], dict[str, int]]:
+        pool = _pool(size=2, queue_max=40)
+        try:
+            answers = await asyncio.gather(*(pool.run(abs, -i) for i in range(40)))
+            return list(answers), dict(pool.stats)
+        finally:
+            pool.close()
+
+    answers, stats = asyncio.run(scenario())
+    assert answers == list(range(40))
+    assert stats["done"] == 40 and stats["queue_full"] == 0
+
+
+def test_a_request_that_goes_away_keeps_its_worker_until_its_answer_is_read() -> None:
+    # The request of a 1 s job is cancelled (its client went away) while the worker runs it:
+    # the worker finishes that job, and the next job must read its own answer, not the
+    # abandoned one, and must not start before the abandoned one ended.
+    async def scenario() -> tuple[Any, float, dict[str, int]]:
+        pool = _pool(size=1)
+        try:
+            await pool.run(abs, 0)  # worker up
+            t0 = time.monotonic()
+            abandoned = asyncio.ensure_future(pool.run(time.sleep, 1.0))
+            await _until(lambda: not pool._free)  # the worker took it
+            abandoned.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await abandoned
+            answer = await pool.run(abs, -5)
+            return answer, time.monotonic() - t0, dict(pool.stats)
+        finally:
+            pool.close()
+
+    answer, took, stats = asyncio.run(scenario())
+    assert answer == 5  # its own answer (the abandoned job's is None)
+    assert took >= 1.0  # it waited for the abandoned second of work
+    assert stats["done"] == 3
+
+
+def test_an_error_that_is_not_the_requests_is_raised_in_the_service() -> None:
+    # int("x") raises ValueError in the worker: not a request error (run_job returns those as
+    # data), so the service raises it as in-process code would (the server's 500)
+    async def scenario() -> tuple[BaseException, Any]:
+        pool = _pool(size=1)
+        try:
+            with pytest.raises(ValueError) as info:
+                await pool.run(int, "x")
+            return info.value, await pool.run(abs, -2)  # the worker goes on
+        finally:
+            pool.close()
+
+    raised, after = asyncio.run(scenario())
+    assert "invalid literal" in str(raised) and after == 2
+
+
+def test_a_worker_that_dies_mid_job_is_503_and_replaced() -> None:
+    async def scenario() -> tuple[ServiceBusy, int, int, Any, dict[str, int]]:
+        pool = _pool(size=1)
+        try:
+            await pool.run(abs, 0)
+            (first,) = pool.worker_pids()
+            with pytest.raises(ServiceBusy) as info:
+                await pool.run(os._exit, 3)  # the worker ends without an answer
+            again = await pool.run(abs, -6)
+            (second,) = pool.worker_pids()
+            return info.value, first, second, again, dict(pool.stats)
+        finally:
+            pool.close()
+
+    busy, first, second, again, stats = asyncio.run(scenario())
+    assert "died" in str(busy)
+    assert again == 6 and second != first and _gone(first)
+    assert stats["crashed"] == 1 and stats["done"] == 2
+
+
 # -- through the service --------------------------------------------------------------------
 
 
