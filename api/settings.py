@@ -155,7 +155,7 @@ class Settings(BaseSettings):
         "fleet plans); default min(2, CPUs); 0 computes them in the service's thread pool.",
     )
     work_queue_max: int = _count(
-        16,
+        64,  # a burst of 20 exact plans (a dispatcher re-planning 20 vehicles) must not be refused
         "Heavy requests that may wait for a free worker; one more gets 503.",
         least=0,
         most=10_000,

@@ -107,7 +107,20 @@ BODIES: dict[str, dict[str, Any]] = {
     "replan-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
     "fresh-047": {"tasks": TABLE_IX_TASKS, "initial_soc": 0.47, "policy": "hlf"},
     "optimal-replan": {"tasks": TWELVE_TASKS, "initial_soc": 0.6, "policy": "optimal"},
+    # the floors of the two ways a plan is computed (not in the default --bodies): 2 tasks on
+    # the event loop, and the same 2 tasks through the work pool (policy optimal)
+    "hlf-2": {"tasks": TABLE_IX_TASKS[:2], "initial_soc": 1.0, "policy": "hlf"},
+    "optimal-2": {"tasks": TABLE_IX_TASKS[:2], "initial_soc": 1.0, "policy": "optimal"},
 }
+#: The bodies measured unless ``--bodies`` says otherwise.
+DEFAULT_BODIES = (
+    "all-go",
+    "table-ix-047",
+    "optimal-12",
+    "replan-047",
+    "fresh-047",
+    "optimal-replan",
+)
 #: Bodies with values drawn anew for every request (only with ``--arrivals poisson``: wrk
 #: writes each request's body): the template, and each placeholder's range (uniform).
 #: ``replan-047``: a vehicle's next plan of tasks the service has planned before, from its new
@@ -278,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="also run the service of this git ref (a temporary worktree) first: before/after",
     )
-    ap.add_argument("--bodies", default=",".join(BODIES), help="comma-separated body names")
+    ap.add_argument("--bodies", default=",".join(DEFAULT_BODIES), help="comma-separated body names")
     ap.add_argument(
         "--rounds",
         type=int,
