@@ -33,6 +33,8 @@ computation gives (``tests/planner/test_chain_memo.py`` compares whole plans wit
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import threading
 from collections import OrderedDict
 from collections.abc import Iterator, Sequence
@@ -84,21 +86,27 @@ def _task_key(task: Task) -> tuple[Any, ...]:
     return ("object", id(task))  # another kind of task: by identity (kept by its nodes)
 
 
-def _safety_key(safety: Any) -> tuple[Any, ...] | None:
-    """The contents of a bound :class:`planner.safety.SafetyInputs` (its model by identity),
-    or None when there is none; raises TypeError for a rule that cannot be keyed."""
+def _safety_key(safety: Any) -> tuple[Any, ...]:
+    """The contents of a bound :class:`planner.safety.SafetyInputs`: every field, its model by
+    identity (``()`` for no rule); raises TypeError for a rule that cannot be keyed."""
     if safety is None:
         return ()
     from planner.safety import SafetyInputs
 
     if type(safety) is not SafetyInputs:
         raise TypeError("not keyed")
-    key = (
-        safety.policy, safety.sigma_soc, safety.correction, safety.blocked_reason,
-        id(safety.model), safety.resistance_factor,
-    )  # fmt: skip
+    key = tuple(
+        id(safety.model) if name == "model" else getattr(safety, name) for name in _safety_fields()
+    )
     hash(key)
     return key
+
+
+@functools.cache
+def _safety_fields() -> tuple[str, ...]:
+    from planner.safety import SafetyInputs
+
+    return tuple(f.name for f in dataclasses.fields(SafetyInputs))
 
 
 class SharedRows:
