@@ -12,10 +12,11 @@ service's table model (exactly a :class:`TableCostModel`) a DP is remembered by 
   earlier request filled, and each group's answer (:meth:`SubsetDP.best_of`);
 - the same request again finds both.
 
-The memo is bounded by the bytes its DPs hold (:data:`MEMO_BYTES` per model, the least recently
-used dropped first) and by :data:`MEMO_MODELS` models; each model is kept beside its DPs, so a
-reused ``id`` cannot match. A DP is filled under its own lock (the service plans in several
-threads); a subset once filled never changes, so readers of a filled group need no lock.
+The memo is bounded by the bytes its DPs hold (:data:`MEMO_BYTES` per model) and by
+:data:`MEMO_MODELS` models, the least recently used dropped first in both; each model is kept
+beside its DPs, so a reused ``id`` cannot match. A DP is filled under its own lock (the service
+plans in several threads); a subset once filled never changes, so readers of a filled group
+need no lock.
 
 Any other cost model keeps the request-local sharing: the last DPs of this thread, matched by
 the identity of the cost model, the task list and each of its tasks.
@@ -99,11 +100,12 @@ def _remembered(cost: TableCostModel, tasks: Sequence[Task], soc0: float, mode: 
     """The remembered DP of these inputs, or a new empty one, remembered from now on."""
     key: _DPKey = (mode, float(soc0), _tasks_key(tasks))
     with _MEMO_LOCK:
-        memo = _MEMO.get(id(cost))
+        memo = _MEMO.pop(id(cost), None)  # put back last: the least recently used goes first
         if memo is None or memo.cost is not cost:
             if len(_MEMO) >= MEMO_MODELS:
                 _MEMO.pop(next(iter(_MEMO)))
-            memo = _MEMO[id(cost)] = _ModelMemo(cost)
+            memo = _ModelMemo(cost)
+        _MEMO[id(cost)] = memo
         dp = memo.dps.get(key)
         if dp is not None:
             memo.dps.move_to_end(key)

@@ -100,11 +100,14 @@ def test_memo_is_bounded_and_keeps_its_models(
     assert dropped is not kept[0]
     np.testing.assert_array_equal(dropped.value, kept[0].value)
     np.testing.assert_array_equal(dropped.last, kept[0].last)
-    # models: at most MEMO_MODELS, each entry holding its own model object
+    # models: at most MEMO_MODELS, the least recently used dropped (``cost``, asked between
+    # the others, stays), each entry holding its own model object
     others = [TableCostModel(default_table) for _ in range(sm.MEMO_MODELS + 1)]
     for other in others:
         sm.shared_dp(other, _request(specs[1][:4], "m"), 0.8, "max")
-    assert len(sm._MEMO) <= sm.MEMO_MODELS
+        assert sm.shared_dp(cost, _request(specs[-1], "s"), 0.8, "max") is kept[-1]
+        assert len(sm._MEMO) <= sm.MEMO_MODELS
+    assert sm.memo_bytes(others[0]) == 0  # the least recently used model went first
     assert all(entry.cost is not None and id(entry.cost) == k for k, entry in sm._MEMO.items())
     assert sm.memo_bytes(others[-1]) > 0
 
