@@ -88,6 +88,19 @@ def install_middleware(app: FastAPI, settings: Settings) -> None:
     )
 
 
+def preload_kernels() -> None:
+    """Compile the planner's numba kernels, or load them from their disk cache, in this process
+    (:mod:`planner.schedule.kernels_preload`; once per process, nothing without numba).
+
+    Otherwise the first plan of a task never seen loads them on the event loop: measured at
+    d805884 on the loaded 2-CPU machine, that first plan took 3.0 s of wall time from the
+    cache and 75 s (39 s of CPU) in a fresh checkout, and every other request waited behind it.
+    """
+    t0 = time.perf_counter()
+    importlib.import_module("planner.schedule.kernels_preload")
+    logger.info("planner kernels ready in %.2f s", time.perf_counter() - t0)
+
+
 def work_pool(app: FastAPI, settings: Settings) -> Any:
     """The app's :class:`api.workers.WorkPool` (None when ``work_pool_size`` is 0). Its workers
     start on first use and get the table the app holds then."""
@@ -295,6 +308,8 @@ def create_app(
         fleet.recover(skip=set(vehicles or {}))
         for vehicle_id, (connection, options) in _vehicle_specs(vehicles).items():
             fleet.register(vehicle_id, connection, options)
+        if settings.preload_kernels:
+            preload_kernels()  # before the forkserver: it then finds them in the disk cache
         app.state.work_pool = work_pool(app, settings)
         if app.state.work_pool is not None and settings.work_pool_prestart:
             app.state.work_pool.prestart()

@@ -171,6 +171,12 @@ class Settings(BaseSettings):
         description="Start the workers' forkserver with the service (it imports the planner "
         "once, 1–3 s of CPU), so the first heavy request does not wait for it.",
     )
+    preload_kernels: bool = Field(
+        default=True,
+        description="Load the planner's compiled kernels (numba) at start-up, before the first "
+        "request: 1–4 s from their disk cache, about 20 s when they are first compiled. Off, "
+        "the first plan of a new task pays it on the event loop and every request waits.",
+    )
     plans_max_kept: int = _count(
         10_000,
         "Stored plans kept; beyond it the oldest that no execution refers to are removed (0: "
