@@ -52,7 +52,7 @@ from planner.safety.voltage_ranges import (
     BOUND_SLACK_V,
     VoltageBound,
     curve_range,
-    unavailable_max_as,
+    lower_bound_walk,
 )
 from planner.safety.voltage_ranges import Piece as _Piece
 
@@ -93,51 +93,18 @@ def rested_voltage_bound(
     tables = (cell.voc_v, cell.r_series_ohm, cell.r_ts_ohm, cell.r_tl_ohm)
     if all(type(c) is SocTable for c in tables):
         return bound_on_tables(pack, pieces, s0, multiplier, target_v, probe_s)
-    q = float(pack.capacity_as)
-    r_scale = pack.n_series / pack.n_parallel * (1.0 + pack.resistance_growth_frac)
-    floor_rc = float(cell.rc_soc_floor)
-    inv_eta = 1.0 / float(pack.converter_efficiency)
-    charge = 0.0
-    i_prev = 0.0  # largest current bound so far [A]
-    v_low, where = math.inf, ""
-    for piece in pieces:
-        d = float(piece.duration_s)
-        if d <= 0.0:
-            continue
-        p = float(piece.power_w) * float(multiplier) * inv_eta
-        if not (math.isfinite(p) and p >= 0.0):
-            return None  # regeneration or a bad number: not bounded here
-        i_j = p / target_v
-        i_prev = max(i_prev, i_j)
-        charge += p * (d + probe_s) / target_v
-        unavail = unavailable_max_as(pack, i_prev)
-        if unavail is None:
-            return None
-        s_lo = s0 - (charge + unavail) / q
-        if not s_lo > 0.0:
-            return None
+    b = min(max(s0, float(cell.rc_soc_floor)), 1.0)
+
+    def ranges(s_lo: float, a: float) -> tuple[float, float, float, float] | None:
         ocv = curve_range(cell.voc_v, s_lo, s0)
         r0 = curve_range(cell.r_series_ohm, s_lo, s0)
-        a, b = min(max(s_lo, floor_rc), 1.0), min(max(s0, floor_rc), 1.0)
         rts = curve_range(cell.r_ts_ohm, a, b)
         rtl = curve_range(cell.r_tl_ohm, a, b)
         if ocv is None or r0 is None or rts is None or rtl is None:
             return None
-        ocv_min = pack.n_series * ocv[0]
-        r0_max = r_scale * max(r0[1], RESISTANCE_FLOOR_OHM)
-        rrc_max = r_scale * (max(rts[1], RESISTANCE_FLOOR_OHM) + max(rtl[1], RESISTANCE_FLOOR_OHM))
-        e = ocv_min - i_prev * rrc_max
-        disc = e * e - 4.0 * r0_max * p
-        if not (e > 0.0 and disc >= 0.0):
-            return None
-        v_j = 0.5 * (e + math.sqrt(disc))
-        if not v_j >= target_v + BOUND_SLACK_V:
-            return None
-        if p > 0.0 and v_j < v_low:
-            v_low, where = v_j, str(piece.name)
-    if not math.isfinite(v_low):
-        return None
-    return VoltageBound(v_low - BOUND_SLACK_V, where, s_lo)
+        return ocv[0], r0[1], rts[1], rtl[1]
+
+    return lower_bound_walk(pack, pieces, s0, multiplier, target_v, probe_s, ranges)
 
 
 def rested_voltage_upper(

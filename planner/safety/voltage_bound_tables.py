@@ -6,19 +6,11 @@ re-plan computes a bound for every new row). Pure computation.
 from __future__ import annotations
 
 import bisect
-import math
 from collections.abc import Sequence
 from typing import cast
 
 from planner.battery.parameters import PackParams, SocTable
-from planner.battery.parameters.cell import RESISTANCE_FLOOR_OHM
-from planner.safety.voltage_ranges import (
-    BOUND_SLACK_V,
-    Piece,
-    VoltageBound,
-    interp_linear,
-    unavailable_max_as,
-)
+from planner.safety.voltage_ranges import Piece, VoltageBound, interp_linear, lower_bound_walk
 
 __all__ = ["bound_on_tables"]
 
@@ -83,52 +75,15 @@ def bound_on_tables(
     the side of each range the bound uses (``min`` of a list is its first smallest element
     whichever other elements are compared, so the value is the one ``curve_range`` gives)."""
     cell = pack.cell
-    q = float(pack.capacity_as)
-    r_scale = pack.n_series / pack.n_parallel * (1.0 + pack.resistance_growth_frac)
-    floor_rc = float(cell.rc_soc_floor)
-    inv_eta = 1.0 / float(pack.converter_efficiency)
-    b = min(max(s0, floor_rc), 1.0)
+    b = min(max(s0, float(cell.rc_soc_floor)), 1.0)
     tables = cast(
         tuple[SocTable, SocTable, SocTable, SocTable],
         (cell.voc_v, cell.r_series_ohm, cell.r_ts_ohm, cell.r_tl_ohm),
     )  # the caller checked
     ocv_t, r0_t = _Ends(tables[0], s0), _Ends(tables[1], s0)
     rts_t, rtl_t = _Ends(tables[2], b), _Ends(tables[3], b)
-    charge = 0.0
-    i_prev = 0.0  # largest current bound so far [A]
-    v_low, where = math.inf, ""
-    s_lo = s0
-    for piece in pieces:
-        d = float(piece.duration_s)
-        if d <= 0.0:
-            continue
-        p = float(piece.power_w) * float(multiplier) * inv_eta
-        if not (math.isfinite(p) and p >= 0.0):
-            return None  # regeneration or a bad number: not bounded here
-        i_j = p / target_v
-        i_prev = max(i_prev, i_j)
-        charge += p * (d + probe_s) / target_v
-        unavail = unavailable_max_as(pack, i_prev)
-        if unavail is None:
-            return None
-        s_lo = s0 - (charge + unavail) / q
-        if not s_lo > 0.0:
-            return None
-        a = min(max(s_lo, floor_rc), 1.0)
-        ocv_min = pack.n_series * ocv_t.low(s_lo)
-        r0_max = r_scale * max(r0_t.high(s_lo), RESISTANCE_FLOOR_OHM)
-        rrc_max = r_scale * (
-            max(rts_t.high(a), RESISTANCE_FLOOR_OHM) + max(rtl_t.high(a), RESISTANCE_FLOOR_OHM)
-        )
-        e = ocv_min - i_prev * rrc_max
-        disc = e * e - 4.0 * r0_max * p
-        if not (e > 0.0 and disc >= 0.0):
-            return None
-        v_j = 0.5 * (e + math.sqrt(disc))
-        if not v_j >= target_v + BOUND_SLACK_V:
-            return None
-        if p > 0.0 and v_j < v_low:
-            v_low, where = v_j, str(piece.name)
-    if not math.isfinite(v_low):
-        return None
-    return VoltageBound(v_low - BOUND_SLACK_V, where, s_lo)
+
+    def ranges(s_lo: float, a: float) -> tuple[float, float, float, float]:
+        return ocv_t.low(s_lo), r0_t.high(s_lo), rts_t.high(a), rtl_t.high(a)
+
+    return lower_bound_walk(pack, pieces, s0, multiplier, target_v, probe_s, ranges)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -18,13 +19,16 @@ from planner.battery.parameters import (
     SocTable,
     UsableCapacityTable,
 )
+from planner.battery.parameters.cell import RESISTANCE_FLOOR_OHM
 
 __all__ = [
     "BOUND_SLACK_V",
     "Piece",
+    "Ranges",
     "VoltageBound",
     "curve_range",
     "interp_linear",
+    "lower_bound_walk",
     "unavailable_max_as",
 ]
 
@@ -114,3 +118,69 @@ def unavailable_max_as(pack: PackParams, current_a: float) -> float | None:
         fr += [f for x, f in zip(xs, ys, strict=True) if x <= r_max]
         return (1.0 - min(fr)) * pack.capacity_as
     return None
+
+
+#: The cell's ranges the lower bound needs on the SOC interval of one piece, given its lowest
+#: SOC_eff ``s_lo`` and ``a`` (``s_lo`` clamped to the RC curves' floor): the OCV's minimum on
+#: ``[s_lo, s0]``, the series resistance's maximum there, and the two RC resistances' maxima on
+#: ``[a, b]`` [V, Ω, Ω, Ω]; None when a range is not known in closed form.
+Ranges = Callable[[float, float], tuple[float, float, float, float] | None]
+
+
+def lower_bound_walk(
+    pack: PackParams,
+    pieces: Sequence[Piece],
+    s0: float,
+    multiplier: float,
+    target_v: float,
+    probe_s: float,
+    ranges: Ranges,
+) -> VoltageBound | None:
+    """The walk of :func:`planner.safety.voltage_bound.rested_voltage_bound` along the route,
+    the cell's ranges on each piece's SOC interval given by ``ranges`` (the generic
+    ``curve_range``, or the SOC tables' quicker look-ups with the same numbers)."""
+    cell = pack.cell
+    q = float(pack.capacity_as)
+    r_scale = pack.n_series / pack.n_parallel * (1.0 + pack.resistance_growth_frac)
+    floor_rc = float(cell.rc_soc_floor)
+    inv_eta = 1.0 / float(pack.converter_efficiency)
+    floor_ohm = RESISTANCE_FLOOR_OHM
+    charge = 0.0
+    i_prev = 0.0  # largest current bound so far [A]
+    v_low, where = math.inf, ""
+    s_lo = s0
+    for piece in pieces:
+        d = float(piece.duration_s)
+        if d <= 0.0:
+            continue
+        p = float(piece.power_w) * float(multiplier) * inv_eta
+        if not (math.isfinite(p) and p >= 0.0):
+            return None  # regeneration or a bad number: not bounded here
+        i_j = p / target_v
+        i_prev = max(i_prev, i_j)
+        charge += p * (d + probe_s) / target_v
+        unavail = unavailable_max_as(pack, i_prev)
+        if unavail is None:
+            return None
+        s_lo = s0 - (charge + unavail) / q
+        if not s_lo > 0.0:
+            return None
+        got = ranges(s_lo, min(max(s_lo, floor_rc), 1.0))
+        if got is None:
+            return None
+        ocv_low, r0_high, rts_high, rtl_high = got
+        ocv_min = pack.n_series * ocv_low
+        r0_max = r_scale * max(r0_high, floor_ohm)
+        rrc_max = r_scale * (max(rts_high, floor_ohm) + max(rtl_high, floor_ohm))
+        e = ocv_min - i_prev * rrc_max
+        disc = e * e - 4.0 * r0_max * p
+        if not (e > 0.0 and disc >= 0.0):
+            return None
+        v_j = 0.5 * (e + math.sqrt(disc))
+        if not v_j >= target_v + BOUND_SLACK_V:
+            return None
+        if p > 0.0 and v_j < v_low:
+            v_low, where = v_j, str(piece.name)
+    if not math.isfinite(v_low):
+        return None
+    return VoltageBound(v_low - BOUND_SLACK_V, where, s_lo)
