@@ -4,21 +4,12 @@ installed; see that module for what they compute and why their answers are the n
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any, TypeVar, cast
 
-import numba  # type: ignore[import-untyped,unused-ignore]
 import numpy as np
 
 from planner.schedule import envelope_walk
+from planner.schedule._numba_jit import jit as _jit
 from planner.types import BoolArray, FloatArray, IntArray
-
-_njit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def _jit(fn: F) -> F:
-    return cast(F, _njit(fn))
 
 
 @_jit
