@@ -8,9 +8,9 @@ big-endian length and that many bytes of pickle (the highest protocol).
 The service's side is asynchronous (:func:`send` and :func:`receive` on the event loop, with a
 non-blocking socket): no executor thread and no queue feeder thread stand between a request and
 its worker, so a job costs one pickle, one socket write and one wake-up each way. Measured in
-process (a 1.7 kB payload, a one-process ``ProcessPoolExecutor`` against this wire, 500 round
-trips of an identity job): 0.63 against 0.26 ms of the service's CPU per job, 0.24 against
-0.18 ms of the worker's (docs/scaling.md, "The work pool (session 8)").
+process (``benchmarks/bench_pool.py``, an identity job, a one-process ``ProcessPoolExecutor``
+against this wire, quiet machine): 0.92 against 0.46 ms of the service's CPU per job, 0.34
+against 0.30 ms of the worker's (docs/scaling.md, "The work pool (session 8)").
 
 The worker's side is blocking (:func:`serve`): a worker runs one job at a time.
 """
