@@ -7,7 +7,10 @@ the payload alone. :func:`task_segments` takes those five columns from a one-row
 :func:`segment_table` of the payload, kept per airframe and mission, and computes the two
 cruise columns as :func:`segment_table` does (the same numpy operations on arrays, element by
 element), so its durations, powers and feasibility are :func:`segment_table`'s to the last bit
-(``tests/planner/drone/test_task_segments.py``). Pure computation.
+(``tests/planner/drone/test_task_segments.py``). :func:`task_segment_row` is the same row at
+one speed in Python floats: only the two ``**`` of the rotor speed stay numpy calls (numpy's
+``pow`` differs from ``math.pow`` in the last bit for some arguments; on an array of any length
+it gives the same bits element by element). Pure computation.
 """
 
 from __future__ import annotations
@@ -23,13 +26,13 @@ from planner.drone.power import _omega_h, _poly
 from planner.drone.profile import segment_table
 from planner.types import BoolArray, FloatArray
 
-__all__ = ["task_segments"]
+__all__ = ["task_segment_row", "task_segments"]
 
 #: Payloads whose fixed columns are kept (≈ 0.2 kB each; cleared when full), each entry with
 #: its airframe and mission objects (an ``id`` reused by another object never matches).
 _FIXED_MAX = 1024
 _CRUISE = (1, 5)  # cruise out (loaded), cruise back (empty)
-_Fixed = tuple[Airframe, DeliveryMission, FloatArray, FloatArray, bool]
+_Fixed = tuple[Airframe, DeliveryMission, FloatArray, FloatArray, bool, list[float], list[float]]
 _FIXED: dict[tuple[int, int, float], _Fixed] = {}
 _LOCK = threading.Lock()
 
@@ -44,7 +47,8 @@ def _fixed(af: Airframe, mission: DeliveryMission, w: float) -> _Fixed:
     durations, powers, _, feasible = segment_table(
         af, np.array([w]), np.array([0.0]), np.array([1.0]), mission
     )
-    hit = (af, mission, durations[0].copy(), powers[0].copy(), bool(feasible[0]))
+    d_row, p_row = durations[0].copy(), powers[0].copy()
+    hit = (af, mission, d_row, p_row, bool(feasible[0]), d_row.tolist(), p_row.tolist())
     with _LOCK:
         if len(_FIXED) >= _FIXED_MAX:
             _FIXED.clear()
@@ -68,7 +72,7 @@ def task_segments(
     if not (valid and bool(np.isfinite(speed).all()) and bool((speed > 0).all())):
         durations, powers, _, feasible = segment_table(af, w, d, speed, mission)  # raises
         return durations, powers, feasible
-    _, _, d_row, p_row, fixed_ok = _fixed(af, mission, w)
+    _, _, d_row, p_row, fixed_ok, _, _ = _fixed(af, mission, w)
     n = speed.shape[0]
     t_h = np.full(n, d) / speed
     om = np.empty((n, 2))
@@ -85,3 +89,36 @@ def task_segments(
         powers[:, col] = np.where(over[:, k], np.nan, cruise[:, k])
     ok: BoolArray = np.asarray(~over.any(axis=1) if fixed_ok else np.zeros(n, dtype=bool))
     return durations, powers, ok
+
+
+def task_segment_row(
+    af: Airframe, payload_kg: float, distance_m: float, speed_mps: float, mission: DeliveryMission
+) -> tuple[list[float], list[float]] | None:
+    """:func:`task_segments` at one speed: the row's ``(durations_s, powers_w)`` as lists of
+    7 floats, None when the task is infeasible at that speed (payload [kg], one-way distance
+    [m], cruise speed [m/s], each finite and ≥ 0, the speed > 0). The same floating-point
+    operations as :func:`segment_table`'s in the same order (``_omega_h``, ``_poly``): Python
+    floats round ``+ − × ÷`` and ``sqrt`` as numpy does; the ``**`` are numpy's, on arrays."""
+    w, d, v = float(payload_kg), float(distance_m), float(speed_mps)
+    _, _, _, _, fixed_ok, d_row, p_row = _fixed(af, mission, w)
+    if not fixed_ok:
+        return None
+    t_h = d / v
+    rho = af.air_density_kg_m3
+    drag = rho**2 * af.cd_af_m2**2 * float((np.array([v]) ** 4)[0])
+    g = af.gravity_m_s2
+    loaded, empty = (af.empty_mass_kg + w) * g, (af.empty_mass_kg + 0.0) * g
+    sums = np.array([4.0 * (loaded * loaded) + drag, 4.0 * (empty * empty) + drag])
+    roots = (sums**0.25).tolist()
+    den = math.sqrt(af.rotor_radius_m**2 * rho * af.disk_area_m2 * af.thrust_coefficient)
+    durations, powers = list(d_row), list(p_row)
+    for col, root in zip(_CRUISE, roots, strict=True):
+        om = root / den
+        if om > af.omega_max_rad_s and t_h > 0:
+            return None
+        r = 0.0
+        for c in reversed(af.power_poly_w):  # Horner, as _poly
+            r = r * om + c
+        durations[col] = t_h
+        powers[col] = af.n_rotors * r
+    return durations, powers

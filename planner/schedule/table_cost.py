@@ -30,15 +30,10 @@ import numpy as np
 
 from planner.errors import InfeasibleError, OutOfTableError, ParameterError
 from planner.schedule.cost import TaskCost
-from planner.schedule.recovery import (
-    TaskSplit,
-    relaxation_time_s,
-    unavailable_fraction,
-    unavailable_rows,
-)
+from planner.schedule.recovery import TaskSplit, relaxation_time_s, unavailable_fraction
+from planner.schedule.recovery_one import unavailable_row_one
 from planner.schedule.table_best import TableBest
-from planner.schedule.table_curves import _REFINE_POINTS, _SCAN_POINTS
-from planner.schedule.table_envelope import Curves
+from planner.schedule.table_curves import _SCAN_POINTS
 from planner.schedule.tasks import Task
 from planner.table import SocTable
 from planner.types import BoolArray, FloatArray
@@ -48,8 +43,6 @@ __all__ = ["TableCostModel"]
 #: Task splits kept per table (≈ 0.2 kB each): a fleet search of 5 vehicles × 30 tasks asks
 #: about 4000 distinct (task, speed) pairs, each a delivery-profile computation of ~1 ms.
 _SPLIT_CACHE = 16384
-_SPLIT_BLOCK = 16  # window speeds whose splits are computed together
-_WINDOW_SPLIT_CACHE = 4096  # blocks of splits kept per table (≈ 3 kB each)
 #: Scalar answers remembered per prepared task, by start SOC (≈ 0.1 kB each; cleared when
 #: full): a request asks the same task from the same SOC in several chains and walks (the
 #: fresh battery's from SOC 1.0 on), and a re-plan of the same tasks asks them again.
@@ -73,11 +66,6 @@ class TableCostModel(TableBest):
         super().__init__(table)
         self._splits: OrderedDict[tuple[float, float, float], TaskSplit] = OrderedDict()
         self._relax_s: float | None = None
-        self._window_splits: OrderedDict[
-            tuple[float, float, int, int], list[tuple[float, float, float, float] | None]
-        ] = OrderedDict()
-        self._speeds_of_window: dict[tuple[float, float, int], FloatArray] = {}
-        self._asked_near: set[tuple[float, float, int]] = set()  # (task, scan speed) asked
         self._at_speed: dict[tuple[float, float, float, float], TaskCost] = {}
 
     # ---- protocol ------------------------------------------------------------------------
@@ -175,82 +163,23 @@ class TableCostModel(TableBest):
         self, payload_kg: float, distance_m: float, speed_mps: float
     ) -> TaskSplit:
         """How much of the task's table ΔSOC is unavailable charge at its end, and how fast it
-        recovers (:func:`planner.schedule.recovery.unavailable_fraction`; used by the chain to
+        recovers (:func:`planner.schedule.recovery.unavailable_fraction`, computed in Python
+        floats by :func:`planner.schedule.recovery_one.unavailable_row_one`; used by the chain to
         carry that charge instead of writing it off)."""
         key = (float(payload_kg), float(distance_m), float(speed_mps))
         hit = self._splits.get(key)
         if hit is None:
             if self._relax_s is None:
                 self._relax_s = relaxation_time_s(self.table.model)  # the pack's, once
-            hit = self._window_split(*key)
-            if hit is None:
+            row = unavailable_row_one(self.table.model, *key, relax_s=self._relax_s)
+            if row is None:  # infeasible: raises the profile's own InfeasibleError
                 hit = unavailable_fraction(self.table.model, *key, relax_s=self._relax_s)
+            else:
+                hit = TaskSplit(*row)
             self._splits[key] = hit
             if len(self._splits) > _SPLIT_CACHE:
                 self._splits.popitem(last=False)
         return hit
-
-    def _window_split(self, w: float, d: float, v: float) -> TaskSplit | None:
-        """The split at ``v`` when ``v`` is a speed of a refinement window of the prepared task
-        (every best speed is a scan speed or a refinement point): the splits of the block of
-        :data:`_SPLIT_BLOCK` neighbouring window speeds are computed at once
-        (:func:`unavailable_rows`, for about the cost of two single ones) and kept, since
-        a search asks many nearby speeds of the same window (5 vehicles × 30 tasks: ~10 speeds
-        in ~3 blocks per window). None when ``v`` is no window speed, and at the first ask near
-        scan speed ``j0`` (the caller then computes this speed alone, the same numbers: a plan
-        of new tasks asks each window about once, and a block costs more than one speed)."""
-        c = self._cache.get((w, d))
-        if c is None or not c.v_max > c.v_min:
-            return None
-        step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
-        j0 = round((v - c.v_min) / step)
-        near = (w, d, j0)
-        if near not in self._asked_near:
-            if len(self._asked_near) >= _WINDOW_SPLIT_CACHE:
-                self._asked_near.clear()
-            self._asked_near.add(near)
-            return None
-        for j in (j0, j0 - 1, j0 + 1):
-            if not 0 <= j < _SCAN_POINTS:
-                continue
-            speeds = self._speeds_of_window.get((w, d, j))
-            if speeds is None:
-                speeds = self._speeds_of_window[(w, d, j)] = self._window_speeds(c, j)
-                if len(self._speeds_of_window) > _WINDOW_SPLIT_CACHE:
-                    self._speeds_of_window.pop(next(iter(self._speeds_of_window)))
-            pos = int(np.searchsorted(speeds, v))
-            if pos < speeds.shape[0] and speeds[pos] == v:
-                first = pos - pos % _SPLIT_BLOCK
-                key = (w, d, j, first)
-                got = self._window_splits.get(key)
-                if got is None:
-                    assert self._relax_s is not None
-                    got = unavailable_rows(
-                        self.table.model,
-                        w,
-                        d,
-                        speeds[first : first + _SPLIT_BLOCK],
-                        relax_s=self._relax_s,
-                    )
-                    self._window_splits[key] = got
-                    if len(self._window_splits) > _WINDOW_SPLIT_CACHE:
-                        self._window_splits.popitem(last=False)
-                row = got[pos - first]
-                return None if row is None else TaskSplit(*row)
-        return None
-
-    def _window_speeds(self, c: Curves, j: int) -> FloatArray:
-        """Scan speed ``j`` and its refinement points (as :meth:`_refined` makes them), sorted."""
-        step = (c.v_max - c.v_min) / (_SCAN_POINTS - 1)
-        v_best = float(c.scan_v[j])
-        lo, hi = max(c.v_min, v_best - step), min(c.v_max, v_best + step)
-        if not hi > lo:
-            return np.array([v_best])
-        v2 = np.asarray(
-            lo + np.arange(_REFINE_POINTS) * ((hi - lo) / (_REFINE_POINTS - 1)), np.float64
-        )
-        v2[-1] = hi
-        return np.unique(np.append(v2, v_best))
 
     def delta_lower_bound(self, payload_kg: float, distance_m: float) -> float:
         """A lower bound of the task's best battery-aware ΔSOC from any SOC (quick rejects). [1]"""

@@ -216,11 +216,11 @@ def test_negative_segment_power_is_clamped_step_by_step(
         assert split.unavailable_share == pytest.approx(ratio / (1 + ratio), rel=1e-12)
 
 
-def test_window_splits_equal_the_scalar_split_first_ask_and_after(
+def test_model_splits_equal_the_scalar_split_first_ask_and_after(
     default_table: DeltaSocTable,
 ) -> None:
-    # The model's split at a best speed: the first ask near a scan speed is computed alone,
-    # later ones from the window's block of speeds; both must be the scalar function's numbers.
+    # The model's split at a best speed (computed in Python floats by recovery_one, then
+    # remembered) must be the numpy function's numbers, asked first and again.
     from planner.schedule.table_cost import TableCostModel
 
     model = default_table.model
@@ -232,10 +232,7 @@ def test_window_splits_equal_the_scalar_split_first_ask_and_after(
         for soc in rng.uniform(0.3, 1.0, 12):
             v = cost.best_speed(w, d, float(soc)).speed_mps
             asked.append((w, d, v))
-    blocks = 0
     for w, d, v in asked + asked[::-1]:
-        cost._splits.clear()  # not the per-speed memo: the window's path each time
         got = cost.unavailable_split(w, d, v)
         assert got == unavailable_fraction(model, w, d, v), (w, d, v)
-        blocks = len(cost._window_splits)
-    assert blocks > 0  # the second asks were answered from blocks
+    assert len(cost._splits) == len(set(asked))
