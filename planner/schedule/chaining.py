@@ -24,8 +24,9 @@ reserve, the ground time and the safety rule's contents (its policy, σ, multipl
 block, resistance factor and model). Every request re-plans the fresh battery from SOC 1.0
 (each task alone, the fresh sorties), and a repeated request asks every row again; so the
 roots of one such key are kept between requests, keyed by task contents, in
-:data:`SHARED_ROWS` (bounded: the last :attr:`SharedRows.roots` roots, each dropped when it
-holds more than :attr:`SharedRows.nodes` rows; the cost model and the safety model are kept
+:data:`SHARED_ROWS` (bounded: the last :attr:`SharedRows.roots` roots asked once and as many
+asked again by later requests, each dropped when it holds more than :attr:`SharedRows.nodes`
+rows; the cost model and the safety model are kept
 with each root, so a reused ``id`` cannot match). A row found there is the row a fresh
 computation gives (``tests/planner/test_chain_memo.py`` compares whole plans with tolerance
 0); its :class:`PlannedTask` is made anew when the request's task is another (equal) object.
@@ -110,15 +111,20 @@ def _safety_fields() -> tuple[str, ...]:
 
 
 class SharedRows:
-    """The roots of chains kept across requests (module docstring): ``roots`` roots, least
-    recently used dropped first; a root with more than ``nodes`` rows is started anew.
-    ``enabled = False`` keeps nothing (the tests' reference)."""
+    """The roots of chains kept across requests (module docstring), in two parts of
+    ``roots`` roots each, least recently used dropped first: roots asked by one request only
+    (a re-plan's start SOC drawn anew) and roots asked again by a later request (the full
+    battery's rows from SOC 1.0 that every plan with sorties asks, a repeated request), so that
+    a stream of one-off start SOCs cannot push out the roots every request reuses. A root with
+    more than ``nodes`` rows is started anew. ``enabled = False`` keeps nothing (the tests'
+    reference)."""
 
     def __init__(self, roots: int = 8, nodes: int = 512) -> None:
         self.roots, self.nodes = roots, nodes
         self.enabled = True
-        # key -> [cost model, safety model, level, rows in it]
+        # key -> [cost model, safety model, level, rows in it]; once asked / asked again
         self._by_key: OrderedDict[tuple[Any, ...], list[Any]] = OrderedDict()
+        self._kept: OrderedDict[tuple[Any, ...], list[Any]] = OrderedDict()
         self.lock = threading.RLock()
 
     def root(
@@ -126,7 +132,8 @@ class SharedRows:
     ) -> list[Any] | None:
         """The shared root entry ``[cost, safety model, level, rows]`` of this key, or None
         when these chains are not shared (another cost model than the service's table model,
-        a rule that cannot be keyed). The caller holds :attr:`lock`."""
+        a rule that cannot be keyed). The caller holds :attr:`lock`; each request asks a key
+        once (:class:`ChainMemo`)."""
         if not self.enabled or type(cost) is not TableCostModel:
             return None
         try:
@@ -135,17 +142,26 @@ class SharedRows:
             return None
         key = (id(cost), float(reserve_soc), float(ground_time_s), float(soc0), skey)
         model = None if safety is None else safety.model
-        entry = self._by_key.get(key)
-        if entry is None or entry[0] is not cost or entry[1] is not model or entry[3] > self.nodes:
-            entry = self._by_key[key] = [cost, model, {}, 0]
-            while len(self._by_key) > self.roots:
-                self._by_key.popitem(last=False)
-        self._by_key.move_to_end(key)
+        entry = self._kept.get(key)
+        if entry is None:
+            entry = self._by_key.pop(key, None)
+            if entry is None:  # asked for the first time
+                entry = self._by_key[key] = [cost, model, {}, 0]
+                while len(self._by_key) > self.roots:
+                    self._by_key.popitem(last=False)
+                return entry
+            self._kept[key] = entry  # asked again by a later request
+            while len(self._kept) > self.roots:
+                self._kept.popitem(last=False)
+        if entry[0] is not cost or entry[1] is not model or entry[3] > self.nodes:
+            entry = self._kept[key] = [cost, model, {}, 0]
+        self._kept.move_to_end(key)
         return entry
 
     def clear(self) -> None:
         with self.lock:
             self._by_key.clear()
+            self._kept.clear()
 
 
 #: The chains' rows kept across requests (module docstring).
@@ -327,7 +343,7 @@ def _held(cost: CostModel) -> Iterator[None]:
         try:
             yield
         except BaseException:  # rows may be left without their decision: keep none
-            SHARED_ROWS._by_key.clear()
+            SHARED_ROWS.clear()
             raise
 
 

@@ -138,9 +138,9 @@ def test_rows_kept_across_requests_are_the_rows_of_a_fresh_plan(
                 "safety": rng.choice(rules),
             }
         tasks = [Task(t.id, t.payload_kg, t.distance_m) for t in base]  # new objects
-        before = sum(e[3] for e in shared._by_key.values())
+        before = _rows_kept(shared)
         a = plan(tasks, cost, **kw)
-        hits += sum(e[3] for e in shared._by_key.values()) <= before + len(tasks)
+        hits += _rows_kept(shared) <= before + len(tasks)
         shared.enabled = False
         b = plan(tasks, cost, **kw)
         shared.enabled = True
@@ -149,5 +149,46 @@ def test_rows_kept_across_requests_are_the_rows_of_a_fresh_plan(
         by_id = {t.id: t for t in tasks}
         rows = [*a.tasks, *(r for s in a.sorties for r in s.tasks)]
         assert all(r.task is by_id[r.id] for r in rows)
-        assert len(shared._by_key) <= shared.roots
+        assert len(shared._by_key) <= shared.roots and len(shared._kept) <= shared.roots
     assert hits >= 3  # rows were found kept, not only computed
+
+
+def _rows_kept(shared: chaining_module.SharedRows) -> int:
+    return sum(e[3] for e in [*shared._by_key.values(), *shared._kept.values()])
+
+
+def test_one_off_start_socs_do_not_push_out_the_roots_asked_again(
+    default_table: DeltaSocTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Two vehicles re-plan their tasks from start SOCs drawn anew each time: each re-plan's own
+    # root is asked once, while a vehicle's full-battery rows from SOC 1.0 (each task alone,
+    # the fresh sorties) are asked by every one of its re-plans. Between two re-plans of the
+    # first vehicle come more one-off roots than the store holds; once asked again, the first
+    # vehicle's SOC-1.0 root must stay the same kept object (its rows are not computed again),
+    # every plan must equal the plan with nothing kept, and both parts of the store stay
+    # bounded.
+    shared = chaining_module.SharedRows(roots=3, nodes=400)
+    monkeypatch.setattr(chaining_module, "SHARED_ROWS", shared)
+    cost = TableCostModel(default_table)
+    rng = random.Random(77)
+    first, other = _random_set(rng, 6), _random_set(rng, 5)
+    rule = SafetyInputs(sigma_soc=0.019)
+    roots = []
+    for case in range(24):
+        base = first if case % 5 == 0 or case == 1 else other
+        soc0 = round(rng.uniform(0.45, 0.6), 6)
+        tasks = [Task(t.id, t.payload_kg, t.distance_m) for t in base]
+        reserve = 0.1 if base is first else 0.15  # the other vehicle's roots are its own
+        a = plan(tasks, cost, initial_soc=soc0, reserve_soc=reserve, safety=rule)
+        assert a.sorties and not a.all_go
+        if base is first:
+            roots += [
+                e for k, e in [*shared._by_key.items(), *shared._kept.items()]
+                if k[1] == 0.1 and k[3] == 1.0
+            ]  # fmt: skip
+        shared.enabled = False
+        b = plan(tasks, cost, initial_soc=soc0, reserve_soc=reserve, safety=rule)
+        shared.enabled = True
+        assert a.to_dict() == b.to_dict(), f"case {case}"
+        assert len(shared._by_key) <= shared.roots and len(shared._kept) <= shared.roots
+    assert len(roots) == 6 and all(r is roots[0] for r in roots) and roots[0][3] > 0
