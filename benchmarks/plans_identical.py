@@ -76,7 +76,7 @@ def requests(cases: int) -> list[dict[str, Any]]:
             }
         )
         out[-1]["initial_soc"] = out[-1]["body"]["initial_soc"]
-    return out + exact_replans() + fresh_requests(cases // 3)
+    return out + exact_replans() + fresh_requests(cases // 3) + replan_series()
 
 
 def exact_replans() -> list[dict[str, Any]]:
@@ -138,6 +138,32 @@ def fresh_requests(cases: int) -> list[dict[str, Any]]:
                 "resistance_factor": rng.choice([1.0, 4.0]),
             }
         )
+    return out
+
+
+def replan_series() -> list[dict[str, Any]]:
+    """A vehicle re-planning the same tasks from start SOCs drawn anew in a narrow band
+    (``replan-047``): Table IX's six tasks (``hlf``) and six random ones (``given``), 16
+    re-plans each, so that walks from a SOC between two earlier ones meet
+    (``planner.schedule.sorties._bracketed``)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_api import TABLE_IX_TASKS
+
+    rng = random.Random(47)
+    own = [
+        {"id": str(i + 1), "payload_kg": rng.choice([0.1, 0.2, 0.3, 0.4]),
+         "distance_m": float(rng.randrange(300, 1001, 25))}
+        for i in range(6)
+    ]  # fmt: skip
+    out: list[dict[str, Any]] = []
+    for tasks, policy, lo, hi in ((TABLE_IX_TASKS, "hlf", 0.44, 0.5), (own, "given", 0.5, 0.7)):
+        for _ in range(16):
+            soc = round(rng.uniform(lo, hi), 6)
+            body = {"tasks": [dict(t) for t in tasks], "initial_soc": soc, "policy": policy}
+            out.append(
+                {"body": body, "initial_soc": soc, "sigma": 0.0, "resistance_factor": 1.0,
+                 "correction": [1.0, 0.1, 0]}
+            )  # fmt: skip
     return out
 
 

@@ -7,6 +7,7 @@ sortie's rows are then decided with it (a sortie may show a NO-GO row).
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 import threading
@@ -55,19 +56,24 @@ def _feasible_subsets(
         return _from_positions(
             fixed_order_feasible(cost, walk, range(len(walk)), soc0, reserve), rank
         )
-    memo = _walked(cost)
-    key = (
-        tuple((float(t.payload_kg), float(t.distance_m)) for t in walk),
-        float(soc0),
-        float(reserve),
-    )
+    memo, brackets = _walked(cost)
+    contents = tuple((float(t.payload_kg), float(t.distance_m)) for t in walk)
+    key = (contents, float(soc0), float(reserve))
     by_pos = memo.get(key)
     if by_pos is None:
         # the same answer for any group whose tasks have those payloads and distances in that
-        # order
-        by_pos = fixed_order_feasible(cost, walk, range(len(walk)), soc0, reserve)
+        # order; and, under the monotonicity condition, for any start SOC between two whose
+        # walks gave the same answer (_bracketed)
+        with _WALKED_LOCK:  # a series is read and grown in two lists
+            series = brackets.setdefault((contents, float(reserve)), ([], []))
+            by_pos = _bracketed(series, float(soc0))
+        if by_pos is None:
+            by_pos = fixed_order_feasible(cost, walk, range(len(walk)), soc0, reserve)
+            with _WALKED_LOCK:
+                _add_walk(series, float(soc0), by_pos)
         if len(memo) >= _WALKED_MAX:
             memo.clear()
+            brackets.clear()
         memo[key] = by_pos
     return _from_positions(by_pos, rank)
 
@@ -76,23 +82,55 @@ def _feasible_subsets(
 #: distances in rank order, the start SOC and the reserve: a pure function of these (the model
 #: answers a task by its payload and distance), asked again by every re-plan of the same tasks
 #: (the fresh battery's from SOC 1.0 whatever the current SOC). Each model is kept with its
-#: walks, so that a reused id cannot match.
-_WALKED: dict[int, tuple[CostModel, dict[tuple[Any, ...], list[bool]]]] = {}
+#: walks, so that a reused id cannot match. Beside them, per (payloads and distances, reserve),
+#: the start SOCs walked so far in increasing order with their answers (:func:`_bracketed`).
+_Walks = dict[tuple[Any, ...], list[bool]]
+_Series = tuple[list[float], list[list[bool]]]
+_WALKED: dict[int, tuple[CostModel, _Walks, dict[tuple[Any, ...], _Series]]] = {}
 _WALKED_MAX = 256  # walks per model (at most 8 kB each, at 10 tasks)
 _WALKED_MODELS = 4
+#: Start SOCs walked per series (then the series is started anew).
+_SERIES_MAX = 64
 
 
 _WALKED_LOCK = threading.Lock()
 
 
-def _walked(cost: CostModel) -> dict[tuple[Any, ...], list[bool]]:
+def _walked(cost: CostModel) -> tuple[_Walks, dict[tuple[Any, ...], _Series]]:
     with _WALKED_LOCK:  # the service plans in several threads
         hit = _WALKED.get(id(cost))
         if hit is None or hit[0] is not cost:
             if len(_WALKED) >= _WALKED_MODELS:
                 _WALKED.pop(next(iter(_WALKED)))
-            hit = _WALKED[id(cost)] = (cost, {})
-        return hit[1]
+            hit = _WALKED[id(cost)] = (cost, {}, {})
+        return hit[1], hit[2]
+
+
+def _bracketed(series: _Series, soc0: float) -> list[bool] | None:
+    """The walk from ``soc0`` when the nearest start SOCs walked below and above it gave the
+    same answer, else None. Under the monotonicity condition the walk itself relies on
+    (:mod:`planner.schedule.order`: a task that completes from ``s`` completes from any higher
+    ``s`` and ends no lower), a subset feasible from the lower SOC is feasible from ``soc0``,
+    and one infeasible from the higher SOC is infeasible from ``soc0``: when both answers are
+    the same list, it is the answer from ``soc0`` (a re-plan's start SOC between two earlier
+    ones; ``tests/planner/test_sorties_partition.py`` compares it with the walk)."""
+    socs, found = series
+    i = bisect.bisect_left(socs, soc0)
+    if 0 < i < len(socs) and found[i - 1] == found[i]:
+        return found[i]
+    return None
+
+
+def _add_walk(series: _Series, soc0: float, by_pos: list[bool]) -> None:
+    socs, found = series
+    if len(socs) >= _SERIES_MAX:
+        socs.clear()
+        found.clear()
+    i = bisect.bisect_left(socs, soc0)
+    if i < len(socs) and socs[i] == soc0:
+        return
+    socs.insert(i, soc0)
+    found.insert(i, by_pos)
 
 
 def _from_positions(by_pos: list[bool], rank: Sequence[int]) -> list[bool]:

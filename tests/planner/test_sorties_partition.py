@@ -140,6 +140,57 @@ def test_remembered_walks_are_the_walks_of_each_group(default_table: DeltaSocTab
     assert remembered >= 24  # the second ask of every case at least
 
 
+def test_walks_between_two_equal_walks_are_the_walks(
+    default_table: DeltaSocTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A vehicle re-plans the same tasks from start SOCs drawn anew: a walk from a SOC between
+    # two walked SOCs whose answers are equal is that answer (the monotonicity condition).
+    # For random groups of 2-8 tasks, 40 start SOCs each in random order in a range where
+    # subsets change feasibility, every answer must equal fixed_order_feasible from that very
+    # SOC, and some must come from the brackets (fewer walks than asks).
+    from planner.schedule import hlf_order
+    from planner.schedule import order as order_module
+    from planner.schedule import sorties as sorties_module
+    from planner.schedule.order import fixed_order_feasible
+    from planner.schedule.table_cost import TableCostModel
+
+    monkeypatch.setattr(sorties_module, "_SERIES_MAX", 24)  # series started anew too
+    cost = TableCostModel(default_table)
+    walks = []
+
+    def counted(*args: object) -> list[bool]:
+        walks.append(1)
+        return fixed_order_feasible(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(order_module, "fixed_order_feasible", counted)
+    rng = random.Random(23)
+    weights = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+    asks = 0
+    distinct = 0
+    for case in range(8):
+        n = rng.randint(2, 8)
+        tasks = [
+            Task(str(i), rng.choice(weights), float(rng.randrange(100, 1001, 25))) for i in range(n)
+        ]
+        policy = rng.choice(["hlf", "given"])
+        reserve = rng.choice([0.1, 0.15])
+        lo = rng.uniform(0.2, 0.6)
+        socs = [round(rng.uniform(lo, lo + 0.15), 6) for _ in range(40)]
+        rank = hlf_order(tasks) if policy == "hlf" else tuple(range(n))
+        answers = set()
+        for soc0 in socs:
+            got = sorties_module._feasible_subsets(
+                cost, tasks, list(range(n)), policy, soc0, reserve
+            )
+            want = fixed_order_feasible(cost, tasks, rank, soc0, reserve)
+            assert got == want, (case, soc0)
+            answers.add(tuple(want))
+            asks += 1
+        distinct += len(answers)
+    assert distinct > 8 * 2  # the ranges cross feasibility changes
+    assert len(walks) < asks * 2 // 3, (len(walks), asks, distinct)
+
+
 def test_remembered_cover_tables_are_the_tables(monkeypatch: pytest.MonkeyPatch) -> None:
     # Patterns asked again and again in random order (a re-plan asks its fresh battery's
     # again), with the memo bounded to 5 tables: each answer == the table computed afresh.
