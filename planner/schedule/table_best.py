@@ -23,6 +23,11 @@ from planner.types import BoolArray, FloatArray, IntArray
 
 __all__ = ["TableBest"]
 
+#: A refinement window's lines' envelope is made on its this-many-th scalar query: the blend
+#: of its 201 points costs about 1/50 of making the envelope, and a plan of new tasks asks
+#: most of its windows once to a few times (a re-plan of known tasks, tens of times).
+_LINES_AFTER = 8
+
 
 class TableBest(TableCurves):
     """The best-speed queries of :class:`planner.schedule.table_cost.TableCostModel`."""
@@ -173,18 +178,20 @@ class TableBest(TableCurves):
 
     def _refine_speed(self, c: Curves, kk: int, j: int, t: float, f_best: float, v: float) -> float:
         """The refinement of scan winner ``j`` (speed ``v``, ΔSOC ``f_best`` at blend weight
-        ``t``) when its window has no lines' envelope yet: made on the window's second scalar
-        query (within the cache), the blend of its points before. [m/s]"""
+        ``t``) when its window has no lines' envelope yet: made on the window's
+        :data:`_LINES_AFTER`-th scalar query (within the cache), the blend of its points before
+        (the same answer: the lines' envelope is the blend's minimum at every ``t``). [m/s]"""
         key = (kk, j)
         ref = self._refined(c, kk, j)
         if ref.active:
-            if key in c.refine_lines:
+            asks = c.window_asks.get(key, 0) + 1
+            if asks >= _LINES_AFTER:
                 lines = self._lines(c, kk, j, ref)
                 if lines is not None:
                     v2, f2 = lines.best(t)
                     return v2 if f2 <= f_best else v
             if key in c.refines:
-                c.refine_lines[key] = None  # seen once
+                c.window_asks[key] = asks
             kern = kernels()
             if kern is not None:  # the same blend and argmin compiled
                 p, f2p = kern.blend_min(ref.f0, ref.f1, t)

@@ -75,6 +75,12 @@ class TableCurves:
         # slopes treat cut-off cells specially, so they are taken from the table, not redone).
         self._u_all, self._m_all = _table_nodes(table)
         self._cut_all = np.asarray(table.hit_cutoff, dtype=bool)
+        # the classic interpolant's nodes at the top of the SOC axis (W, D, V): its columns
+        # at the top SOC are their payload/distance blend (_classic_columns)
+        uc, mc = table.interpolant_nodes(classic=True)
+        self._uc_top = np.ascontiguousarray(np.asarray(uc, dtype=np.float64)[..., -1])
+        self._mc_top = np.ascontiguousarray(np.asarray(mc, dtype=np.float64)[..., -1])
+        self._scan_v: dict[float, FloatArray] = {}  # payload → its scan speeds (read-only)
         self._cache: OrderedDict[tuple[float, float], Curves] = OrderedDict()
         # payload → the table's max speed, or the error it raised (a pure function of the
         # payload that solves the power model; asked by every check_task)
@@ -139,13 +145,14 @@ class TableCurves:
         m = np.ascontiguousarray(
             np.einsum("abvk,ab->kv", self._m_all[iw : iw + 2, i_d : i_d + 2], weights)
         )
-        used = weights > 0
-        cut = np.ascontiguousarray(
-            np.any(
-                self._cut_all[iw : iw + 2, i_d : i_d + 2] & used[:, :, None, None], axis=(0, 1)
-            ).T
-        )  # (K, V)
-        scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
+        cut = self._cut_of(iw, i_d, weights > 0)  # (K, V)
+        scan_v = self._scan_v.get(w)  # a function of the payload (its maximum speed)
+        if scan_v is None:
+            scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
+            scan_v.flags.writeable = False
+            if len(self._scan_v) >= 4096:
+                self._scan_v.clear()
+            self._scan_v[w] = scan_v
         kern = kernels()
         if kern is not None:  # the same arithmetic compiled (planner.schedule.table_kernels)
             scan_i, t = np.empty(_SCAN_POINTS, dtype=np.int64), np.empty(_SCAN_POINTS)
@@ -154,7 +161,9 @@ class TableCurves:
             scan_bad = np.empty((n_nodes, _SCAN_POINTS), dtype=bool)
             node_best = np.empty(n_nodes, dtype=np.int64)
             kern.scan(u, m, cut, self._gv, scan_v, scan_i, t, scan_f, scan_bad, node_best)
-            classic_v, classic_d = self._classic_compiled(kern, w, d, scan_v, scan_i, t)
+            classic_v, classic_d = self._classic_compiled(
+                kern, self._classic_columns(iw, fw, i_d, fd), scan_v, scan_i, t
+            )
         else:
             scan_i, t = bracket(self._gv, scan_v)
             scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
@@ -190,11 +199,34 @@ class TableCurves:
             {},
         )
 
+    def _cut_of(self, iw: int, i_d: int, used: BoolArray) -> BoolArray:
+        """(K, V) C-ordered: a payload/distance corner in use (``used`` (2, 2)) hit cut-off."""
+        block = self._cut_all[iw : iw + 2, i_d : i_d + 2]  # (2, 2, V, K)
+        if used.all():  # a task strictly inside its cell: the four corners' OR
+            return np.ascontiguousarray(((block[0, 0] | block[0, 1]) | block[1, 0] | block[1, 1]).T)
+        return np.ascontiguousarray(np.any(block & used[:, :, None, None], axis=(0, 1)).T)
+
+    def _classic_columns(
+        self, iw: int, fw: float, i_d: int, fd: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """The classic interpolant's columns ``(u, du/dv)`` at the top of the SOC axis
+        (:meth:`SocTable.speed_columns` with ``classic=True``, the same numbers): the payload
+        and distance corners' columns blended in the einsum's order (the SOC corner below the
+        top has weight 0; ``tests/planner/test_table_kernels.py`` compares them with ``==``)."""
+        a, b = 1.0 - fw, 1.0 - fd
+        w00, w01, w10, w11 = a * b, a * fd, fw * b, fw * fd
+        i, j = iw, i_d
+        out = []
+        for x in (self._uc_top, self._mc_top):
+            out.append(
+                ((w00 * x[i, j] + w01 * x[i, j + 1]) + w10 * x[i + 1, j]) + w11 * x[i + 1, j + 1]
+            )
+        return out[0], out[1]
+
     def _classic_compiled(
         self,
         kern: Any,
-        w: float,
-        d: float,
+        columns: tuple[FloatArray, FloatArray],
         scan_v: FloatArray,
         scan_i: IntArray,
         t: FloatArray,
@@ -202,10 +234,10 @@ class TableCurves:
         """The table's classic best speed and ΔSOC at the top of the SOC axis
         (:meth:`SocTable.best_speed` with ``classic=True``), compiled: its scan speeds are
         ``scan_v`` (the same ``linspace`` of the payload's speed range), its refinement the
-        window of :meth:`TableBest._best_direct` on the classic columns, with no cut-off cell.
+        window of :meth:`TableBest._best_direct` on the classic columns (``columns``,
+        :meth:`_classic_columns`), with no cut-off cell.
         """
-        col_u, col_m, _ = self.table.speed_columns(w, d, float(self._gs[-1]), classic=True)
-        col_u, col_m = np.ascontiguousarray(col_u), np.ascontiguousarray(col_m)
+        col_u, col_m = columns
         f = np.empty((1, _SCAN_POINTS))
         none = np.zeros((1, col_u.shape[0]), dtype=bool)
         best = np.empty(1, dtype=np.int64)

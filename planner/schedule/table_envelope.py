@@ -126,10 +126,13 @@ class Curves:
     envelope_lists: dict[int, tuple[list[float], list[int], list[float], list[float], list[float]]]
     # SOC node → (speed, ΔSOC, cut-off) of a query exactly at that node (it uses that node only)
     at_node: dict[int, tuple[float, float, bool]]
-    # per (SOC interval k, scan winner j): the refinement window for scalar queries, made on
-    # the window's second scalar query (None after the first: a window asked once is answered
-    # by the blend; one asked again, as by repeated plans, by a bisection)
+    # per (SOC interval k, scan winner j): the refinement window's lines for scalar queries,
+    # made on its table_best._LINES_AFTER-th scalar query (a window asked a few times is
+    # answered by the blend of its points; one asked again and again, as by re-plans, by a
+    # bisection), or by the vectorised queries
     refine_lines: dict[tuple[int, int], RefineLines | None] = field(default_factory=dict)
+    # per window: the scalar queries that reached it so far (counted up to the lines)
+    window_asks: dict[tuple[int, int], int] = field(default_factory=dict)
     # u, m and cut as nested Python lists, made on the first scalar query
     node_lists: list[Any] = field(default_factory=list)
     # start SOC → (speed, ΔSOC, cut-off) of the scalar queries answered so far (a pure

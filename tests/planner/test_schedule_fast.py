@@ -166,14 +166,19 @@ def test_line_envelope_is_the_argmin_of_the_lines() -> None:
 
 
 def test_repeated_scalar_queries_match_point_by_point(default_table: DeltaSocTable) -> None:
-    # A refinement window asked the first time is answered by the blend of its 201 points,
-    # from the second time on by its lines' envelope (RefineLines): three passes over the
-    # same queries give the point-by-point answer exactly (speed, ΔSOC, cut-off).
+    # A refinement window asked the first few times is answered by the blend of its 201
+    # points, from the _LINES_AFTER-th time on by its lines' envelope (RefineLines): passes over
+    # the same queries (the per-SOC memo cleared) give the point-by-point answer exactly
+    # (speed, ΔSOC, cut-off).
+    from planner.schedule.table_best import _LINES_AFTER
+
     fast, direct = TableCostModel(default_table), DirectCost(default_table)
     rng = random.Random(23)
     tasks = [(rng.uniform(0.1, 0.4), rng.uniform(100, 1000)) for _ in range(60)]  # cached
     queries = [(w, d, rng.uniform(0.1, 1.0)) for w, d in tasks for _ in range(5)]
-    for _ in range(3):
+    for _ in range(_LINES_AFTER + 1):
+        for c in fast._cache.values():
+            c.scalar.clear()
         for w, d, s in queries:
             a, b = fast.best_speed(w, d, s), direct.best_speed(w, d, s)
             assert (a.speed_mps, a.delta_soc, a.hits_cutoff) == (

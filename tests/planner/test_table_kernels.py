@@ -131,3 +131,29 @@ def test_compiled_line_envelope_is_the_numpy_one() -> None:
             f0, f1 = (x - 0.3) ** 2, (x + 0.2) ** 2
         got = table_envelope.line_envelope(f0, f1)
         assert got == table_envelope._numpy_line_envelope(f0, f1), trial
+
+
+def test_prepared_columns_and_flags_are_the_tables(default_table: DeltaSocTable) -> None:
+    # _prepare's classic columns at the top SOC (a blend of four corners, in the einsum's
+    # order) are SocTable.speed_columns', and its cut-off flags the corners in use: == at
+    # random tasks, on payload and distance nodes, and with random cut-off cells
+    from planner.schedule.table_curves import _bracket1
+
+    axes = default_table.axes
+    rng = random.Random(13)
+    flags = np.random.default_rng(13).random(default_table.hit_cutoff.shape) < 0.33
+    for cut in (None, flags):
+        model = _model(default_table, cut)
+        for _ in range(300):
+            w = rng.choice([rng.uniform(axes.payload_kg[0], axes.payload_kg[-1]), *axes.payload_kg])
+            d = rng.choice([rng.uniform(axes.distance_m[0], axes.distance_m[-1]), *axes.distance_m])
+            iw, fw = _bracket1(model._gw_list, w)
+            i_d, fd = _bracket1(model._gd_list, d)
+            col_u, col_m = model._classic_columns(iw, fw, i_d, fd)
+            ref_u, ref_m, _ = default_table.speed_columns(w, d, axes.soc[-1], classic=True)
+            assert col_u.tolist() == ref_u.tolist() and col_m.tolist() == ref_m.tolist(), (w, d)
+            used = np.array([[1.0 - fw, fw]]).T * np.array([[1.0 - fd, fd]]) > 0
+            block = model._cut_all[iw : iw + 2, i_d : i_d + 2]
+            ref = np.any(block & used[:, :, None, None], axis=(0, 1)).T
+            got = model._cut_of(iw, i_d, used)
+            assert got.flags.c_contiguous and np.array_equal(got, ref), (w, d)
