@@ -27,6 +27,12 @@ from pydantic import BaseModel, ValidationError
 from api.deps import GuardedRoute, token_check
 
 
+#: The request scope's key for the bytes the endpoint's model was validated from (set on the
+#: short way only): ``Model.model_validate_json`` of them gives the same model again, so a
+#: worker process can be handed the bytes instead of a pickle of the model (api.routes.plans).
+BODY_JSON_KEY = "socplan.body_json"
+
+
 def is_json_content_type(value: str | None) -> bool:
     """True for ``application/json`` (any parameters, any case): the one content type taken
     the short way. FastAPI also reads ``application/*+json`` and, for a route that is not
@@ -79,6 +85,7 @@ class JsonBodyRoute(GuardedRoute):
                 except ValidationError:
                     pass  # FastAPI's way names the field and the reason, as always
                 else:
+                    request.scope[BODY_JSON_KEY] = raw  # the bytes ``body`` is exactly of
                     response: Response = await endpoint(body, request)
                     return response
             return await fastapi_way(request)

@@ -37,7 +37,6 @@ def store_plan(
     store: Any,
     plan_id: str,
     request_doc: dict[str, Any],
-    document: dict[str, Any],
     document_json: bytes,
     request: Request,
 ) -> None:
@@ -47,15 +46,13 @@ def store_plan(
     beside the request document encoded here, and their lengths are the plan's size."""
     request_json = orjson.dumps(request_doc)
     try:
-        store.add_plan(
+        store.add_plan_json(
             plan_id,
-            request_doc,
-            document,
+            request_json.decode(),
+            document_json.decode(),
             client=client_of(request),
             size_bytes=len(document_json) + len(request_json),
             limits=limits_of(request.app.state.settings),
-            request_json=request_json.decode(),
-            document_json=document_json.decode(),
         )
     except PlanQuotaExceeded as exc:
         raise HTTPException(status_code=exc.status, detail=str(exc)) from None

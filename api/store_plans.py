@@ -53,11 +53,54 @@ class PlanMixin(PlanRetentionMixin):
         per-client quota). Raises :class:`~api.store_retention.PlanQuotaExceeded` when the
         plan does not fit (nothing removed, nothing stored)."""
         record = PlanRecord(plan_id, utc_now(), dict(request), dict(document))
+        self._insert_plan(
+            plan_id,
+            record.created_at,
+            record.request if request_json is None else EncodedJSON(request_json),
+            record.document if document_json is None else EncodedJSON(document_json),
+            client,
+            size_bytes,
+            limits,
+        )
+        return record
+
+    def add_plan_json(
+        self,
+        plan_id: str,
+        request_json: str,
+        document_json: str,
+        *,
+        client: str | None = None,
+        size_bytes: int | None = None,
+        limits: PlanLimits | None = None,
+    ) -> None:
+        """:meth:`add_plan` of a request and plan document given only as their JSON text (the
+        service's hot path: the plan is answered as encoded, and never held as objects)."""
+        self._insert_plan(
+            plan_id,
+            utc_now(),
+            EncodedJSON(request_json),
+            EncodedJSON(document_json),
+            client,
+            size_bytes,
+            limits,
+        )
+
+    def _insert_plan(
+        self,
+        plan_id: str,
+        created_at: Any,
+        request: Any,
+        document: Any,
+        client: str | None,
+        size_bytes: int | None,
+        limits: PlanLimits | None,
+    ) -> None:
         values = {
-            "plan_id": record.plan_id,
-            "created_at": record.created_at,
-            "request": record.request if request_json is None else EncodedJSON(request_json),
-            "document": record.document if document_json is None else EncodedJSON(document_json),
+            "plan_id": plan_id,
+            "created_at": created_at,
+            "request": request,
+            "document": document,
             "client": client,
             "size_bytes": size_bytes,
         }
@@ -74,7 +117,6 @@ class PlanMixin(PlanRetentionMixin):
             self._room_reset()  # rolled back: count again at the next insert
             raise
         self._room_done(made, client, size_bytes or 0)
-        return record
 
     def get_plan(self, plan_id: str) -> PlanRecord | None:
         """The plan with this id, or None."""

@@ -249,10 +249,10 @@ class DecisionContext:
     planned_with: dict[str, Any]
     table_path: str | None = None
 
-    def annotate(self, document: dict[str, Any]) -> dict[str, Any]:
-        """``document`` with ``vehicle_id``, ``soc_source`` and ``planned_with`` added."""
+    def annotations(self) -> dict[str, Any]:
+        """What a plan document is given beside the planner's own keys: ``vehicle_id``,
+        ``soc_source`` and ``planned_with``."""
         return {
-            **document,
             "vehicle_id": self.vehicle_id,
             "soc_source": self.soc_source,
             "planned_with": self.planned_with,

@@ -22,7 +22,7 @@ from starlette.concurrency import run_in_threadpool
 
 from api.deps import GuardedRoute, OptionalTokenDep, StoreDep, TokenDep
 from api.errors import ConflictError, FieldError, NotFoundError
-from api.json_body_route import JsonBodyRoute
+from api.json_body_route import BODY_JSON_KEY, JsonBodyRoute
 from api.plan_quota import store_plan
 from api.schemas import Message, PlanList, PlanOut, PlanRequest
 from api.taskfile import (  # noqa: F401  (re-exported: go_no_go, deps)
@@ -93,11 +93,17 @@ async def create_plan(body: PlanRequest, request: Request) -> Response:
         )
     if body.policy in ("hlf", "given") and len(body.tasks) <= INLINE_MAX_TASKS:
         # About a millisecond of CPU: cheaper on the event loop than a thread-pool round trip.
-        return _create_plan(body, ctx, store, request)
-    result = await compute(request.app.state, plan_job, (body, ctx.safety, ctx.soc, ctx.table_path))
-    # Stored on the event loop as an inline plan is (about a millisecond: the encoding and the
-    # committed insert); a thread-pool round trip cost more CPU than it kept off the loop.
-    return _store_plan(body, ctx.annotate(result), store, request)
+        encoded = orjson.dumps(plan_document(body, ctx.table, ctx.safety, ctx.soc))
+    else:
+        # The worker gets the request's bytes when the body was validated from them (its own
+        # validation of them is cheaper than a pickle of the model each way) and answers the
+        # encoded document (cheaper than a pickle of it and an encoding here).
+        sent = request.scope.get(BODY_JSON_KEY, body)
+        payload = (sent, ctx.safety, ctx.soc, ctx.table_path)
+        encoded = await compute(request.app.state, plan_job, payload)
+    # Stored on the event loop either way (about a millisecond: the committed insert); a
+    # thread-pool round trip cost more CPU than it kept off the loop.
+    return _store_plan(body, ctx, encoded, store, request)
 
 
 # The body is validated from its bytes when it is valid JSON (api.json_body_route); any other
@@ -116,29 +122,40 @@ router.add_api_route(
 )
 
 
-def plan_job(payload: tuple[PlanRequest, Any, float, str | None]) -> dict[str, Any]:
-    """The plan document of a validated request (runs in a worker: :func:`worker_table`, or
-    the vehicle's own table from its cached file)."""
+def plan_job(payload: tuple[PlanRequest | bytes, Any, float, str | None]) -> bytes:
+    """The encoded plan document of a request (runs in a worker: :func:`worker_table`, or the
+    vehicle's own table from its cached file). The request is its validated model, or the JSON
+    bytes it was validated from (:data:`~api.json_body_route.BODY_JSON_KEY`)."""
     from api.vehicle_model import table_at
 
-    body, safety, soc, table_path = payload
+    sent, safety, soc, table_path = payload
+    body = PlanRequest.model_validate_json(sent) if isinstance(sent, bytes) else sent
     table = worker_table() if table_path is None else table_at(table_path)
-    return plan_document(body, table, safety, soc)
+    return orjson.dumps(plan_document(body, table, safety, soc))
 
 
-def _create_plan(body: PlanRequest, ctx: Any, store: Any, request: Request) -> Response:
-    document = ctx.annotate(plan_document(body, ctx.table, ctx.safety, ctx.soc))
-    return _store_plan(body, document, store, request)
+def answer_json(plan_id: str, document: bytes, annotations: dict[str, Any]) -> bytes:
+    """The answer of ``POST /v1/plans``: ``orjson.dumps({"plan_id": plan_id, **doc,
+    **annotations})`` for the document ``doc`` whose encoding is ``document``, made from the
+    bytes (the document is never decoded). ``doc`` has none of the other keys
+    (:meth:`planner.schedule.Plan.to_dict`; tests/api/test_api_plan_answer.py)."""
+    head = b'{"plan_id":' + orjson.dumps(plan_id)
+    tail = orjson.dumps(annotations)
+    body = document[1:-1]
+    if body:
+        head += b"," + body
+    if tail != b"{}":
+        head += b"," + tail[1:-1]
+    return head + b"}"
 
 
 def _store_plan(
-    body: PlanRequest, result: dict[str, Any], store: Any, request: Request
+    body: PlanRequest, ctx: Any, document: bytes, store: Any, request: Request
 ) -> Response:
     plan_id = new_id()
-    document = {"plan_id": plan_id, **result}
-    encoded = orjson.dumps(document)
+    encoded = answer_json(plan_id, document, ctx.annotations())
     # Within the retention settings (api/plan_quota.py): 507/429 naming the limit.
-    store_plan(store, plan_id, body.model_dump(mode="json"), document, encoded, request)
+    store_plan(store, plan_id, body.model_dump(mode="json"), encoded, request)
     # The planner's document is JSON-safe already: answer it as is (no second validation),
     # encoded by orjson (a 6.7 kB Table IX document: 14 µs against 250 µs for json.dumps).
     return Response(

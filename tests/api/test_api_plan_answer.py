@@ -1,0 +1,95 @@
+"""The answer of ``POST /v1/plans`` made from encoded bytes (api/routes/plans.py).
+
+A plan computed in a worker comes back encoded, and the answer is spliced from those bytes
+(``answer_json``): it must be byte for byte what encoding the whole document would give, and
+the same whether the plan was computed in a worker, from the request's bytes or from a pickle
+of its model, or on the event loop.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import orjson
+import pytest
+from fastapi.testclient import TestClient
+
+from api.app import create_app
+from api.routes.plans import answer_json, plan_job
+from api.schemas import PlanRequest
+from api.taskfile import plan_document
+from api.vehicle_model import no_vehicle_safety
+
+from tests.api.conftest import TABLE_IX_TASKS
+
+ANNOTATIONS = {"vehicle_id": None, "soc_source": {"source": "request"}, "planned_with": {"a": 1}}
+
+
+def _request(policy: str, soc: float, n: int = 6) -> dict[str, Any]:
+    tasks = [
+        {**t, "id": f"{t['id']}-{i}"} for i in range(2) for t in TABLE_IX_TASKS
+    ][:n]
+    return {"tasks": tasks, "initial_soc": soc, "policy": policy, "reserve_soc": 0.1}
+
+
+@pytest.mark.parametrize(
+    ("policy", "soc", "n"), [("hlf", 1.0, 6), ("hlf", 0.47, 6), ("optimal", 0.6, 8)]
+)
+def test_the_spliced_answer_is_the_encoded_document(
+    api_table: Any, policy: str, soc: float, n: int
+) -> None:
+    body = PlanRequest.model_validate(_request(policy, soc, n))
+    doc = plan_document(body, api_table, no_vehicle_safety(), soc)
+    # the planner's document has none of the keys the answer adds (a clash would repeat a key)
+    assert not {"plan_id", *ANNOTATIONS} & set(doc)
+    got = answer_json("0123abcd", orjson.dumps(doc), ANNOTATIONS)
+    assert got == orjson.dumps({"plan_id": "0123abcd", **doc, **ANNOTATIONS})
+    # the edge cases of the splice: an empty document, no annotations
+    assert answer_json("x", b"{}", {}) == orjson.dumps({"plan_id": "x"})
+    assert answer_json("x", b'{"a":1}', {}) == b'{"plan_id":"x","a":1}'
+
+
+def test_a_worker_given_the_bytes_answers_what_it_answers_given_the_model(
+    api_table: Any,
+) -> None:
+    from api.worker_process import LOCAL_JOB
+
+    raw = orjson.dumps(_request("optimal", 0.55, 8))
+    body = PlanRequest.model_validate_json(raw)
+    token = LOCAL_JOB.set({"table": api_table, "settings": None, "tables": {}})
+    try:
+        from_bytes = plan_job((raw, no_vehicle_safety(), 0.55, None))
+        from_model = plan_job((body, no_vehicle_safety(), 0.55, None))
+    finally:
+        LOCAL_JOB.reset(token)
+    assert from_bytes == from_model
+    assert orjson.loads(from_bytes) == plan_document(body, api_table, no_vehicle_safety(), 0.55)
+
+
+def _answers(client: TestClient, requests: list[dict[str, Any]], **kw: Any) -> list[Any]:
+    out = []
+    for req in requests:
+        r = client.post("/v1/plans", content=orjson.dumps(req), **kw)
+        assert r.status_code == 201, r.text
+        doc = r.json()
+        assert r.headers["location"] == f"/v1/plans/{doc['plan_id']}"
+        assert client.get(r.headers["location"]).json() == doc  # stored as answered
+        out.append({k: v for k, v in doc.items() if k != "plan_id"})
+    return out
+
+
+def test_pooled_and_inline_plans_answer_the_same(api_settings: Any, api_table: Any) -> None:
+    requests = [_request("optimal", 0.6, 8), _request("hlf", 0.47, 12)]
+    json_type = {"headers": {"content-type": "application/json"}}
+    # application/*+json takes FastAPI's way (api/json_body_route.py): the worker is then
+    # handed a pickle of the model instead of the bytes
+    other_type = {"headers": {"content-type": "application/x-plan+json"}}
+    pooled = api_settings.with_updates(work_pool_size=1)
+    with TestClient(create_app(pooled, table=api_table)) as client:
+        from_bytes = _answers(client, requests, **json_type)
+        from_model = _answers(client, requests, **other_type)
+        assert client.app.state.work_pool.stats["done"] == 4  # type: ignore[attr-defined]
+    inline = api_settings.with_updates(work_pool_size=0)
+    with TestClient(create_app(inline, table=api_table)) as client:
+        in_process = _answers(client, requests, **json_type)
+    assert from_bytes == from_model == in_process
