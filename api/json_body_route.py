@@ -26,7 +26,6 @@ from pydantic import BaseModel, ValidationError
 
 from api.deps import GuardedRoute, token_check
 
-
 #: The request scope's key for the bytes the endpoint's model was validated from (set on the
 #: short way only): ``Model.model_validate_json`` of them gives the same model again, so a
 #: worker process can be handed the bytes instead of a pickle of the model (api.routes.plans).

@@ -19,16 +19,13 @@ from api.routes.plans import answer_json, plan_job
 from api.schemas import PlanRequest
 from api.taskfile import plan_document
 from api.vehicle_model import no_vehicle_safety
-
 from tests.api.conftest import TABLE_IX_TASKS
 
 ANNOTATIONS = {"vehicle_id": None, "soc_source": {"source": "request"}, "planned_with": {"a": 1}}
 
 
 def _request(policy: str, soc: float, n: int = 6) -> dict[str, Any]:
-    tasks = [
-        {**t, "id": f"{t['id']}-{i}"} for i in range(2) for t in TABLE_IX_TASKS
-    ][:n]
+    tasks = [{**t, "id": f"{t['id']}-{i}"} for i in range(2) for t in TABLE_IX_TASKS][:n]
     return {"tasks": tasks, "initial_soc": soc, "policy": policy, "reserve_soc": 0.1}
 
 
