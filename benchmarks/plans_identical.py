@@ -76,7 +76,7 @@ def requests(cases: int) -> list[dict[str, Any]]:
             }
         )
         out[-1]["initial_soc"] = out[-1]["body"]["initial_soc"]
-    return out + exact_replans() + fresh_requests(cases // 3) + replan_series()
+    return out + exact_replans() + exact_first_fit() + fresh_requests(cases // 3) + replan_series()
 
 
 def exact_replans() -> list[dict[str, Any]]:
@@ -104,6 +104,29 @@ def exact_replans() -> list[dict[str, Any]]:
             _exact_request(spec[::-1], soc, "c", policy, mult),
             first,
         ]
+    return out
+
+
+def exact_first_fit() -> list[dict[str, Any]]:
+    """First-fit sorties of the exact policies (11 and 12 tasks) whose trials the subset DP
+    decides (``planner.schedule.trial_dp``): start SOCs from 0.25 to a full battery, reserves
+    0.1 to 0.2, re-plans of the same tasks from new SOCs (session 9)."""
+    rng = random.Random(29)
+    out: list[dict[str, Any]] = []
+    for case in range(4):
+        spec = [
+            (
+                rng.choice([0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]),
+                float(rng.randrange(100, 1001, 25)),
+            )
+            for _ in range(12 - case % 2)
+        ]
+        policy = "worst" if case == 3 else "optimal"
+        for k, soc in enumerate([1.0, 0.25, round(rng.uniform(0.3, 0.9), 4)]):
+            req = _exact_request(spec, soc, f"f{k}", policy, 1.12 if case == 1 else 1.0)
+            req["body"]["reserve_soc"] = [0.1, 0.15, 0.2][(case + k) % 3]
+            req["sigma"] = [0.0, 0.019][k % 2]
+            out.append(req)
     return out
 
 

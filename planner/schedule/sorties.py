@@ -25,6 +25,7 @@ from planner.schedule.sortie_cover import cover_table
 from planner.schedule.subset_memo import shared_dp
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task, TaskId
+from planner.schedule.trial_dp import trial_judge
 from planner.types import IntArray
 
 __all__ = ["sorties_for"]
@@ -271,7 +272,9 @@ def _first_fit(
 
     Sortie 0 is the current battery (it may stay empty); every later one starts full. A task
     joins the first sortie that stays all-GO when planned with the policy. ``known`` gets the
-    order found for each sortie as it grew (optimal / worst), by (task ids, start SOC).
+    order found for each sortie as it grew (optimal / worst), by (task ids, start SOC), when it
+    was chained; a trial decided from the DP's end SOCs (:mod:`planner.schedule.trial_dp`) is
+    not chained, and its sortie's order is read from the DP at the end.
     """
 
     def sequence(members: list[int], soc0: float) -> tuple[PlannedTask, ...]:
@@ -280,10 +283,19 @@ def _first_fit(
         known[(tuple(t.id for t in group), soc0)] = order
         return chain(cost, group, order, soc0, reserve, memo=memo)
 
+    def chained(members: list[int], soc0: float) -> tuple[bool, float]:
+        rows = sequence(members, soc0)
+        end = rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf
+        return all(row.go for row in rows), end
+
     sub = [tasks[j] for j in servable]
     rank = range(len(sub)) if policy == "given" else hlf_order(sub)
     groups: list[list[int]] = [[]]
     ends: list[float] = [initial]
+    # the exact policies' trials decided from the DP's end SOCs where that is exact
+    # (planner.schedule.trial_dp); ``from_dp[g]``: ends[g] is the DP's value, not a chain's
+    judge = trial_judge(cost, tasks, servable, policy, initial, reserve)
+    from_dp = [False]
     bound = getattr(cost, "delta_lower_bound", None)  # optional: cheap rejects
     for r in rank:
         i = servable[r]
@@ -308,18 +320,24 @@ def _first_fit(
                     placed = True
         else:  # optimal / worst: re-plan the sortie with the task added
             for g, members in enumerate(groups):
+                soc0 = initial if g == 0 else 1.0
+                if from_dp[g] and judge is not None and judge.near_reserve(ends[g] - floor):
+                    ends[g] = chained(members, soc0)[1]  # the chain's own end decides here
+                    from_dp[g] = False
                 if ends[g] - floor < reserve:
                     continue
-                soc0 = initial if g == 0 else 1.0
-                rows = sequence([*members, i], soc0)
-                if not all(row.go for row in rows):
+                trial = [*members, i]
+                found = judge.outcome(trial, soc0) if judge is not None else None
+                go, end_soc = chained(trial, soc0) if found is None else found
+                if not go:
                     continue
                 members.append(i)
-                ends[g] = rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf
+                ends[g], from_dp[g] = end_soc, found is not None
                 placed = True
                 break
         if not placed:
             groups.append([i])
-            rows = sequence([i], 1.0)
-            ends.append(rows[-1].soc_end if rows[-1].soc_end is not None else -math.inf)
+            found = judge.outcome([i], 1.0) if judge is not None else None
+            ends.append(chained([i], 1.0)[1] if found is None else found[1])
+            from_dp.append(found is not None)
     return groups
