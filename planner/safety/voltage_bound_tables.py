@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from typing import cast
 
 from planner.battery.parameters import PackParams, SocTable
+from planner.safety import voltage_bound_compiled
 from planner.safety.voltage_ranges import Piece, VoltageBound, interp_linear, lower_bound_walk
 
 __all__ = ["bound_on_tables"]
@@ -69,13 +70,21 @@ def bound_on_tables(
     multiplier: float,
     target_v: float,
     probe_s: float,
+    *,
+    compiled: bool = True,
 ) -> VoltageBound | None:
     """:func:`rested_voltage_bound` of a cell whose curves are SOC tables: the same numbers,
     with each curve's end at ``s0`` found once per route instead of once per piece, and only
     the side of each range the bound uses (``min`` of a list is its first smallest element
-    whichever other elements are compared, so the value is the one ``curve_range`` gives)."""
+    whichever other elements are compared, so the value is the one ``curve_range`` gives).
+    ``compiled``: the walk in one numba call when it can run
+    (:mod:`planner.safety.voltage_bound_compiled`, the same numbers); False: in Python."""
     cell = pack.cell
     b = min(max(s0, float(cell.rc_soc_floor)), 1.0)
+    if compiled:
+        found = voltage_bound_compiled.bound(pack, pieces, s0, b, multiplier, target_v, probe_s)
+        if found is not voltage_bound_compiled.NOT_COMPILED:
+            return found
     tables = cast(
         tuple[SocTable, SocTable, SocTable, SocTable],
         (cell.voc_v, cell.r_series_ohm, cell.r_ts_ohm, cell.r_tl_ohm),
