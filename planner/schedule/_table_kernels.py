@@ -91,23 +91,61 @@ def scan(
         b10[p] = (t3 - 2 * t2 + t) * h
         b01[p] = -2 * t3 + 3 * t2
         b11[p] = (t3 - t2) * h
+    # the scan speeds are sorted: each speed interval holds one run of them, whose node
+    # values are constants (the loop over a run's speeds has no gathers)
+    starts = np.empty(n_s + 1, dtype=np.int64)
+    runs = 0
+    for p in range(n_s):
+        if p == 0 or scan_i[p] != scan_i[p - 1]:
+            starts[runs] = p
+            runs += 1
+    starts[runs] = n_s
     row = np.empty(n_s)
     for k in range(n_k):
+        f = scan_f[k]
+        bad_k = scan_bad[k]
         n_bad = 0
+        for r in range(runs):
+            a, b = starts[r], starts[r + 1]
+            i = scan_i[a]
+            _run(b00[a:b], b10[a:b], b01[a:b], b11[a:b], scan_v[a:b], f[a:b],
+                 u[k, i], m[k, i], u[k, i + 1], m[k, i + 1])  # fmt: skip
+            c0, c1 = cut[k, i], cut[k, i + 1]
+            if c0 or c1:
+                for p in range(a, b):
+                    tb = scan_t[p]
+                    bad = (c0 and tb < 1) or (c1 and tb > 0)
+                    bad_k[p] = bad
+                    if bad:
+                        n_bad += 1
+            else:
+                bad_k[a:b] = False
+        if n_bad == 0 or n_bad == n_s:  # no speed out of the competition: the row itself
+            node_best[k] = _argmin(f, n_s)
+            continue
         for p in range(n_s):
-            i = scan_i[p]
-            value = (
-                b00[p] * u[k, i] + b10[p] * m[k, i] + b01[p] * u[k, i + 1] + b11[p] * m[k, i + 1]
-            )
-            scan_f[k, p] = value / scan_v[p]
-            tb = scan_t[p]
-            bad = (cut[k, i] and tb < 1) or (cut[k, i + 1] and tb > 0)
-            scan_bad[k, p] = bad
-            if bad:
-                n_bad += 1
-        for p in range(n_s):
-            row[p] = math.inf if (scan_bad[k, p] and n_bad < n_s) else scan_f[k, p]
+            row[p] = math.inf if bad_k[p] else f[p]
         node_best[k] = _argmin(row, n_s)
+
+
+@_jit
+def _run(
+    b00: FloatArray,
+    b10: FloatArray,
+    b01: FloatArray,
+    b11: FloatArray,
+    sv: FloatArray,
+    out: FloatArray,
+    u0: float,
+    m0: float,
+    u1: float,
+    m1: float,
+) -> None:
+    """``out = hermite(u0, m0, u1, m1)(v)/v`` over one run of scan speeds ``sv`` in one speed
+    interval (basis ``b..`` per speed, as :func:`scan` makes it; views from index 0, so the
+    loop compiles to vector operations, each element's unchanged)."""
+    for q in range(sv.shape[0]):
+        out[q] = (b00[q] * u0 + b10[q] * m0 + b01[q] * u1 + b11[q] * m1) / sv[q]
 
 
 @_jit

@@ -155,14 +155,26 @@ class TableCurves:
             self._scan_v[w] = scan_v
         kern = kernels()
         if kern is not None:  # the same arithmetic compiled (planner.schedule.table_kernels)
+            # one scan of every SOC node's row and, as a last row, the classic columns at the
+            # top SOC (no cut-off cell): each row's scan is computed on its own values
+            n_nodes, n_v = u.shape
+            col_u, col_m = self._classic_columns(iw, fw, i_d, fd)
+            rows_u, rows_m = np.empty((n_nodes + 1, n_v)), np.empty((n_nodes + 1, n_v))
+            rows_u[:n_nodes], rows_u[n_nodes] = u, col_u
+            rows_m[:n_nodes], rows_m[n_nodes] = m, col_m
+            rows_cut = np.zeros((n_nodes + 1, n_v), dtype=bool)
+            rows_cut[:n_nodes] = cut
             scan_i, t = np.empty(_SCAN_POINTS, dtype=np.int64), np.empty(_SCAN_POINTS)
-            n_nodes = u.shape[0]
-            scan_f = np.empty((n_nodes, _SCAN_POINTS))
-            scan_bad = np.empty((n_nodes, _SCAN_POINTS), dtype=bool)
-            node_best = np.empty(n_nodes, dtype=np.int64)
-            kern.scan(u, m, cut, self._gv, scan_v, scan_i, t, scan_f, scan_bad, node_best)
+            f_all = np.empty((n_nodes + 1, _SCAN_POINTS))
+            bad_all = np.empty((n_nodes + 1, _SCAN_POINTS), dtype=bool)
+            best_all = np.empty(n_nodes + 1, dtype=np.int64)
+            kern.scan(
+                rows_u, rows_m, rows_cut, self._gv, scan_v, scan_i, t, f_all, bad_all, best_all
+            )
+            scan_f, scan_bad, node_best = f_all[:n_nodes], bad_all[:n_nodes], best_all[:n_nodes]
+            j = int(best_all[n_nodes])
             classic_v, classic_d = self._classic_compiled(
-                kern, self._classic_columns(iw, fw, i_d, fd), scan_v, scan_i, t
+                kern, (col_u, col_m), scan_v, j, float(f_all[n_nodes, j])
             )
         else:
             scan_i, t = bracket(self._gv, scan_v)
@@ -228,45 +240,30 @@ class TableCurves:
         kern: Any,
         columns: tuple[FloatArray, FloatArray],
         scan_v: FloatArray,
-        scan_i: IntArray,
-        t: FloatArray,
+        j: int,
+        f_best: float,
     ) -> tuple[float, float]:
         """The table's classic best speed and ΔSOC at the top of the SOC axis
         (:meth:`SocTable.best_speed` with ``classic=True``), compiled: its scan speeds are
-        ``scan_v`` (the same ``linspace`` of the payload's speed range), its refinement the
-        window of :meth:`TableBest._best_direct` on the classic columns (``columns``,
-        :meth:`_classic_columns`), with no cut-off cell.
+        ``scan_v`` (the same ``linspace`` of the payload's speed range; ``j`` the scan's
+        winner on the classic columns ``columns`` (:meth:`_classic_columns`), ``f_best`` its
+        ΔSOC), its refinement the window of :meth:`TableBest._best_direct` on those columns,
+        with no cut-off cell.
         """
         col_u, col_m = columns
-        f = np.empty((1, _SCAN_POINTS))
-        none = np.zeros((1, col_u.shape[0]), dtype=bool)
-        best = np.empty(1, dtype=np.int64)
-        kern.scan(
-            col_u[None, :],
-            col_m[None, :],
-            none,
-            self._gv,
-            scan_v,
-            scan_i.copy(),  # written again, with the same values
-            t.copy(),
-            f,
-            np.empty((1, _SCAN_POINTS), dtype=bool),
-            best,
-        )
-        k = int(best[0])
-        v_min, v_max = float(scan_v[0]), float(scan_v[-1])
+        none = np.zeros(col_u.shape[0], dtype=bool)
         v, delta, _ = kern.direct(
             col_u,
             col_u,
             col_m,
             col_m,
-            none[0],
-            none[0],
+            none,
+            none,
             0.0,
-            float(scan_v[k]),
-            float(f[0, k]),
-            v_min,
-            v_max,
+            float(scan_v[j]),
+            f_best,
+            float(scan_v[0]),
+            float(scan_v[-1]),
             _SCAN_POINTS,
             self._gv,
             np.empty(_REFINE_POINTS),
