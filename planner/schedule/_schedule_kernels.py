@@ -66,6 +66,31 @@ def reduce_layer(
 
 
 @_jit
+def _locate_one(
+    x: float,
+    row: int,
+    gs: FloatArray,
+    pid_table: IntArray,
+    pair_start: IntArray,
+    seg_t: FloatArray,
+    seg_wid: IntArray,
+) -> tuple[int, int, float, int]:
+    """One query of :func:`locate`: (status, SOC interval, blend weight, scan segment)."""
+    nk = gs.shape[0]
+    if not (x >= gs[0] and x <= gs[nk - 1]):
+        return 1, 0, 0.0, 0
+    i = min(_last_at_or_below(gs, 0, nk, x), nk - 2)
+    f = (x - gs[i]) / (gs[i + 1] - gs[i])
+    if not (f > 0.0 and f < 1.0):
+        return 2, i, f, 0
+    p = pid_table[row, i]
+    if p < 0:
+        return 3, i, f, 0
+    g = _last_at_or_below(seg_t, pair_start[p], pair_start[p + 1], f)
+    return (4 if seg_wid[g] < 0 else 0), i, f, g
+
+
+@_jit
 def locate(
     q: IntArray,
     s: FloatArray,
@@ -83,26 +108,73 @@ def locate(
     """Per query: its SOC interval and blend weight (``bracket``) and scan segment. ``status``
     0: found; 1: outside the SOC axis (fails); 2: exactly on a node; 3: its (task, interval)
     pair not gathered yet; 4: its refinement window not gathered yet (``seg_out`` is set)."""
-    nk = gs.shape[0]
     for e in range(q.shape[0]):
-        x = s[e]
-        if not (x >= gs[0] and x <= gs[nk - 1]):
-            status[e] = 1
+        st, i, f, g = _locate_one(s[e], rows[q[e]], gs, pid_table, pair_start, seg_t, seg_wid)
+        status[e] = st
+        if st == 1:
             continue
-        i = min(_last_at_or_below(gs, 0, nk, x), nk - 2)
-        f = (x - gs[i]) / (gs[i + 1] - gs[i])
         k_out[e] = i
         fs_out[e] = f
-        if not (f > 0.0 and f < 1.0):
-            status[e] = 2
-            continue
-        p = pid_table[rows[q[e]], i]
-        if p < 0:
-            status[e] = 3
-            continue
-        g = _last_at_or_below(seg_t, pair_start[p], pair_start[p + 1], f)
-        seg_out[e] = g
-        status[e] = 4 if seg_wid[g] < 0 else 0
+        if st == 0 or st == 4:
+            seg_out[e] = g
+
+
+@_jit
+def _end_one(
+    s: float,
+    qq: int,
+    kk: int,
+    x: float,
+    g: int,
+    seg_f0: FloatArray,
+    seg_f1: FloatArray,
+    seg_v: FloatArray,
+    seg_wid: IntArray,
+    win_active: BoolArray,
+    win_start: IntArray,
+    win_t: FloatArray,
+    win_v: FloatArray,
+    win_f0: FloatArray,
+    win_f1: FloatArray,
+    gv: FloatArray,
+    u: FloatArray,
+    m: FloatArray,
+    cut: BoolArray,
+) -> float:
+    """The end SOC of one query of status 0 (:func:`end_socs`)."""
+    f_best = (1.0 - x) * seg_f0[g] + x * seg_f1[g]
+    v = seg_v[g]
+    w = seg_wid[g]
+    if win_active[w]:
+        s2 = _last_at_or_below(win_t, win_start[w], win_start[w + 1], x)
+        f2p = (1.0 - x) * win_f0[s2] + x * win_f1[s2]
+        if f2p <= f_best:
+            v = win_v[s2]
+    # bracket(gv, v): the last speed node at or below v, clipped to the inner intervals
+    i = _last_at_or_below(gv, 0, gv.shape[0], v) if gv[0] <= v else -1
+    i = min(max(i, 0), gv.shape[0] - 2)
+    i1 = i + 1
+    t = (v - gv[i]) / (gv[i1] - gv[i])
+    k1 = kk + 1
+    lo_w, hi_w = 1.0 - x, x
+    u0 = lo_w * u[qq, kk, i] + hi_w * u[qq, k1, i]
+    u1 = lo_w * u[qq, kk, i1] + hi_w * u[qq, k1, i1]
+    m0 = lo_w * m[qq, kk, i] + hi_w * m[qq, k1, i]
+    m1 = lo_w * m[qq, kk, i1] + hi_w * m[qq, k1, i1]
+    h = gv[i1] - gv[i]
+    t2 = t * t
+    t3 = t * t * t
+    out_ = (
+        (2 * t3 - 3 * t2 + 1) * u0
+        + (t3 - 2 * t2 + t) * h * m0
+        + (-2 * t3 + 3 * t2) * u1
+        + (t3 - t2) * h * m1
+    )
+    cut0 = cut[qq, kk, i] or cut[qq, k1, i]
+    cut1 = cut[qq, kk, i1] or cut[qq, k1, i1]
+    hit = (cut0 and t < 1) or (cut1 and t > 0)
+    end = s - out_ / v
+    return -np.inf if hit or not np.isfinite(end) else end
 
 
 @_jit
@@ -136,40 +208,73 @@ def end_socs(
         st = status[e]
         if st == 1:
             out[e] = -np.inf
-        elif st != 0:
+        elif st == 0:
+            out[e] = _end_one(
+                s[e], q[e], k[e], fs[e], seg[e], seg_f0, seg_f1, seg_v, seg_wid, win_active,
+                win_start, win_t, win_v, win_f0, win_f1, gv, u, m, cut,
+            )  # fmt: skip
+
+
+@_jit
+def dp_layers(
+    order: IntArray,
+    cuts: IntArray,
+    k0: int,
+    n: int,
+    is_max: bool,
+    value: FloatArray,
+    last: IntArray,
+    ends_table: FloatArray,
+    rows: IntArray,
+    gs: FloatArray,
+    pid_table: IntArray,
+    pair_start: IntArray,
+    seg_t: FloatArray,
+    seg_f0: FloatArray,
+    seg_f1: FloatArray,
+    seg_v: FloatArray,
+    seg_wid: IntArray,
+    win_active: BoolArray,
+    win_start: IntArray,
+    win_t: FloatArray,
+    win_v: FloatArray,
+    win_f0: FloatArray,
+    win_f1: FloatArray,
+    gv: FloatArray,
+    u: FloatArray,
+    m: FloatArray,
+    cut: BoolArray,
+    jj: IntArray,
+    src: IntArray,
+    end: FloatArray,
+) -> tuple[int, int]:
+    """The subset DP's layers from ``k0`` on, each listed (:func:`layer_queries`), answered
+    (:func:`_locate_one`, :func:`_end_one`) and reduced (:func:`reduce_layer`) here, until a
+    layer has a query this cannot answer (on a SOC node, or a pair or window not gathered
+    yet). Returns ``(k, c)``: that layer, with its ``c`` transitions listed in ``jj`` /
+    ``src`` and nothing of it reduced, for the caller to answer; ``k = n`` when every layer
+    is done (a ``"max"`` DP stops at its first empty layer)."""
+    for k in range(k0, n):
+        layer = order[cuts[k] : cuts[k + 1]]
+        c = layer_queries(layer, value, n, is_max, jj, src)
+        if c == 0:
+            if is_max:
+                return n, 0
             continue
-        else:
-            qq, kk, x, g = q[e], k[e], fs[e], seg[e]
-            f_best = (1.0 - x) * seg_f0[g] + x * seg_f1[g]
-            v = seg_v[g]
-            w = seg_wid[g]
-            if win_active[w]:
-                s2 = _last_at_or_below(win_t, win_start[w], win_start[w + 1], x)
-                f2p = (1.0 - x) * win_f0[s2] + x * win_f1[s2]
-                if f2p <= f_best:
-                    v = win_v[s2]
-            # bracket(gv, v): the last speed node at or below v, clipped to the inner intervals
-            i = _last_at_or_below(gv, 0, gv.shape[0], v) if gv[0] <= v else -1
-            i = min(max(i, 0), gv.shape[0] - 2)
-            i1 = i + 1
-            t = (v - gv[i]) / (gv[i1] - gv[i])
-            k1 = kk + 1
-            lo_w, hi_w = 1.0 - x, x
-            u0 = lo_w * u[qq, kk, i] + hi_w * u[qq, k1, i]
-            u1 = lo_w * u[qq, kk, i1] + hi_w * u[qq, k1, i1]
-            m0 = lo_w * m[qq, kk, i] + hi_w * m[qq, k1, i]
-            m1 = lo_w * m[qq, kk, i1] + hi_w * m[qq, k1, i1]
-            h = gv[i1] - gv[i]
-            t2 = t * t
-            t3 = t * t * t
-            out_ = (
-                (2 * t3 - 3 * t2 + 1) * u0
-                + (t3 - 2 * t2 + t) * h * m0
-                + (-2 * t3 + 3 * t2) * u1
-                + (t3 - t2) * h * m1
-            )
-            cut0 = cut[qq, kk, i] or cut[qq, k1, i]
-            cut1 = cut[qq, kk, i1] or cut[qq, k1, i1]
-            hit = (cut0 and t < 1) or (cut1 and t > 0)
-            end = s[e] - out_ / v
-            out[e] = -np.inf if hit or not np.isfinite(end) else end
+        for e in range(c):
+            x = value[src[e]]
+            if not is_max and not np.isfinite(x):
+                end[e] = -np.inf  # the min DP: a source that failed stays failed
+                continue
+            st, i, f, g = _locate_one(x, rows[jj[e]], gs, pid_table, pair_start, seg_t, seg_wid)
+            if st == 1:
+                end[e] = -np.inf
+            elif st == 0:
+                end[e] = _end_one(
+                    x, jj[e], i, f, g, seg_f0, seg_f1, seg_v, seg_wid, win_active, win_start,
+                    win_t, win_v, win_f0, win_f1, gv, u, m, cut,
+                )  # fmt: skip
+            else:
+                return k, c
+        reduce_layer(jj[:c], src[:c], end[:c], value, last, ends_table, is_max)
+    return n, 0

@@ -26,7 +26,7 @@ import numpy as np
 
 from planner.errors import ParameterError
 from planner.schedule.cost import CostModel
-from planner.schedule.task_ends import table_ends
+from planner.schedule.task_ends import TableEnds, table_ends
 from planner.schedule.task_ends_compiled import dp_kernels
 from planner.schedule.tasks import Task
 from planner.types import BoolArray, FloatArray, IntArray
@@ -48,6 +48,17 @@ def step(cost: CostModel, task: Task, soc: FloatArray) -> FloatArray:
     end, hits = cost.best_end_soc(task.payload_kg, task.distance_m, soc)
     bad = hits | ~np.isfinite(end)
     return np.where(bad, -np.inf, end)
+
+
+@functools.cache
+def _layers(n: int) -> tuple[IntArray, IntArray]:
+    """The masks below 2ⁿ by popcount (stable), and where each layer starts (read-only)."""
+    pc = _popcount(n)
+    order = np.argsort(pc, kind="stable")
+    cuts = np.searchsorted(pc[order], np.arange(n + 2))
+    order.flags.writeable = False
+    cuts.flags.writeable = False
+    return order, cuts
 
 
 @functools.cache
@@ -110,6 +121,7 @@ class SubsetDP:
         self.done: BoolArray = np.zeros(size, dtype=bool)
         self.done[0] = True
         self._ends: Ends | None = None
+        self._table: TableEnds | None = None  # whose ``ends`` these are (its compiled layers)
         # held while the DP is filled (a remembered DP is shared by the service's threads)
         self.lock = threading.Lock()
         # the answers of best_of / worst_of per group (a group's subsets never change once
@@ -117,14 +129,17 @@ class SubsetDP:
         self._answers: dict[tuple[str, tuple[int, ...]], tuple[tuple[int, ...], Key]] = {}
         self._groups: set[tuple[int, ...]] = set()  # the groups filled so far (sorted members)
 
-    def run(self, ends: Ends, compiled: bool | None = None) -> None:
+    def run(self, ends: Ends, compiled: bool | None = None, table: TableEnds | None = None) -> None:
         """Fill the DP, layer by layer; ``ends`` answers a layer's queries. With numba (the
         ``fast`` extra, unless ``compiled`` is False) a layer's transitions are listed and
         reduced by compiled loops (:mod:`planner.schedule.task_ends_compiled`) in the order of
-        the task-by-task loop, one transition at a time; else by numpy (one sort a layer)."""
+        the task-by-task loop, one transition at a time; else by numpy (one sort a layer).
+        ``table``: the :class:`TableEnds` whose ``ends`` these are; with numba its compiled
+        kernel then runs the layers in one call (:meth:`TableEnds.dp_layers`), and ``ends``
+        answers only a layer that kernel leaves (a query on a SOC node, or one whose table
+        parts are not gathered yet): the same queries, answers and reductions."""
         n, value = self.n, self.value
-        order = np.argsort(self.pc, kind="stable")
-        cuts = np.searchsorted(self.pc[order], np.arange(n + 2))
+        order, cuts = _layers(n)
         kern = dp_kernels() if compiled is not False else None
         if kern is None:
             self._run_numpy(ends, order, cuts)
@@ -134,13 +149,27 @@ class SubsetDP:
             size = int(max(cuts[k + 1] - cuts[k] for k in range(n))) * n if n else 0
             jj = np.empty(size, dtype=np.int64)
             src = np.empty(size, dtype=np.int64)
-            for k in range(n):
-                layer = order[cuts[k] : cuts[k + 1]]
-                c = int(list_fn(layer, value, n, is_max, jj, src))
-                if c == 0:
-                    if is_max:
+            scratch = (jj, src, np.empty(size))
+            k = 0
+            while k < n:
+                if table is not None:
+                    got = table.dp_layers(
+                        order, cuts, k, value, self.last, self.ends_table, is_max, scratch
+                    )
+                    if got is None:  # no compiled kernel: layer by layer from here
+                        table = None
+                        continue
+                    k, c = got
+                    if k >= n:
                         break
-                    continue
+                else:
+                    layer = order[cuts[k] : cuts[k + 1]]
+                    c = int(list_fn(layer, value, n, is_max, jj, src))
+                    if c == 0:
+                        if is_max:
+                            break
+                        k += 1
+                        continue
                 jk, sk = jj[:c], src[:c]
                 start = value[sk]
                 if is_max:  # every source listed is completable (finite)
@@ -151,6 +180,7 @@ class SubsetDP:
                     if live.size:
                         end[live] = ends(jk[live], start[live])
                 reduce_fn(jk, sk, end, value, self.last, self.ends_table, is_max)
+                k += 1
         if self.mode == "min":
             value[np.isposinf(value)] = -np.inf
         self.complete = True
@@ -415,8 +445,8 @@ def subset_dp(
     dp = SubsetDP(n, float(soc0), mode)
     fast = table_ends(cost, tasks)
     if fast is not None and mode == "max" and members is not None and len(members) < n:
-        dp._ends = fast.ends
+        dp._ends, dp._table = fast.ends, fast
         dp.fill(fast.ends, members)
         return dp
-    dp.run(fast.ends if fast is not None else _per_task_ends(cost, tasks))
+    dp.run(fast.ends if fast is not None else _per_task_ends(cost, tasks), table=fast)
     return dp

@@ -136,11 +136,11 @@ def _filled(
         if dp._ends is None:
             fast = table_ends(cost, tasks)
             assert fast is not None
-            dp._ends = fast.ends
+            dp._ends, dp._table = fast.ends, fast
         if mode == "max" and ((members is not None and len(members) < n) or int(dp.done.sum()) > 1):
             dp.fill(dp._ends, range(n) if members is None else members)
         else:
-            dp.run(dp._ends)
+            dp.run(dp._ends, table=dp._table)
     return dp
 
 

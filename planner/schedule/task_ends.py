@@ -35,7 +35,7 @@ import numpy as np
 
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
-from planner.schedule.task_ends_compiled import ends_kernels
+from planner.schedule.task_ends_compiled import ends_kernels, layers_kernel
 from planner.schedule.tasks import Task
 from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
@@ -290,6 +290,39 @@ class TableEnds:
             end = float(s[r]) - d
             out[r] = -np.inf if h or not np.isfinite(end) else end
         return out
+
+    def dp_layers(
+        self,
+        order: IntArray,
+        cuts: IntArray,
+        k0: int,
+        value: FloatArray,
+        last: IntArray,
+        ends_table: FloatArray,
+        is_max: bool,
+        scratch: tuple[IntArray, IntArray, FloatArray],
+    ) -> tuple[int, int] | None:
+        """A subset DP's layers from ``k0`` on in one compiled call (``dp_layers`` of
+        :mod:`planner.schedule._schedule_kernels`: each query as :meth:`ends` answers it, each
+        layer reduced as ``reduce_layer`` does), until a layer has a query only :meth:`ends`
+        can answer (a SOC node, a pair or window not gathered yet): ``(k, c)``, that layer with
+        its ``c`` transitions listed in ``scratch``'s first two arrays; ``k`` = the task count
+        when all are done. None without the compiled kernels."""
+        kern = layers_kernel() if self._whole is not None else None
+        if kern is None:
+            return None
+        jj, src, end = scratch
+        n = self._rows.shape[0]
+        flat = self._flat
+        with flat.lock:
+            self._current_rows()
+            k, c = kern(
+                order, cuts, k0, n, is_max, value, last, ends_table, self._rows, self._gs,
+                flat.pid, flat.pair_start, flat.seg_t, flat.seg_f0, flat.seg_f1, flat.seg_v,
+                flat.seg_wid, flat.win_active, flat.win_start, flat.win_t, flat.win_v,
+                flat.win_f0, flat.win_f1, self._gv, self._u, self._m, self._cut, jj, src, end,
+            )  # fmt: skip
+        return int(k), int(c)
 
     def _inner(self, q: IntArray, k: IntArray, fs: FloatArray) -> tuple[FloatArray, BoolArray]:
         """(ΔSOC, cut-off) strictly inside SOC intervals: ``TableCostModel._inner_speeds`` and

@@ -22,7 +22,7 @@ import numpy as np
 
 from planner.schedule.numba_once import compiled_once
 
-__all__ = ["dp_kernels", "ends_kernels"]
+__all__ = ["dp_kernels", "ends_kernels", "layers_kernel"]
 
 
 def _build() -> ModuleType:
@@ -45,6 +45,13 @@ def dp_kernels() -> tuple[Callable[..., int], Callable[..., None]] | None:
     """The compiled subset-DP layer kernels ``(layer_queries, reduce_layer)``, or None."""
     kern = _load()
     return None if kern is None else (kern.layer_queries, kern.reduce_layer)
+
+
+def layers_kernel() -> Callable[..., tuple[int, int]] | None:
+    """The compiled kernel that runs a subset DP's layers in one call (``dp_layers``), or
+    None."""
+    kern = _load()
+    return None if kern is None else kern.dp_layers
 
 
 def _warm(kern: ModuleType) -> None:
@@ -70,3 +77,14 @@ def _warm(kern: ModuleType) -> None:
     for is_max in (True, False):
         kern.reduce_layer(i1, i1, f1, value.copy(), np.zeros(2, dtype=np.int64),
                           np.zeros((1, 2)), is_max)  # fmt: skip
+    order, cuts = np.array([0, 1], dtype=np.int64), np.array([0, 1, 2], dtype=np.int64)
+    for is_max in (True, False):
+        kern.dp_layers(
+            order, cuts, 0, 1, is_max, value.copy(), np.zeros(2, dtype=np.int64),
+            np.zeros((1, 2)), i1, gs, np.zeros((1, 2), dtype=np.int64),
+            np.array([0, 1], dtype=np.int64), np.zeros(1), np.zeros(1), np.zeros(1),
+            np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.bool_),
+            np.array([0, 1], dtype=np.int64), np.zeros(1), np.zeros(1), np.zeros(1),
+            np.zeros(1), gv, u, u, np.zeros((1, 2, 3), dtype=np.bool_), jj.copy(), src.copy(),
+            np.zeros(2),
+        )  # fmt: skip

@@ -242,6 +242,49 @@ def test_compiled_queries_are_the_numpy_path_to_the_last_bit(default_table: Delt
         np.testing.assert_array_equal(dp.ends_table, other.ends_table)
 
 
+def test_layers_in_one_compiled_call_are_the_layer_by_layer_dp(
+    default_table: DeltaSocTable,
+) -> None:
+    # The DP's layers run by one compiled call (TableEnds.dp_layers, session 9), which hands a
+    # layer back when a query is on a SOC node or its table parts are not gathered yet, against
+    # the layer-by-layer compiled path and the numpy path, tolerance 0: values, predecessors and
+    # every transition. A fresh model per case, so the first DPs stop and resume.
+    from planner.schedule.task_ends_compiled import layers_kernel
+
+    if layers_kernel() is None:
+        pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
+    rng = random.Random(41)
+    nodes = [float(x) for x in default_table.axes.soc]
+    resumed = 0
+    for case in range(6):
+        tasks = _random_set(rng, rng.choice([5, 9, 12]))
+        one, by_layer, numpy_cost = (TableCostModel(default_table) for _ in range(3))
+        for soc0 in (rng.choice(nodes[3:]), round(rng.uniform(0.3, 1.0), 6), 1.0):
+            for mode in ("max", "min"):
+                calls = []
+                table = TableEnds(one, tasks)
+                real = table.dp_layers
+
+                def counted(*a: Any, _real: Any = real, _calls: Any = calls) -> Any:
+                    got = _real(*a)
+                    _calls.append(got)
+                    return got
+
+                table.dp_layers = counted  # type: ignore[method-assign]
+                a = SubsetDP(len(tasks), soc0, mode)
+                a.run(table.ends, table=table)
+                resumed += len(calls) > 1
+                b = SubsetDP(len(tasks), soc0, mode)
+                b.run(TableEnds(by_layer, tasks).ends)
+                c = SubsetDP(len(tasks), soc0, mode)
+                c.run(TableEnds(numpy_cost, tasks, compiled=False).ends, compiled=False)
+                for other in (b, c):
+                    np.testing.assert_array_equal(a.value, other.value, f"case {case}")
+                    np.testing.assert_array_equal(a.last, other.last)
+                    np.testing.assert_array_equal(a.ends_table, other.ends_table)
+    assert resumed > 0
+
+
 @pytest.mark.parametrize("listing", ["python", "numpy"])
 def test_dp_filled_group_by_group_is_the_whole_dp(
     default_table: DeltaSocTable, listing: str, monkeypatch: pytest.MonkeyPatch
