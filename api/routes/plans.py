@@ -12,7 +12,7 @@ anomaly; with ``vehicle_id`` that vehicle's airframe, pack, learned multiplier a
 from __future__ import annotations
 
 import json
-import uuid
+import os
 from typing import Any
 
 import orjson
@@ -59,8 +59,9 @@ INLINE_MAX_TASKS = 6
 
 
 def new_id() -> str:
-    """A new random id (32 hex digits)."""
-    return uuid.uuid4().hex
+    """A new random id: 16 bytes of the OS's random source as 32 hex digits (what
+    ``uuid.uuid4().hex`` gives but for its six fixed version bits, at a quarter of the cost)."""
+    return os.urandom(16).hex()
 
 
 async def create_plan(body: PlanRequest, request: Request) -> Response:
