@@ -34,10 +34,6 @@ computation gives (``tests/planner/test_chain_memo.py`` compares whole plans wit
 
 from __future__ import annotations
 
-import dataclasses
-import functools
-import threading
-from collections import OrderedDict
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -46,6 +42,7 @@ from planner.schedule.cost import CostModel
 from planner.schedule.decision import Decision, decide, no_prediction
 from planner.schedule.plan_rows import ClassicPrediction, PlannedTask
 from planner.schedule.recovery import Carry
+from planner.schedule.shared_rows import SharedRows
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task
 
@@ -85,83 +82,6 @@ def _task_key(task: Task) -> tuple[Any, ...]:
             task.dwell_s, task.cruise_alt_m,
         )  # fmt: skip
     return ("object", id(task))  # another kind of task: by identity (kept by its nodes)
-
-
-def _safety_key(safety: Any) -> tuple[Any, ...]:
-    """The contents of a bound :class:`planner.safety.SafetyInputs`: every field, its model by
-    identity (``()`` for no rule); raises TypeError for a rule that cannot be keyed."""
-    if safety is None:
-        return ()
-    from planner.safety import SafetyInputs
-
-    if type(safety) is not SafetyInputs:
-        raise TypeError("not keyed")
-    key = tuple(
-        id(safety.model) if name == "model" else getattr(safety, name) for name in _safety_fields()
-    )
-    hash(key)
-    return key
-
-
-@functools.cache
-def _safety_fields() -> tuple[str, ...]:
-    from planner.safety import SafetyInputs
-
-    return tuple(f.name for f in dataclasses.fields(SafetyInputs))
-
-
-class SharedRows:
-    """The roots of chains kept across requests (module docstring), in two parts of
-    ``roots`` roots each, least recently used dropped first: roots asked by one request only
-    (a re-plan's start SOC drawn anew) and roots asked again by a later request (the full
-    battery's rows from SOC 1.0 that every plan with sorties asks, a repeated request), so that
-    a stream of one-off start SOCs cannot push out the roots every request reuses. A root with
-    more than ``nodes`` rows is started anew. ``enabled = False`` keeps nothing (the tests'
-    reference)."""
-
-    def __init__(self, roots: int = 8, nodes: int = 512) -> None:
-        self.roots, self.nodes = roots, nodes
-        self.enabled = True
-        # key -> [cost model, safety model, level, rows in it]; once asked / asked again
-        self._by_key: OrderedDict[tuple[Any, ...], list[Any]] = OrderedDict()
-        self._kept: OrderedDict[tuple[Any, ...], list[Any]] = OrderedDict()
-        self.lock = threading.RLock()
-
-    def root(
-        self, cost: CostModel, reserve_soc: float, ground_time_s: float, soc0: float, safety: Any
-    ) -> list[Any] | None:
-        """The shared root entry ``[cost, safety model, level, rows]`` of this key, or None
-        when these chains are not shared (another cost model than the service's table model,
-        a rule that cannot be keyed). The caller holds :attr:`lock`; each request asks a key
-        once (:class:`ChainMemo`)."""
-        if not self.enabled or type(cost) is not TableCostModel:
-            return None
-        try:
-            skey = _safety_key(safety)
-        except TypeError:
-            return None
-        key = (id(cost), float(reserve_soc), float(ground_time_s), float(soc0), skey)
-        model = None if safety is None else safety.model
-        entry = self._kept.get(key)
-        if entry is None:
-            entry = self._by_key.pop(key, None)
-            if entry is None:  # asked for the first time
-                entry = self._by_key[key] = [cost, model, {}, 0]
-                while len(self._by_key) > self.roots:
-                    self._by_key.popitem(last=False)
-                return entry
-            self._kept[key] = entry  # asked again by a later request
-            while len(self._kept) > self.roots:
-                self._kept.popitem(last=False)
-        if entry[0] is not cost or entry[1] is not model or entry[3] > self.nodes:
-            entry = self._kept[key] = [cost, model, {}, 0]
-        self._kept.move_to_end(key)
-        return entry
-
-    def clear(self) -> None:
-        with self.lock:
-            self._by_key.clear()
-            self._kept.clear()
 
 
 #: The chains' rows kept across requests (module docstring).
