@@ -27,7 +27,7 @@ import numpy as np
 
 from planner.drone.airframe import Airframe
 from planner.drone.delivery import DeliveryMission
-from planner.drone.power import _omega_h, _omega_v, _poly, _vertical_power
+from planner.drone.segments import segment_rows
 from planner.errors import InfeasibleError, ParameterError
 from planner.types import ArrayLike, BoolArray, FloatArray, IntArray
 
@@ -182,48 +182,7 @@ def segment_table(
         raise ParameterError(f"distance_m must be ≥ 0, got {distance_m!r}")
     if np.any(speed <= 0):
         raise ParameterError(f"speed_mps must be > 0, got {speed_mps!r}")
-
-    n = payload.shape[0]
-    zero = np.zeros(n)
-    vv = mission.vertical_speed_mps
-    t_v = np.full(n, mission.vertical_time_s)
-    t_h = distance / speed
-    om_up_l = _omega_v(af, payload, np.full(n, vv))
-    om_cr_l = _omega_h(af, payload, speed)
-    om_up_e = _omega_v(af, zero, np.full(n, vv))
-    om_cr_e = _omega_h(af, zero, speed)
-    om_hover_l = _omega_h(af, payload, zero)
-    # Eq (8) depends on v_v², so landing needs the same ω as take-off (the paper's quirk).
-    om_dwell = om_hover_l if mission.dwell_hover else zero
-    omegas = np.stack([om_up_l, om_cr_l, om_up_l, om_dwell, om_up_e, om_cr_e, om_up_e], axis=1)
-    durations = np.stack([t_v, t_h, t_v, np.full(n, mission.dwell_s), t_v, t_h, t_v], axis=1)
-    powers = af.n_rotors * _poly(af, omegas)
-    if af.climb_w_per_n_mps is not None:
-        # Calibrated vertical model: climbing and descending cost differently.
-        up, down = np.full(n, vv), np.full(n, -vv)
-        powers[:, 0] = _vertical_power(af, payload, up, beyond_limit=True)
-        powers[:, 2] = _vertical_power(af, payload, down, beyond_limit=True)
-        powers[:, 4] = _vertical_power(af, zero, up, beyond_limit=True)
-        powers[:, 6] = _vertical_power(af, zero, down, beyond_limit=True)
-    if af.transition_overhead_s:
-        # Each take-off and landing also spends transition_overhead_s at hover power: the
-        # segment lasts longer and carries the time-weighted mean power.
-        t_oh = af.transition_overhead_s
-        hover_l = af.n_rotors * _poly(af, om_hover_l)
-        hover_e = af.n_rotors * _poly(af, _omega_h(af, zero, zero))
-        for col, p_h in ((0, hover_l), (2, hover_l), (4, hover_e), (6, hover_e)):
-            total = durations[:, col] + t_oh
-            powers[:, col] = (powers[:, col] * durations[:, col] + p_h * t_oh) / total
-            durations[:, col] = total
-    if not mission.dwell_hover:
-        powers[:, 3] = mission.dwell_power_w
-    over = omegas > af.omega_max_rad_s
-    # A zero-length segment (d = 0, or no dwell) cannot make a task infeasible.
-    over &= durations > 0
-    feasible = ~np.any(over, axis=1)
-    if not beyond_limit:
-        powers = np.where(over, np.nan, powers)
-    return durations, powers, omegas, feasible
+    return segment_rows(af, payload, distance, speed, mission, beyond_limit)
 
 
 def step_counts(durations_s: FloatArray, dt_s: float) -> IntArray:

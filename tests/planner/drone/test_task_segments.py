@@ -60,3 +60,32 @@ def test_fixed_columns_belong_to_their_airframe() -> None:
 def test_bad_input_is_segment_tables_error(w: float, d: float, v: float) -> None:
     with pytest.raises(ParameterError):
         ts.task_segments(ARDRONE2, w, d, np.array([v]), MISSIONS[0])
+
+
+@pytest.mark.parametrize("af", [ARDRONE2, CALIBRATED], ids=["seed", "calibrated"])
+@pytest.mark.parametrize("mission", MISSIONS, ids=["plain", "hover-dwell", "landed-dwell"])
+@pytest.mark.parametrize("beyond_limit", [False, True])
+def test_few_rows_from_kept_columns_are_the_full_computation(
+    af: object, mission: DeliveryMission, beyond_limit: bool
+) -> None:
+    # segment_table's few-row path (payload-only columns kept per payload) against the full
+    # computation of every column, to the last bit (durations, powers with their NaNs, rotor
+    # speeds, feasibility); rows of repeated and new payloads, zero distances, speeds above
+    # the payload's maximum
+    from planner.drone import segments
+
+    rng = np.random.default_rng(9)
+    segments._FIXED_COLUMNS.clear()
+    for _ in range(40):
+        n = int(rng.integers(1, 12))
+        w = rng.choice([0.0, 0.1, 0.25, 0.4, float(rng.uniform(0.0, 1.2))], n)
+        d = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(50.0, 1500.0, n))
+        v = rng.uniform(0.5, 16.0, n)
+        got = segments._segments_fixed(af, w, d, v, mission, beyond_limit)  # type: ignore[arg-type]
+        ref = segments._segments(af, w, d, v, mission, beyond_limit)  # type: ignore[arg-type]
+        for a, b in zip(got, ref, strict=True):
+            assert a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    # segment_table takes that path for a plan's few rows, the full one for a grid
+    few = segment_table(af, [0.25, 0.1], [300.0, 0.0], [8.0, 9.0], mission)  # type: ignore[arg-type]
+    grid = segment_table(af, np.full(65, 0.25), np.full(65, 300.0), np.full(65, 8.0), mission)  # type: ignore[arg-type]
+    assert few[1][0].tobytes() == grid[1][0].tobytes()
