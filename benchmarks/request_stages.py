@@ -12,7 +12,9 @@ Why inside the service: the stages cost more there than in a tight loop of one s
 request finds the caches cold, after idle gaps and the other processes of a shared machine),
 so figures from separate micro-benchmarks do not add up to the request. The route makes no
 ``await`` that suspends between its first and last stage, so the timers count no other
-request's work. Each timer adds about a microsecond.
+request's work. That holds for a plan computed on the event loop (``hlf``/``given``, up to
+6 tasks); a pooled plan awaits its worker, and its rows would count other requests' work, so
+bodies such as ``optimal-12`` are not for this tool. Each timer adds about a microsecond.
 
 Run::
 
@@ -52,13 +54,14 @@ ROWS = [
     ("plan document (api.taskfile.plan_document)", 2),
     ("tasks from the request, table-range checks (planner_tasks)", 3),
     ("the planner (plan + to_dict)", 3),
+    ("encode the document (orjson.dumps)", 2),
     ("answer and store (_store_plan)", 2),
-    ("encode (orjson.dumps, model_dump)", 3),
-    ("store.add_plan (quota, committed insert)", 3),
+    ("encode (the answer's id and annotations, the request: model_dump, orjson)", 3),
+    ("store.add_plan_json (quota, committed insert)", 3),
     ("driver execute", 4),
     ("driver commit", 4),
-    ("add_plan other (SQLAlchemy, retention, guard)", 4),
-    ("answer/store other (id, Response, quota's client)", 3),
+    ("add_plan_json other (SQLAlchemy, retention, guard)", 4),
+    ("answer/store other (id, answer's splice, Response, quota's client)", 3),
     ("the answer's send (uvicorn's send, the socket write)", 2),
     ("middleware, FastAPI routing, the response object (app − route handler − send)", 2),
     ("the route's own code (handler − the stages above; direct dispatch: the layer's own)", 2),
@@ -104,15 +107,29 @@ def child(port: int, data_dir: Path) -> None:
     patch(vehicle_model, "decision_context", "context")
     patch(plans, "plan_document", "document")
     patch(taskfile, "planner_tasks", "tasks")
-    patch(plans, "_store_plan", "store_all")
-    patch(Store, "add_plan", "add_plan")
+    patch(Store, "add_plan_json", "add_plan")
+    in_store = [0]  # > 0 while _store_plan runs: its encodings are counted apart
+    store_plan = timed("store_all", plans._store_plan)
+
+    def store_counted(*a: Any, **k: Any) -> Any:
+        in_store[0] += 1
+        try:
+            return store_plan(*a, **k)
+        finally:
+            in_store[0] -= 1
+
+    plans._store_plan = store_counted  # type: ignore[assignment]
+
+    def by_place(f: Callable[..., Any]) -> Callable[..., Any]:
+        route, store = timed("encode_route", f), timed("encode_store", f)
+        return lambda *a, **k: (store if in_store[0] else route)(*a, **k)
 
     class Encoder:  # orjson as the route and the quota see it, timed
         OPT_SORT_KEYS = orjson.OPT_SORT_KEYS
-        dumps = staticmethod(timed("encode", orjson.dumps))
+        dumps = staticmethod(by_place(orjson.dumps))
 
     plans.orjson = quota.orjson = Encoder  # type: ignore[assignment]
-    BaseModel.model_dump = timed("encode", BaseModel.model_dump)  # type: ignore[method-assign]
+    BaseModel.model_dump = by_place(BaseModel.model_dump)  # type: ignore[method-assign]
 
     make_handler = json_body_route.JsonBodyRoute.get_route_handler
 
@@ -220,16 +237,22 @@ def rows_of(stages: dict[str, float], process_ms: float) -> dict[str, float]:
         ROWS[5][0]: document,
         ROWS[6][0]: ms("tasks"),
         ROWS[7][0]: document - ms("tasks"),
-        ROWS[8][0]: store_all,
-        ROWS[9][0]: ms("encode"),
-        ROWS[10][0]: add,
-        ROWS[11][0]: ms("execute"),
-        ROWS[12][0]: ms("commit"),
-        ROWS[13][0]: add - ms("execute") - ms("commit"),
-        ROWS[14][0]: store_all - ms("encode") - add,
-        ROWS[15][0]: ms("send"),
-        ROWS[16][0]: app - ms("handler") - ms("send"),
-        ROWS[17][0]: ms("handler") - ms("validate") - ms("context") - document - store_all,
+        ROWS[8][0]: ms("encode_route"),
+        ROWS[9][0]: store_all,
+        ROWS[10][0]: ms("encode_store"),
+        ROWS[11][0]: add,
+        ROWS[12][0]: ms("execute"),
+        ROWS[13][0]: ms("commit"),
+        ROWS[14][0]: add - ms("execute") - ms("commit"),
+        ROWS[15][0]: store_all - ms("encode_store") - add,
+        ROWS[16][0]: ms("send"),
+        ROWS[17][0]: app - ms("handler") - ms("send"),
+        ROWS[18][0]: ms("handler")
+        - ms("validate")
+        - ms("context")
+        - document
+        - ms("encode_route")
+        - store_all,
     }
 
 
