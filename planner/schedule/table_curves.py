@@ -78,8 +78,9 @@ class TableCurves:
         # the classic interpolant's nodes at the top of the SOC axis (W, D, V): its columns
         # at the top SOC are their payload/distance blend (_classic_columns)
         uc, mc = table.interpolant_nodes(classic=True)
-        self._uc_top = np.ascontiguousarray(np.asarray(uc, dtype=np.float64)[..., -1])
-        self._mc_top = np.ascontiguousarray(np.asarray(mc, dtype=np.float64)[..., -1])
+        top = np.stack([np.asarray(uc, dtype=np.float64), np.asarray(mc, dtype=np.float64)])
+        self._classic_top = np.ascontiguousarray(np.moveaxis(top[..., -1], 0, 2))  # (W, D, 2, V)
+        self._cut_kv: tuple[BoolArray, BoolArray] | None = None  # (_cut_all, it as (W, D, K, V))
         self._scan_v: dict[float, FloatArray] = {}  # payload → its scan speeds (read-only)
         self._cache: OrderedDict[tuple[float, float], Curves] = OrderedDict()
         # payload → the table's max speed, or the error it raised (a pure function of the
@@ -213,9 +214,17 @@ class TableCurves:
 
     def _cut_of(self, iw: int, i_d: int, used: BoolArray) -> BoolArray:
         """(K, V) C-ordered: a payload/distance corner in use (``used`` (2, 2)) hit cut-off."""
-        block = self._cut_all[iw : iw + 2, i_d : i_d + 2]  # (2, 2, V, K)
         if used.all():  # a task strictly inside its cell: the four corners' OR
-            return np.ascontiguousarray(((block[0, 0] | block[0, 1]) | block[1, 0] | block[1, 1]).T)
+            kv = self._cut_kv
+            if kv is None or kv[0] is not self._cut_all:  # the flags transposed, once
+                kv = self._cut_kv = (
+                    self._cut_all,
+                    np.ascontiguousarray(np.swapaxes(self._cut_all, 2, 3)),
+                )
+            b = kv[1][iw : iw + 2, i_d : i_d + 2]  # (2, 2, K, V)
+            out: BoolArray = ((b[0, 0] | b[0, 1]) | b[1, 0]) | b[1, 1]
+            return out
+        block = self._cut_all[iw : iw + 2, i_d : i_d + 2]  # (2, 2, V, K)
         return np.ascontiguousarray(np.any(block & used[:, :, None, None], axis=(0, 1)).T)
 
     def _classic_columns(
@@ -227,12 +236,8 @@ class TableCurves:
         top has weight 0; ``tests/planner/test_table_kernels.py`` compares them with ``==``)."""
         a, b = 1.0 - fw, 1.0 - fd
         w00, w01, w10, w11 = a * b, a * fd, fw * b, fw * fd
-        i, j = iw, i_d
-        out = []
-        for x in (self._uc_top, self._mc_top):
-            out.append(
-                ((w00 * x[i, j] + w01 * x[i, j + 1]) + w10 * x[i + 1, j]) + w11 * x[i + 1, j + 1]
-            )
+        x = self._classic_top[iw : iw + 2, i_d : i_d + 2]  # (2, 2, 2, V): corners, (u, m)
+        out = ((w00 * x[0, 0] + w01 * x[0, 1]) + w10 * x[1, 0]) + w11 * x[1, 1]
         return out[0], out[1]
 
     def _classic_compiled(
