@@ -21,6 +21,7 @@ checked against the ΔSOC table's grid (a payload or distance outside it is a
 from __future__ import annotations
 
 import json
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -183,7 +184,55 @@ def planner_tasks_from_request(
     return planner_tasks(body, table), body
 
 
+#: Planner tasks already made and checked against a table, by the identity of its axes and
+#: the request task's fields (a distance-only task is a pure function of them: the same frozen
+#: :class:`planner.schedule.Task`, the same range check passed). Floats are keyed by their
+#: bits, so that ``-0.0`` is not ``0.0``. Bounded: a table's entries are cleared past
+#: ``_KNOWN_MAX``; at most 8 tables (assumption: a service plans with its own table and a few
+#: vehicles' ones).
+_KNOWN: dict[int, tuple[Any, dict[tuple[Any, str, bytes], Any]]] = {}
+_KNOWN_MAX = 4096
+_KNOWN_TABLES = 8
+_FIELDS = struct.Struct("<5d").pack
+_NONE = float("nan")  # a field not given (never a valid value: pydantic refuses NaN here)
+
+
+def _known(table: Any) -> dict[tuple[Any, str, bytes], Any]:
+    axes = table.axes
+    got = _KNOWN.get(id(axes))
+    if got is None or got[0] is not axes:
+        if len(_KNOWN) >= _KNOWN_TABLES:
+            _KNOWN.clear()
+        got = _KNOWN[id(axes)] = (axes, {})
+    return got[1]
+
+
 def _planner_task(body: PlanRequest, table: Any, i: int, task: TaskIn, task_cls: Any) -> Any:
+    if task.destination is not None:
+        return _new_planner_task(body, table, i, task, task_cls)
+    known = _known(table)
+    bearing, alt = task.bearing_deg, task.cruise_alt_m
+    key = (
+        task_cls,
+        task.id,
+        _FIELDS(
+            task.payload_kg,
+            task.distance_m,
+            _NONE if bearing is None else bearing,
+            task.dwell_s,
+            _NONE if alt is None else alt,
+        ),
+    )
+    made = known.get(key)
+    if made is None:
+        made = _new_planner_task(body, table, i, task, task_cls)
+        if len(known) >= _KNOWN_MAX:
+            known.clear()
+        known[key] = made
+    return made
+
+
+def _new_planner_task(body: PlanRequest, table: Any, i: int, task: TaskIn, task_cls: Any) -> Any:
     destination = None
     field = "distance_m"
     distance_m = task.distance_m

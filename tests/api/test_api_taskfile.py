@@ -109,3 +109,41 @@ def test_table_ranges_are_each_tables_own() -> None:
         with pytest.raises(FieldError, match=r"outside the table \(10–100 m\)"):
             check_in_table(small, ("body",), 0.1, 500.0)
         check_in_table(small, ("body",), 0.1, 50.0)
+
+
+def test_remembered_planner_tasks_are_the_tasks_and_each_tables_own() -> None:
+    """The planner tasks remembered across requests (api.taskfile._KNOWN) are the tasks made
+    anew, field for field and with the sign of zero; a task remembered for one table is still
+    checked against another; an out-of-table task is refused at its own index every time."""
+    from types import SimpleNamespace
+
+    from api.errors import FieldError
+    from api.schemas import PlanRequest
+    from api.taskfile import _new_planner_task, planner_tasks
+    from planner.schedule import Task
+
+    small = SimpleNamespace(axes=SimpleNamespace(payload_kg=(0.0, 0.2), distance_m=(10.0, 100.0)))
+    large = SimpleNamespace(axes=SimpleNamespace(payload_kg=(0.0, 1.0), distance_m=(10.0, 900.0)))
+    tasks = [
+        {"id": "a", "payload_kg": 0.1, "distance_m": 50.0},
+        {"id": "b", "payload_kg": -0.0, "distance_m": 60.0, "bearing_deg": -0.0},
+        {"id": "c", "payload_kg": 0.0, "distance_m": 60.0, "bearing_deg": 0.0, "dwell_s": 5},
+        {"id": "d", "payload_kg": 0.2, "distance_m": 70.0, "cruise_alt_m": 40.0},
+    ]
+    body = PlanRequest.model_validate({"tasks": tasks})
+    for _ in range(3):  # the first pass makes them, the next ones find them
+        got = planner_tasks(body, small)
+        fresh = [_new_planner_task(body, small, i, t, Task) for i, t in enumerate(body.tasks)]
+        assert got == fresh
+        assert [repr(t) for t in got] == [repr(t) for t in fresh]  # -0.0 stays -0.0
+    zero = PlanRequest.model_validate({"tasks": [dict(tasks[2], id="b", dwell_s=0.0)]})
+    (positive,) = planner_tasks(zero, small)
+    assert repr(positive.payload_kg) == "0.0" and repr(got[1].payload_kg) == "-0.0"
+    far = PlanRequest.model_validate(
+        {"tasks": [tasks[0], {**tasks[0], "id": "x", "distance_m": 500}]}
+    )
+    planner_tasks(far, large)  # remembered for the large table
+    for _ in range(2):
+        with pytest.raises(FieldError) as info:
+            planner_tasks(far, small)
+        assert info.value.loc == ("body", "tasks", 1, "distance_m")
