@@ -122,59 +122,60 @@ class TableBest(TableCurves):
         winner's two node values and speed as Python floats: :meth:`_scan_lists`), replaced
         by the refinement window's winner when that is as low (:meth:`_refine_speed`); written
         as one function, since a plan asks tens of these queries and each call costs."""
-        ts, js, fa, fb, vs = self._scan_lists(c, k)
-        p = bisect.bisect_right(ts, fs) - 1
-        j = js[p]
-        f_best = (1.0 - fs) * fa[p] + fs * fb[p]
+        env = self._scan_lists(c, k)  # n breakpoints, then n winners, ΔSOCs, ΔSOCs, speeds
+        n = len(env) // 5
+        p = bisect.bisect_right(env, fs, 0, n) - 1
+        j = int(env[n + p])
+        f_best = (1.0 - fs) * env[2 * n + p] + fs * env[3 * n + p]
+        v_scan = env[4 * n + p]
         lines = c.refine_lines.get((k, j))
         if lines is not None:  # a window asked before: its lines' lower envelope
             q = bisect.bisect_right(lines.env_t, fs) - 1
             f2 = (1.0 - fs) * lines.f0[q] + fs * lines.f1[q]
-            v = lines.v[q] if f2 <= f_best else vs[p]
+            v = lines.v[q] if f2 <= f_best else v_scan
         else:
-            v = self._refine_speed(c, k, j, fs, f_best, vs[p])
+            v = self._refine_speed(c, k, j, fs, f_best, v_scan)
         gv = self._gv_list
         i = bisect.bisect_right(gv, v) - 1
         if i < 0:
             i = 0
         elif i > len(gv) - 2:
             i = len(gv) - 2
-        if not c.node_lists:  # u, m and cut as Python lists (no numpy scalar indexing)
-            c.node_lists.extend((c.u.tolist(), c.m.tolist(), c.cut.tolist()))
+        if not c.node_lists:  # u, m and cut as flat Python lists (no numpy scalar indexing;
+            # one list each, not one per SOC node: fewer objects for the garbage collector)
+            c.node_lists.extend(
+                (c.u.ravel().tolist(), c.m.ravel().tolist(), c.cut.ravel().tolist())
+            )
         cu, cm, cc = c.node_lists
         a = 1.0 - fs
-        uk, uk1, mk, mk1 = cu[k], cu[k + 1], cm[k], cm[k + 1]
-        u0 = a * uk[i] + fs * uk1[i]
-        u1 = a * uk[i + 1] + fs * uk1[i + 1]
-        m0 = a * mk[i] + fs * mk1[i]
-        m1 = a * mk[i + 1] + fs * mk1[i + 1]
+        p0 = k * len(gv) + i  # node k, speed node i; node k + 1 is len(gv) further
+        p1 = p0 + len(gv)
+        u0 = a * cu[p0] + fs * cu[p1]
+        u1 = a * cu[p0 + 1] + fs * cu[p1 + 1]
+        m0 = a * cm[p0] + fs * cm[p1]
+        m1 = a * cm[p0 + 1] + fs * cm[p1 + 1]
         h = gv[i + 1] - gv[i]
         t = (v - gv[i]) / h
         value = hermite_value(u0, m0, u1, m1, h, t) / v
-        ck, ck1 = cc[k], cc[k + 1]
-        cut0 = bool(ck[i] or ck1[i])
-        cut1 = bool(ck[i + 1] or ck1[i + 1])
+        cut0 = bool(cc[p0] or cc[p1])
+        cut1 = bool(cc[p0 + 1] or cc[p1 + 1])
         return v, value, (cut0 and t < 1) or (cut1 and t > 0)
 
-    def _scan_lists(
-        self, c: Curves, kk: int
-    ) -> tuple[list[float], list[int], list[float], list[float], list[float]]:
-        """SOC interval ``kk``'s scan envelope for scalar queries: its breakpoints, the winning
-        scan index of each segment, that winner's ΔSOC at both nodes and its speed (floats of
-        the arrays' own values), made on first use."""
-        lists = c.envelope_lists.get(kk)
-        if lists is None:
+    def _scan_lists(self, c: Curves, kk: int) -> list[float]:
+        """SOC interval ``kk``'s scan envelope for scalar queries, in one flat list (one object
+        for the garbage collector, not six): its n breakpoints, the winning scan index of each
+        segment, that winner's ΔSOC at both nodes and its speed (floats of the arrays' own
+        values; the winners as ints), made on first use."""
+        flat = c.envelope_lists.get(kk)
+        if flat is None:
             env_t, env_j = self._scan_envelope(c, kk)
-            js = [int(x) for x in env_j]
-            lists = (
-                [float(x) for x in env_t],
-                js,
-                [float(c.scan_f[kk, j]) for j in js],
-                [float(c.scan_f[kk + 1, j]) for j in js],
-                [float(c.scan_v[j]) for j in js],
-            )
-            c.envelope_lists[kk] = lists
-        return lists
+            flat = env_t.tolist()
+            flat += env_j.tolist()
+            flat += c.scan_f[kk, env_j].tolist()
+            flat += c.scan_f[kk + 1, env_j].tolist()
+            flat += c.scan_v[env_j].tolist()
+            c.envelope_lists[kk] = flat
+        return flat
 
     def _refine_speed(self, c: Curves, kk: int, j: int, t: float, f_best: float, v: float) -> float:
         """The refinement of scan winner ``j`` (speed ``v``, ΔSOC ``f_best`` at blend weight

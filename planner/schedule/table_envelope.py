@@ -121,9 +121,9 @@ class Curves:
     # per (SOC interval k, scan winner j), built on first use: the refinement window's lower
     # envelope in t (see TableCostModel._refined)
     refines: dict[tuple[int, int], Refine]
-    # the scan envelopes again as Python lists for scalar look-ups (breakpoints, winners, the
-    # winner's ΔSOC at both nodes, its speed: TableBest._scan_lists)
-    envelope_lists: dict[int, tuple[list[float], list[int], list[float], list[float], list[float]]]
+    # the scan envelopes again as one flat Python list each for scalar look-ups (n breakpoints,
+    # n winners, their ΔSOC at both nodes, their speeds: TableBest._scan_lists)
+    envelope_lists: dict[int, list[float]]
     # SOC node → (speed, ΔSOC, cut-off) of a query exactly at that node (it uses that node only)
     at_node: dict[int, tuple[float, float, bool]]
     # per (SOC interval k, scan winner j): the refinement window's lines for scalar queries,
@@ -133,7 +133,7 @@ class Curves:
     refine_lines: dict[tuple[int, int], RefineLines | None] = field(default_factory=dict)
     # per window: the scalar queries that reached it so far (counted up to the lines)
     window_asks: dict[tuple[int, int], int] = field(default_factory=dict)
-    # u, m and cut as nested Python lists, made on the first scalar query
+    # u, m and cut as flat Python lists (row-major (K, V)), made on the first scalar query
     node_lists: list[Any] = field(default_factory=list)
     # start SOC → (speed, ΔSOC, cut-off) of the scalar queries answered so far (a pure
     # function of the SOC for this task; bounded by TableCostModel.best_speed)
