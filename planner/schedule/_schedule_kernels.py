@@ -247,34 +247,67 @@ def dp_layers(
     jj: IntArray,
     src: IntArray,
     end: FloatArray,
+    pos: IntArray,
+    b_st: IntArray,
+    b_k: IntArray,
+    b_f: FloatArray,
 ) -> tuple[int, int]:
-    """The subset DP's layers from ``k0`` on, each listed (:func:`layer_queries`), answered
-    (:func:`_locate_one`, :func:`_end_one`) and reduced (:func:`reduce_layer`) here, until a
-    layer has a query this cannot answer (on a SOC node, or a pair or window not gathered
-    yet). Returns ``(k, c)``: that layer, with its ``c`` transitions listed in ``jj`` /
-    ``src`` and nothing of it reduced, for the caller to answer; ``k = n`` when every layer
-    is done (a ``"max"`` DP stops at its first empty layer)."""
+    """The subset DP's layers from ``k0`` on, each listed (as :func:`layer_queries` lists
+    them), answered (as :func:`locate` and :func:`end_socs` answer them; the SOC interval and
+    blend weight of a source once for all its transitions) and reduced (:func:`reduce_layer`)
+    here, until a layer has a query this cannot answer (on a SOC node, or a pair or window not
+    gathered yet). Returns ``(k, c)``: that layer, with its ``c`` transitions listed in ``jj``
+    / ``src`` and nothing of it reduced, for the caller to answer; ``k = n`` when every layer
+    is done (a ``"max"`` DP stops at its first empty layer). ``pos``, ``b_st``, ``b_k`` and
+    ``b_f`` are scratch (per transition, per source)."""
+    nk = gs.shape[0]
     for k in range(k0, n):
         layer = order[cuts[k] : cuts[k + 1]]
-        c = layer_queries(layer, value, n, is_max, jj, src)
+        for p in range(layer.shape[0]):  # each source's bracket (locate's first part)
+            x = value[layer[p]]
+            if not np.isfinite(x) or not (x >= gs[0] and x <= gs[nk - 1]):
+                b_st[p] = 1
+                continue
+            i = min(_last_at_or_below(gs, 0, nk, x), nk - 2)
+            f = (x - gs[i]) / (gs[i + 1] - gs[i])
+            b_k[p] = i
+            b_f[p] = f
+            b_st[p] = 0 if (f > 0.0 and f < 1.0) else 2
+        c = 0
+        for j in range(n):  # layer_queries' order: task by task, then layer order
+            bit = np.int64(1) << j
+            for p in range(layer.shape[0]):
+                s = layer[p]
+                if s & bit:
+                    continue
+                if is_max and not np.isfinite(value[s]):
+                    continue
+                jj[c] = j
+                src[c] = s
+                pos[c] = p
+                c += 1
         if c == 0:
             if is_max:
                 return n, 0
             continue
         for e in range(c):
-            x = value[src[e]]
-            if not is_max and not np.isfinite(x):
-                end[e] = -np.inf  # the min DP: a source that failed stays failed
-                continue
-            st, i, f, g = _locate_one(x, rows[jj[e]], gs, pid_table, pair_start, seg_t, seg_wid)
-            if st == 1:
+            p = pos[e]
+            st = b_st[p]
+            if st == 1:  # outside the SOC axis, or (min DP) a source that failed
                 end[e] = -np.inf
-            elif st == 0:
-                end[e] = _end_one(
-                    x, jj[e], i, f, g, seg_f0, seg_f1, seg_v, seg_wid, win_active, win_start,
-                    win_t, win_v, win_f0, win_f1, gv, u, m, cut,
-                )  # fmt: skip
-            else:
+                continue
+            if st == 2:
                 return k, c
+            i, f = b_k[p], b_f[p]
+            pp = pid_table[rows[jj[e]], i]
+            if pp < 0:
+                return k, c
+            g = _last_at_or_below(seg_t, pair_start[pp], pair_start[pp + 1], f)
+            if seg_wid[g] < 0:
+                return k, c
+            end[e] = _end_one(
+                value[src[e]], jj[e], i, f, g, seg_f0, seg_f1, seg_v, seg_wid, win_active,
+                win_start, win_t, win_v, win_f0, win_f1, gv, u, m, cut,
+            )  # fmt: skip
         reduce_layer(jj[:c], src[:c], end[:c], value, last, ends_table, is_max)
     return n, 0

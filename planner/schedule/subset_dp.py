@@ -146,10 +146,13 @@ class SubsetDP:
         else:
             list_fn, reduce_fn = kern
             is_max = self.mode == "max"
-            size = int(max(cuts[k + 1] - cuts[k] for k in range(n))) * n if n else 0
+            widest = int(max(cuts[k + 1] - cuts[k] for k in range(n))) if n else 0
+            size = widest * n
             jj = np.empty(size, dtype=np.int64)
             src = np.empty(size, dtype=np.int64)
-            scratch = (jj, src, np.empty(size))
+            scratch = (jj, src, np.empty(size), np.empty(size, dtype=np.int64),
+                       np.empty(widest, dtype=np.int64), np.empty(widest, dtype=np.int64),
+                       np.empty(widest))  # fmt: skip
             k = 0
             while k < n:
                 if table is not None:

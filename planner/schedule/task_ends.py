@@ -300,18 +300,20 @@ class TableEnds:
         last: IntArray,
         ends_table: FloatArray,
         is_max: bool,
-        scratch: tuple[IntArray, IntArray, FloatArray],
+        scratch: tuple[IntArray, IntArray, FloatArray, IntArray, IntArray, IntArray, FloatArray],
     ) -> tuple[int, int] | None:
         """A subset DP's layers from ``k0`` on in one compiled call (``dp_layers`` of
         :mod:`planner.schedule._schedule_kernels`: each query as :meth:`ends` answers it, each
         layer reduced as ``reduce_layer`` does), until a layer has a query only :meth:`ends`
         can answer (a SOC node, a pair or window not gathered yet): ``(k, c)``, that layer with
-        its ``c`` transitions listed in ``scratch``'s first two arrays; ``k`` = the task count
-        when all are done. None without the compiled kernels."""
+        its ``c`` transitions listed in ``scratch``'s first two arrays (``scratch``: per
+        transition task, source, end SOC and source position; per source a status, SOC
+        interval and blend weight); ``k`` = the task count when all are done. None without the
+        compiled kernels."""
         kern = layers_kernel() if self._whole is not None else None
         if kern is None:
             return None
-        jj, src, end = scratch
+        jj, src, end, pos, b_st, b_k, b_f = scratch
         n = self._rows.shape[0]
         flat = self._flat
         with flat.lock:
@@ -321,6 +323,7 @@ class TableEnds:
                 flat.pid, flat.pair_start, flat.seg_t, flat.seg_f0, flat.seg_f1, flat.seg_v,
                 flat.seg_wid, flat.win_active, flat.win_start, flat.win_t, flat.win_v,
                 flat.win_f0, flat.win_f1, self._gv, self._u, self._m, self._cut, jj, src, end,
+                pos, b_st, b_k, b_f,
             )  # fmt: skip
         return int(k), int(c)
 
