@@ -44,6 +44,9 @@ __all__ = ["TableEnds", "table_ends"]
 
 #: Flat segments kept per model before its registry is cleared (≈ 50 bytes each).
 _FLAT_LIMIT = 200_000
+#: Task lists whose stacked interpolant arrays are kept per model (assumption: about 22 kB
+#: each at 12 tasks; the oldest dropped first).
+_STACKS_MAX = 64
 
 
 def table_ends(cost: object, tasks: Sequence[Task]) -> TableEnds | None:
@@ -78,6 +81,8 @@ class _Flat:
         # the task rows are numbered anew: a TableEnds made before finds them again
         self.generation += 1
         self.rows: dict[tuple[float, float], int] = {}
+        # per task list (payloads and distances in order): its tasks' interpolant arrays stacked
+        self.stacks: dict[tuple[tuple[float, float], ...], tuple[np.ndarray, ...]] = {}
         self.curves: list[Curves] = []
         self.pid = np.full((0, self.nk), -1, dtype=np.int64)  # (task row, interval) → pair
         self.npairs = 0
@@ -210,10 +215,24 @@ class TableEnds:
         self._gs = cost._gs
         self._gv = cost._gv
         self._low, self._high = float(self._gs[0]), float(self._gs[-1])
-        # (n, K, V), C order (the kernels index them element by element)
-        self._u = np.ascontiguousarray(np.stack([c.u for c in self._c]))
-        self._m = np.ascontiguousarray(np.stack([c.m for c in self._c]))
-        self._cut = np.ascontiguousarray(np.stack([c.cut for c in self._c]))
+        # (n, K, V), C order (the kernels index them element by element); the same task list
+        # (a re-plan from a new SOC) finds them made
+        key = tuple(self._keys)
+        with flat.lock:
+            stacks = flat.stacks.get(key) if self._generation == flat.generation else None
+        if stacks is None:
+            stacks = tuple(
+                np.ascontiguousarray(np.stack([getattr(c, name) for c in self._c]))
+                for name in ("u", "m", "cut")
+            )
+            for a in stacks:
+                a.flags.writeable = False
+            with flat.lock:
+                if self._generation == flat.generation:
+                    if len(flat.stacks) >= _STACKS_MAX:
+                        flat.stacks.pop(next(iter(flat.stacks)))
+                    flat.stacks[key] = stacks
+        self._u, self._m, self._cut = stacks
 
     def _current_rows(self) -> None:
         """Find the task rows again if the registry was cleared since (a TableEnds may outlive

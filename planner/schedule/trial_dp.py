@@ -42,7 +42,7 @@ import weakref
 from collections.abc import Sequence
 
 from planner.schedule.recovery import relaxation_time_s
-from planner.schedule.subset_dp import EXACT_LIMIT
+from planner.schedule.subset_dp import EXACT_LIMIT, SubsetDP
 from planner.schedule.subset_memo import shared_dp
 from planner.schedule.table_cost import TableCostModel
 from planner.schedule.tasks import Task
@@ -81,11 +81,15 @@ class TrialJudge:
         self, cost: TableCostModel, tasks: Sequence[Task], mode: str, reserve: float
     ) -> None:
         self._cost, self._tasks, self._mode, self._reserve = cost, tasks, mode, reserve
+        self._dps: dict[float, SubsetDP] = {}  # per start SOC, the DP last asked
 
     def value(self, members: Sequence[int], soc0: float) -> float:
         """The DP's value of the group ``members`` from ``soc0``: the end SOC of the policy's
         order of it, −inf when that order has a failing row. [1]"""
-        dp = shared_dp(self._cost, self._tasks, soc0, self._mode, members)
+        dp = self._dps.get(soc0)
+        # a group once filled never changes (subset_memo): read it without asking again
+        if dp is None or not (dp.complete or tuple(sorted(members)) in dp._groups):
+            dp = self._dps[soc0] = shared_dp(self._cost, self._tasks, soc0, self._mode, members)
         mask = 0
         for j in members:
             mask |= 1 << j
