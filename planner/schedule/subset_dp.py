@@ -62,6 +62,14 @@ def _layers(n: int) -> tuple[IntArray, IntArray]:
 
 
 @functools.cache
+def _all_masks(n: int) -> IntArray:
+    """Every mask below 2ⁿ in order (read-only)."""
+    out = np.arange(1 << n, dtype=np.int64)
+    out.flags.writeable = False
+    return out
+
+
+@functools.cache
 def _popcount(n: int) -> IntArray:
     idx = np.arange(1 << n, dtype=np.int64)
     pc = np.zeros(1 << n, dtype=np.int64)
@@ -320,6 +328,8 @@ class SubsetDP:
         """The DP's mask of every subset of ``members`` (tasks listed in the group's order),
         indexed by the group's own mask (bit b = ``members[b]``)."""
         m = len(members)
+        if m == self.n and all(j == b for b, j in enumerate(members)):
+            return _all_masks(m)  # every task in list order: each mask is itself
         pos = np.arange(1 << m, dtype=np.int64)
         out = np.zeros(1 << m, dtype=np.int64)
         for b, j in enumerate(members):
