@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import threading
+from array import array
 
 import numpy as np
 
@@ -37,17 +38,19 @@ from planner.table import DroneModel
 __all__ = ["unavailable_row_one"]
 
 #: Decay rates whose tables are kept (each a pure function of ``log r``; cleared when full)
-_TABLES_MAX = 8
-#: Longest table: steps of one flight (beyond it, the block's numpy path answers) [-]
-_STEPS_MAX = 1 << 20
-#: log r → (exp(log r · k) for k = −1 … K−1 (index k + 1), expm1(log r · k) for k = 0 … K−1)
-_TABLES: dict[float, tuple[list[float], list[float]]] = {}
+_TABLES_MAX = 4
+#: Longest table: steps of one flight (2¹⁸ steps: 73 h at dt 1 s; beyond it, the block's numpy
+#: path answers); a table of K steps holds 2 × 8·K bytes, so at most 16 MB in all [-]
+_STEPS_MAX = 1 << 18
+#: log r → (exp(log r · k) for k = −1 … K−1 (index k + 1), expm1(log r · k) for k = 0 … K−1),
+#: as arrays of doubles (8 bytes an entry, no objects for the garbage collector)
+_TABLES: dict[float, tuple[array[float], array[float]]] = {}
 _LOCK = threading.Lock()
 
 _Row = tuple[float, float, float, float]
 
 
-def _exp_tables(log_r: float, steps: int) -> tuple[list[float], list[float]]:
+def _exp_tables(log_r: float, steps: int) -> tuple[array[float], array[float]]:
     """numpy's ``exp(log_r · k)`` (k = −1 … K−1) and ``expm1(log_r · k)`` (k = 0 … K−1), K >
     ``steps`` (grown by doubling: the same bits per element at any length)."""
     hit = _TABLES.get(log_r)
@@ -57,8 +60,8 @@ def _exp_tables(log_r: float, steps: int) -> tuple[list[float], list[float]]:
     while size <= steps:
         size *= 2
     k = np.arange(-1, size, dtype=np.float64)
-    exp = np.exp(log_r * k).tolist()
-    expm1 = np.expm1(log_r * k[1:]).tolist()
+    exp = array("d", np.exp(log_r * k).tobytes())  # the same bits
+    expm1 = array("d", np.expm1(log_r * k[1:]).tobytes())
     hit = (exp, expm1)
     with _LOCK:
         if len(_TABLES) >= _TABLES_MAX:

@@ -73,9 +73,9 @@ def test_exp_tables_are_numpy_exp_at_each_argument() -> None:
     for log_r in (math.log(math.exp(-8e-4)), -0.3, -1e-7, -2.5):
         exp, expm1 = _exp_tables(log_r, 10)
         k = np.arange(0.0, 1000.0)
-        assert exp[1:1001] == np.exp(log_r * k).tolist()
+        assert exp[1:1001].tolist() == np.exp(log_r * k).tolist()
         assert exp[0] == float(np.exp(np.array([log_r * -1.0]))[0])
-        assert expm1[:1000] == np.expm1(log_r * k).tolist()
+        assert expm1[:1000].tolist() == np.expm1(log_r * k).tolist()
         for n in (1, 7, 13):  # short arrays and 2-D ones, as the block makes them
             ks = np.random.default_rng(n).integers(0, 1000, (n, 8)).astype(np.float64)
             assert np.exp(log_r * ks).ravel().tolist() == [exp[int(i) + 1] for i in ks.ravel()]
@@ -92,3 +92,18 @@ def test_model_split_of_an_infeasible_speed_raises_the_profile_error(
 
     with pytest.raises(InfeasibleError):
         TableCostModel(default_table).unavailable_split(0.4, 500.0, 60.0)
+
+
+def test_flight_longer_than_the_tables_takes_the_block_path(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # beyond _STEPS_MAX steps the tables are not grown: the block's numpy path answers, with
+    # the same numbers
+    model, _ = get_model_preset("paper")
+    relax = relaxation_time_s(model)
+    monkeypatch.setattr(recovery_one, "_STEPS_MAX", 10)
+    recovery_one._TABLES.clear()
+    for d in (200.0, 900.0):
+        ref = unavailable_rows(model, 0.25, d, np.array([8.0]), relax_s=relax)[0]
+        assert unavailable_row_one(model, 0.25, d, 8.0, relax_s=relax) == ref
+    assert not recovery_one._TABLES
