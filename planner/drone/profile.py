@@ -162,6 +162,9 @@ def segment_table(
     ParameterError
         Negative payload or distance, non-positive speed, non-finite input.
     """
+    rows = _checked_rows(payload_kg, distance_m, speed_mps)
+    if rows is not None:  # a plan's few rows, valid: no array checks to make
+        return segment_rows(af, *rows, mission, beyond_limit)
     arrays = []
     for name, value in (
         ("payload_kg", payload_kg),
@@ -194,6 +197,34 @@ def step_counts(durations_s: FloatArray, dt_s: float) -> IntArray:
     total = np.asarray(durations_s, dtype=np.float64).sum(axis=1)
     n_steps: IntArray = np.maximum(np.ceil(total / dt_s * (1.0 - _STEP_SLACK)).astype(np.int64), 1)
     return n_steps
+
+
+def _checked_rows(
+    payload: ArrayLike, distance: ArrayLike, speed: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """The three inputs as they are when they are C-ordered 1-D float arrays of one length up
+    to 64, finite, payload and distance ≥ 0 and speed > 0 (checked on Python floats: the
+    array checks cost more than a few rows' arithmetic); None otherwise (the caller checks
+    and raises as before)."""
+    arrays = (payload, distance, speed)
+    n = -1
+    for a in arrays:
+        if not (
+            isinstance(a, np.ndarray)
+            and a.dtype == np.float64
+            and a.ndim == 1
+            and a.flags.c_contiguous
+            and a.shape[0] <= 64
+            and (n < 0 or a.shape[0] == n)
+        ):
+            return None
+        n = a.shape[0]
+    w, d, v = (a.tolist() for a in arrays)  # type: ignore[union-attr]
+    if not all(0.0 <= x < math.inf for x in w) or not all(0.0 <= x < math.inf for x in d):
+        return None
+    if not all(0.0 < x < math.inf for x in v):
+        return None
+    return payload, distance, speed  # type: ignore[return-value]
 
 
 def sample_segments(

@@ -37,7 +37,7 @@ def segment_rows(
 ) -> _Rows:
     """:func:`planner.drone.profile.segment_table` of validated rows (1-D float arrays of one
     length: payload ≥ 0 [kg], distance ≥ 0 [m], speed > 0 [m/s], finite)."""
-    if payload.shape[0] <= _FAST_ROWS:
+    if 0 < payload.shape[0] <= _FAST_ROWS:
         return _segments_fixed(af, payload, distance, speed, mission, beyond_limit)
     return _segments(af, payload, distance, speed, mission, beyond_limit)
 

@@ -89,3 +89,29 @@ def test_few_rows_from_kept_columns_are_the_full_computation(
     few = segment_table(af, [0.25, 0.1], [300.0, 0.0], [8.0, 9.0], mission)  # type: ignore[arg-type]
     grid = segment_table(af, np.full(65, 0.25), np.full(65, 300.0), np.full(65, 8.0), mission)  # type: ignore[arg-type]
     assert few[1][0].tobytes() == grid[1][0].tobytes()
+
+
+def test_segment_table_checks_and_shapes_on_every_path() -> None:
+    # the few-row path's quick check lets only valid rows through: everything else gets the
+    # full check's error; no rows give empty tables
+    empty = segment_table(ARDRONE2, np.zeros(0), np.zeros(0), np.zeros(0), MISSIONS[0])
+    assert [a.shape for a in empty] == [(0, 7), (0, 7), (0, 7), (0,)]
+    ok = np.array([0.2, 0.3])
+    for field, bad in (
+        ("payload_kg", (np.array([0.2, -0.1]), ok * 1e3, ok * 40)),
+        ("distance_m", (ok, np.array([300.0, np.nan]), ok * 40)),
+        ("speed_mps", (ok, ok * 1e3, np.array([8.0, 0.0]))),
+        ("speed_mps", (ok, ok * 1e3, np.array([8.0, np.inf]))),
+    ):
+        with pytest.raises(ParameterError, match=field):
+            segment_table(ARDRONE2, *bad, MISSIONS[0])
+    # a strided or integer input takes the full path, with the same numbers
+    speeds = np.array([8.0, 0.0, 9.0, 0.0])[::2]
+    a = segment_table(ARDRONE2, ok, ok * 1e3, speeds, MISSIONS[0])
+    b = segment_table(ARDRONE2, ok, ok * 1e3, np.ascontiguousarray(speeds), MISSIONS[0])
+    c = segment_table(ARDRONE2, 0.2, np.array([200, 300]), 8.0, MISSIONS[0])
+    d = segment_table(
+        ARDRONE2, np.full(2, 0.2), np.array([200.0, 300.0]), np.full(2, 8.0), MISSIONS[0]
+    )
+    for x, y in (*zip(a, b, strict=True), *zip(c, d, strict=True)):
+        assert x.tobytes() == y.tobytes()
