@@ -50,6 +50,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -218,12 +219,30 @@ def prepare_service(
     returns the length of each body's answer [bytes]."""
     base = f"http://127.0.0.1:{port}"
     wait_up(f"{base}/v1/health", proc, 600)
+    settle(proc.pid)  # the work pool's forkserver and workers up
     sizes = {}
-    for name in args.bodies.split(","):  # warm the prepared task curves
-        sizes[name] = len(httpx.post(f"{base}/v1/plans", json=BODIES[name], timeout=60).content)
+    for name in args.bodies.split(","):  # warm the prepared task curves, in every worker
+        with ThreadPoolExecutor(WARM_CONCURRENT) as pool:
+            answers = list(pool.map(_warm, [base] * WARM_CONCURRENT, [name] * WARM_CONCURRENT))
+        sizes[name] = answers[0]
     if args.max_kept > 0:  # fill the store to its limit: every timed plan then removes one
         fill_store(f"{base}/v1/plans", args.max_kept)
     return sizes
+
+
+#: Concurrent warm-up requests per body: more than the work pool's workers (2 by default),
+#: so that each worker plans the body once before the timed phases. A worker's first plan of
+#: a task set prepares its curves and exact-order memos (optimal-12: about 0.3 s of CPU);
+#: warmed one request at a time, only one worker was, and the other's first plan fell in a
+#: timed phase.
+WARM_CONCURRENT = 4
+
+
+def _warm(base: str, name: str) -> int:
+    """One warm-up plan of body ``name``; the length of its answer [bytes]."""
+    r = httpx.post(f"{base}/v1/plans", json=BODIES[name], timeout=120)
+    r.raise_for_status()
+    return len(r.content)
 
 
 def _drawn_or_fixed(name: str) -> tuple[Any, Any]:
