@@ -244,6 +244,7 @@ def dp_layers(
     u: FloatArray,
     m: FloatArray,
     cut: BoolArray,
+    all_cut: BoolArray,
     jj: IntArray,
     src: IntArray,
     end: FloatArray,
@@ -258,8 +259,9 @@ def dp_layers(
     here, until a layer has a query this cannot answer (on a SOC node, or a pair or window not
     gathered yet). Returns ``(k, c)``: that layer, with its ``c`` transitions listed in ``jj``
     / ``src`` and nothing of it reduced, for the caller to answer; ``k = n`` when every layer
-    is done (a ``"max"`` DP stops at its first empty layer). ``pos``, ``b_st``, ``b_k`` and
-    ``b_f`` are scratch (per transition, per source)."""
+    is done (a ``"max"`` DP stops at its first empty layer). ``all_cut[j, k]``: every speed
+    node of task j at SOC node k reaches cut-off. ``pos``, ``b_st``, ``b_k`` and ``b_f`` are
+    scratch (per transition, per source)."""
     nk = gs.shape[0]
     for k in range(k0, n):
         layer = order[cuts[k] : cuts[k + 1]]
@@ -299,6 +301,11 @@ def dp_layers(
             if st == 2:
                 return k, c
             i, f = b_k[p], b_f[p]
+            if all_cut[jj[e], i] or all_cut[jj[e], i + 1]:
+                # every speed of one of the interval's nodes reaches cut-off: whatever speed
+                # the window gives, _end_one's cut-off flag is set (its answer is −inf)
+                end[e] = -np.inf
+                continue
             pp = pid_table[rows[jj[e]], i]
             if pp < 0:
                 return k, c

@@ -225,6 +225,7 @@ class TableEnds:
                 np.ascontiguousarray(np.stack([getattr(c, name) for c in self._c]))
                 for name in ("u", "m", "cut")
             )
+            stacks = (*stacks, np.ascontiguousarray(stacks[2].all(axis=2)))  # (n, K)
             for a in stacks:
                 a.flags.writeable = False
             with flat.lock:
@@ -232,7 +233,8 @@ class TableEnds:
                     if len(flat.stacks) >= _STACKS_MAX:
                         flat.stacks.pop(next(iter(flat.stacks)))
                     flat.stacks[key] = stacks
-        self._u, self._m, self._cut = stacks
+        # _all_cut[j, k]: every speed node of task j at SOC node k reaches cut-off
+        self._u, self._m, self._cut, self._all_cut = stacks
 
     def _current_rows(self) -> None:
         """Find the task rows again if the registry was cleared since (a TableEnds may outlive
@@ -341,8 +343,8 @@ class TableEnds:
                 order, cuts, k0, n, is_max, value, last, ends_table, self._rows, self._gs,
                 flat.pid, flat.pair_start, flat.seg_t, flat.seg_f0, flat.seg_f1, flat.seg_v,
                 flat.seg_wid, flat.win_active, flat.win_start, flat.win_t, flat.win_v,
-                flat.win_f0, flat.win_f1, self._gv, self._u, self._m, self._cut, jj, src, end,
-                pos, b_st, b_k, b_f,
+                flat.win_f0, flat.win_f1, self._gv, self._u, self._m, self._cut,
+                self._all_cut, jj, src, end, pos, b_st, b_k, b_f,
             )  # fmt: skip
         return int(k), int(c)
 

@@ -85,6 +85,7 @@ def _warm(kern: ModuleType) -> None:
             np.array([0, 1], dtype=np.int64), np.zeros(1), np.zeros(1), np.zeros(1),
             np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.bool_),
             np.array([0, 1], dtype=np.int64), np.zeros(1), np.zeros(1), np.zeros(1),
-            np.zeros(1), gv, u, u, np.zeros((1, 2, 3), dtype=np.bool_), jj.copy(), src.copy(),
-            np.zeros(2), jj.copy(), jj.copy(), jj.copy(), np.zeros(2),
+            np.zeros(1), gv, u, u, np.zeros((1, 2, 3), dtype=np.bool_),
+            np.zeros((1, 2), dtype=np.bool_), jj.copy(), src.copy(), np.zeros(2), jj.copy(),
+            jj.copy(), jj.copy(), np.zeros(2),
         )  # fmt: skip
