@@ -32,6 +32,13 @@ measurement on git ref REF (a temporary worktree) in a second process, the two i
 round by round (the machine's load hits both alike), and prints the ratio before/after.
 The table is built once into a temporary data directory shared by both.
 
+Each process freezes its heap once its tables are loaded, before the first plan
+(``gc.collect(); gc.freeze()``), as ``socplan serve`` freezes its start-up heap
+(``api.server.freeze_heap``): a full collection then walks only what the plans made, as in
+the service. Up to session 8 it did not, and a full collection over some 210 000 start-up
+objects (150–190 ms) fell in one round of three of ``fresh-047`` and in the first
+``replan-047`` plans.
+
 The exact policies' subset DP uses numba's kernels when the ``fast`` extra is installed
 (:mod:`planner.schedule.task_ends_compiled`; the line under the table says which);
 ``--no-numba`` measures both processes on the numpy path (``SOCPLAN_NO_NUMBA=1``). The
@@ -46,6 +53,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import random
@@ -109,6 +117,8 @@ def child(data_dir: str) -> None:
     fresh_table, _ = load_table(Settings(data_dir=Path(data_dir)))
     replan_table, _ = load_table(Settings(data_dir=Path(data_dir)))
     exact_table, _ = load_table(Settings(data_dir=Path(data_dir)))
+    gc.collect()
+    gc.freeze()  # as the service freezes its start-up heap (api.server.freeze_heap)
     rng = random.Random(17)
     rng_replan = random.Random(47)
     rng_exact = random.Random(60)
