@@ -8,36 +8,26 @@ with each unavailable-charge model the kernel knows (Kim–Qiao, a usable-capaci
 
 from __future__ import annotations
 
-import dataclasses
 import random
 
 import pytest
 
-from planner.battery.parameters import PackParams, UsableCapacityTable
-from planner.battery.presets import get_pack
+from planner.battery.parameters import PackParams
 from planner.safety import voltage_bound_compiled
 from planner.safety.voltage import PROBE_STEP_S, Piece, scaled_pack
 from planner.safety.voltage_bound_tables import bound_on_tables
+from tests.planner.safety.test_voltage_bound import PACKS
 
 pytest.importorskip("numba")
 
 
+#: The SOC-table packs of the Python walk's own tests (tests/planner/safety/test_voltage_bound.py),
+#: one per unavailable-charge model the kernel knows.
+_NAMES = ("ecker3s1p", "model_s", "ecker_usable_table", "ecker_no_rate_capacity")
+
+
 def _packs() -> dict[str, PackParams]:
-    ecker = get_pack("ecker3s1p")
-    return {
-        "ecker3s1p": ecker,
-        "model_s": get_pack("model_s"),
-        "ecker_usable_table": dataclasses.replace(
-            ecker,
-            cell=dataclasses.replace(
-                ecker.cell,
-                rate_capacity=UsableCapacityTable((0.5, 1.0, 2.0, 4.0), (0.99, 0.97, 0.93, 0.85)),
-            ),
-        ),
-        "ecker_no_rate_capacity": dataclasses.replace(
-            ecker, cell=dataclasses.replace(ecker.cell, rate_capacity=None)
-        ),
-    }
+    return {name: PACKS[name] for name in _NAMES}
 
 
 def _route(rng: random.Random, pack: PackParams) -> list[Piece]:
