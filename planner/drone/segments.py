@@ -95,12 +95,7 @@ def _segments_fixed(
         durations[:, col] = t_h
         omegas[:, col] = om[:, k]
         powers[:, col] = cruise[:, k]
-    over = omegas > af.omega_max_rad_s
-    over &= durations > 0
-    feasible = ~np.any(over, axis=1)
-    if not beyond_limit:
-        powers = np.where(over, np.nan, powers)
-    return durations, powers, omegas, feasible
+    return _limited(af, durations, powers, omegas, beyond_limit)
 
 
 def _segments(
@@ -146,6 +141,18 @@ def _segments(
             durations[:, col] = total
     if not mission.dwell_hover:
         powers[:, 3] = mission.dwell_power_w
+    return _limited(af, durations, powers, omegas, beyond_limit)
+
+
+def _limited(
+    af: Airframe,
+    durations: FloatArray,
+    powers: FloatArray,
+    omegas: FloatArray,
+    beyond_limit: bool,
+) -> _Rows:
+    """The rows with their feasibility: a row is feasible when no segment of it turns the
+    rotors beyond ``omega_max_rad_s``; without ``beyond_limit`` such a segment's power is NaN."""
     over = omegas > af.omega_max_rad_s
     # A zero-length segment (d = 0, or no dwell) cannot make a task infeasible.
     over &= durations > 0
