@@ -76,18 +76,43 @@ def _locate_one(
     seg_wid: IntArray,
 ) -> tuple[int, int, float, int]:
     """One query of :func:`locate`: (status, SOC interval, blend weight, scan segment)."""
+    st, i, f = _bracket(x, gs)
+    if st != 0:
+        return st, i, f, 0
+    st, g = _segment(row, i, f, pid_table, pair_start, seg_t, seg_wid)
+    return st, i, f, g
+
+
+@_jit
+def _bracket(x: float, gs: FloatArray) -> tuple[int, int, float]:
+    """The SOC interval of ``x`` and its blend weight: (status, interval, weight); status 1
+    outside the SOC axis (or not a number), 2 exactly on a node, else 0."""
     nk = gs.shape[0]
     if not (x >= gs[0] and x <= gs[nk - 1]):
-        return 1, 0, 0.0, 0
+        return 1, 0, 0.0
     i = min(_last_at_or_below(gs, 0, nk, x), nk - 2)
     f = (x - gs[i]) / (gs[i + 1] - gs[i])
-    if not (f > 0.0 and f < 1.0):
-        return 2, i, f, 0
+    return (0 if (f > 0.0 and f < 1.0) else 2), i, f
+
+
+@_jit
+def _segment(
+    row: int,
+    i: int,
+    f: float,
+    pid_table: IntArray,
+    pair_start: IntArray,
+    seg_t: FloatArray,
+    seg_wid: IntArray,
+) -> tuple[int, int]:
+    """The scan segment of blend weight ``f`` in the task row's SOC interval ``i``:
+    (status, segment); status 3 when the (task, interval) pair is not gathered yet, 4 when
+    the segment's refinement window is not, else 0."""
     p = pid_table[row, i]
     if p < 0:
-        return 3, i, f, 0
+        return 3, 0
     g = _last_at_or_below(seg_t, pair_start[p], pair_start[p + 1], f)
-    return (4 if seg_wid[g] < 0 else 0), i, f, g
+    return (4 if seg_wid[g] < 0 else 0), g
 
 
 @_jit
@@ -262,19 +287,10 @@ def dp_layers(
     is done (a ``"max"`` DP stops at its first empty layer). ``all_cut[j, k]``: every speed
     node of task j at SOC node k reaches cut-off. ``pos``, ``b_st``, ``b_k`` and ``b_f`` are
     scratch (per transition, per source)."""
-    nk = gs.shape[0]
     for k in range(k0, n):
         layer = order[cuts[k] : cuts[k + 1]]
         for p in range(layer.shape[0]):  # each source's bracket (locate's first part)
-            x = value[layer[p]]
-            if not np.isfinite(x) or not (x >= gs[0] and x <= gs[nk - 1]):
-                b_st[p] = 1
-                continue
-            i = min(_last_at_or_below(gs, 0, nk, x), nk - 2)
-            f = (x - gs[i]) / (gs[i + 1] - gs[i])
-            b_k[p] = i
-            b_f[p] = f
-            b_st[p] = 0 if (f > 0.0 and f < 1.0) else 2
+            b_st[p], b_k[p], b_f[p] = _bracket(value[layer[p]], gs)
         c = 0
         for j in range(n):  # layer_queries' order: task by task, then layer order
             bit = np.int64(1) << j
@@ -306,11 +322,8 @@ def dp_layers(
                 # the window gives, _end_one's cut-off flag is set (its answer is −inf)
                 end[e] = -np.inf
                 continue
-            pp = pid_table[rows[jj[e]], i]
-            if pp < 0:
-                return k, c
-            g = _last_at_or_below(seg_t, pair_start[pp], pair_start[pp + 1], f)
-            if seg_wid[g] < 0:
+            st, g = _segment(rows[jj[e]], i, f, pid_table, pair_start, seg_t, seg_wid)
+            if st != 0:
                 return k, c
             end[e] = _end_one(
                 value[src[e]], jj[e], i, f, g, seg_f0, seg_f1, seg_v, seg_wid, win_active,
