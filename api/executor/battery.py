@@ -215,20 +215,19 @@ class BatteryMixin:
                 self._estimator = self._make_estimator(s.voltage_v, current)
             else:
                 dt = s.time_s - (self._est_t if self._est_t is not None else s.time_s)
-                if dt > 0:
-                    mean, counted = self._gap_current(s, dt, current, consumed)
-                    if counted and getattr(self._estimator, "supports_mean_current", False):
-                        extra["mean_current_a"] = mean
-                        f = getattr(self, "_flight", None)
-                        t_land = None if f is None else f.t_land_s
-                        if t_land is not None and s.time_s - dt < t_land < s.time_s:
-                            # the gap ends on the ground: its last part at the sample's current
-                            extra["tail_s"] = s.time_s - t_land
-                    self._estimator.update(dt, s.voltage_v, current, **extra)
-                    counted_as = counted_charge(
-                        consumed, getattr(self, "_est_consumed_ah", math.nan)
-                    )
-                    self._on_battery_sample(s, dt, current, mean, counted_as)  # type: ignore[attr-defined]
+                if dt <= 0.0:  # no time of its own (one link time for several samples):
+                    continue  # the next sample's interval carries its charge
+                mean, counted = self._gap_current(s, dt, current, consumed)
+                if counted and getattr(self._estimator, "supports_mean_current", False):
+                    extra["mean_current_a"] = mean
+                    f = getattr(self, "_flight", None)
+                    t_land = None if f is None else f.t_land_s
+                    if t_land is not None and s.time_s - dt < t_land < s.time_s:
+                        # the gap ends on the ground: its last part at the sample's current
+                        extra["tail_s"] = s.time_s - t_land
+                self._estimator.update(dt, s.voltage_v, current, **extra)
+                counted_as = counted_charge(consumed, getattr(self, "_est_consumed_ah", math.nan))
+                self._on_battery_sample(s, dt, current, mean, counted_as)  # type: ignore[attr-defined]
             self._est_t = s.time_s
             self._est_consumed_ah = consumed
 

@@ -4,6 +4,15 @@ With ``clock_scale != 1`` (an accelerated ``sitl_mock``) the clock follows the v
 ``time_boot_ms`` and extrapolates between messages (and through silences) at the simulator's
 measured rate, so staleness windows and ages are in vehicle seconds even when the simulator
 runs slower than asked.
+
+A silence is extrapolated only while the receive thread is looking: past
+:data:`RX_HORIZON_S` after its last look the clock stands still. When this process itself was
+stopped (a garbage collection, the machine's scheduler, a ``SIGSTOP``), the silence was ours,
+not the vehicle's, and the messages waiting in the socket tell how far the vehicle got; an
+accelerated ``sitl_mock`` in this process was stopped with it. Without the horizon, 0.6 wall
+seconds of stall at 100× put the link clock about 60 vehicle seconds ahead of the vehicle,
+and it then stood still for that long (it is monotonic): battery samples all carried one
+time, and a heartbeat silence and a telemetry gap were reported that the vehicle never had.
 """
 
 from __future__ import annotations
@@ -15,6 +24,13 @@ from collections.abc import Callable
 #: Wall seconds over which an accelerated simulator's rate is measured (assumption: long
 #: enough to average scheduler jitter and telemetry bursts, short enough to follow load).
 RATE_WINDOW_S = 1.0
+
+#: Wall seconds after the receive thread's last look at the socket (or the last vehicle
+#: timestamp) up to which a silence is extrapolated [s] (assumption: the receive thread's read
+#: timeout, so that a genuine silence runs on from look to look; at 100× this is 5 vehicle
+#: seconds, half the link's 0.1 wall s jitter floor, so a stall of this process never reads
+#: as a stale heartbeat).
+RX_HORIZON_S = 0.05
 
 
 class LinkClock:
@@ -36,6 +52,12 @@ class LinkClock:
         self._rate = clock_scale
         self._rate_anchor: tuple[float, float] | None = None
         self._last_now = 0.0
+        self._rx_mono: float | None = None  # the receive thread's last look [wall s]
+
+    def looked(self) -> None:
+        """The receive thread found nothing waiting within its read's timeout: a silence up
+        to now is the vehicle's (a vehicle timestamp, :meth:`sync`, says as much)."""
+        self._rx_mono = time.monotonic()
 
     def now_s(self) -> float:
         """Link time [s].
@@ -45,7 +67,8 @@ class LinkClock:
         and extrapolates between messages (and through silences) at the simulator's measured
         rate (vehicle seconds per wall second over the last :data:`RATE_WINDOW_S` wall
         seconds, at most ``clock_scale``), so ages stay in vehicle seconds even when the
-        simulator runs slower than asked.
+        simulator runs slower than asked, and up to :data:`RX_HORIZON_S` after the receive
+        thread's last look (module docstring).
         Monotonic.
         """
         mono = time.monotonic()
@@ -54,7 +77,9 @@ class LinkClock:
                 t = (mono - self._t0) * self.clock_scale
             else:
                 vt, vwall = self._vclock
-                t = vt + (mono - vwall) * self._rate
+                rx = self._rx_mono
+                looked = vwall if rx is None else max(rx, vwall)
+                t = vt + (min(mono, looked + RX_HORIZON_S) - vwall) * self._rate
             t = max(t, self._last_now)
             self._last_now = t
             return t

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 from api.link import convert
 from api.link.address import Address
-from api.link.clock import LinkClock
+from api.link.clock import RX_HORIZON_S, LinkClock
 from api.link.errors import LinkError
 from api.link.subscription import LinkEvent, Subscription
 from api.link.telemetry import TelemetryState
@@ -34,6 +34,9 @@ log.addHandler(logging.NullHandler())
 MAV_TYPE_GCS = 6
 MAV_STATE_ACTIVE = 4
 MAV_COMP_ID_AUTOPILOT1 = 1
+#: The receive thread's read timeout [wall s] (assumption: short enough for a stop to be
+#: seen promptly, long enough not to spin; :data:`api.link.clock.RX_HORIZON_S` is the same).
+RX_TIMEOUT_S = RX_HORIZON_S
 
 
 class LinkReceiver:
@@ -91,8 +94,9 @@ class LinkReceiver:
             conn = self._conn
             if conn is None:
                 return
+            t_read = time.monotonic()
             try:
-                msg = conn.recv_match(blocking=True, timeout=0.05)
+                msg = conn.recv_match(blocking=True, timeout=RX_TIMEOUT_S)
             except (LinkDropped, OSError) as exc:  # the vehicle side went away
                 if self._stop.is_set():
                     return
@@ -106,6 +110,10 @@ class LinkReceiver:
                 log.debug("receive error: %s", exc)
                 continue
             if msg is None:
+                if time.monotonic() - t_read <= 2.0 * RX_TIMEOUT_S:
+                    # nothing waiting just now: a silence is the vehicle's (a read that took
+                    # longer saw the socket while this process was stopped: not a look)
+                    self.clock.looked()
                 self._check_alive()
                 continue
             try:

@@ -245,6 +245,49 @@ def test_flight_charge_is_the_autopilot_count_when_sample_times_are_not_the_vehi
     assert fed._flight.charge_as == pytest.approx(amp * 30.0, rel=1e-9)
 
 
+def test_samples_stamped_at_one_link_time_keep_their_charge(
+    h: Harness, row: SimpleNamespace
+) -> None:
+    """A link clock that ran ahead and then held still (a stall of this process, on CI) stamps
+    the samples that come while the vehicle catches up with one and the same time. They carry
+    no interval of their own: their charge belongs to the next sample's interval, and the
+    flight's charge is still the autopilot's count (closed form: 12 A for 31 vehicle s). The
+    old feed moved its count past them and lost 20 s of it (12 A × 11 s: a 65 % fade)."""
+    from api.executor.battery import BatteryMixin
+    from api.link.telemetry import BatterySample
+
+    class Fed(BatteryMixin, Harness):
+        pass
+
+    fed = Fed()
+    fed.estimator_factory = None
+    fed._estimator, fed._est_t = None, None
+    amp = 12.0
+
+    def count(t_vehicle: float) -> float:
+        return amp * t_vehicle / 3600.0  # [A·h]
+
+    samples = [BatterySample(0.0, 11.4, amp, count(0.0), None)]
+    samples.append(BatterySample(10.0, 11.4, amp, count(10.0), None))
+    samples += [BatterySample(10.0, 11.4, amp, count(10.0 + k), None) for k in range(1, 21)]
+    samples.append(BatterySample(11.0, 11.4, amp, count(31.0), None))
+    seen = [1]
+    fed.link = SimpleNamespace(
+        now_s=lambda: 0.0,
+        snapshot=lambda: SimpleNamespace(armed=True),
+        battery_samples=lambda after: [s for s in samples[: seen[0]] if s.time_s > after],
+    )
+    fed._feed_estimator()
+    fed._flight_started(row, 0.9, 0.01, 6.0)
+    steps: list[float] = []
+    real = fed._estimator.update
+    fed._estimator.update = lambda dt, v, i, **kw: steps.append(dt) or real(dt, v, i, **kw)
+    seen[0] = len(samples)
+    fed._feed_estimator()
+    assert steps == [10.0, 1.0]  # the estimator steps over time, not over stamps
+    assert fed._flight.charge_as == pytest.approx(amp * 31.0, rel=1e-9)
+
+
 def test_a_landing_step_on_a_sagged_pack_names_r_with_its_ratio(
     h: Harness, row: SimpleNamespace
 ) -> None:
