@@ -1,4 +1,5 @@
-"""In flight: turn back, go on, or go on and stay at the destination (issue 13, in-flight rule).
+"""In flight: go on, turn back, stay at the destination, or land where it is (issue 13,
+in-flight rule).
 
 When the live projection of the planned route is short (its end SOC minus ``k·σ`` below the
 reserve, or its voltage under load below the cut-off plus the margin), the options still
@@ -11,20 +12,41 @@ open are compared by their predicted end:
   power, which is more than the planned empty way back;
 * ``stay`` — go on to the destination (or stay there) and stay landed: the rest of the way
   out and the descent at the destination (outbound), nothing more (on the ground there),
-  or the descent back from the height reached (climbing away from it).
+  or the descent back from the height reached (climbing away from it);
+* ``land`` — land now where it is (whenever the vehicle is in the air, in every stage): the
+  descent from the height reached, with the loaded descent power up to the destination
+  (segments 0-3) and the empty one after it (segments 4-6). It is not one of the mission's
+  landing spots: the vehicle comes down wherever it is.
 
 Each option is simulated on the ECM (:func:`planner.safety.voltage.forecast_voltage`) from
 ``SOC − k·σ`` with the motor power × (learned multiplier × the flight's measured/planned
 ratio) and the resistance the estimator has seen. An option is **safe** when its end SOC is
-at or above the reserve and its voltage stays above the cut-off plus the margin. The choice
-(:func:`choose`): ``continue`` when it is safe (completing is preferred); else the safest
-safe option; when none is safe, the one with the largest score — a cut-off scores −∞, so a
-landing at the destination beats a cut-off on the way back. The score of an option is its
-smaller margin in units of the margin required::
+at or above the reserve and its voltage stays above the cut-off plus the margin. The score
+of an option is its smaller margin in units of the margin required (a cut-off scores −∞)::
 
     score = min((soc_end − reserve) / reserve, (V_min − V_cutoff − ΔV) / ΔV)
 
 (assumption: the two margins made comparable by their own required size).
+
+The choice (:func:`choose`; ties between equal scores go to the larger SOC margin):
+
+1. ``continue`` when it is safe (completing is preferred);
+2. else the safe mission option (``continue``, ``rtl``, ``stay``) with the largest score;
+3. else ("low") the mission option with the largest score among those that do not reach the
+   cut-off (finite score): the margin is eaten but no cut-off is predicted, so the vehicle
+   keeps to the mission's landing spots (base or destination);
+4. else ("critical": every mission option reaches the cut-off under load) ``land`` when it
+   is offered;
+5. else (on the ground, no ``land``) the option with the largest score.
+
+This mirrors ArduPilot's two-stage battery failsafe (``BATT_FS_LOW_ACT`` = RTL at the low
+threshold, ``BATT_FS_CRT_ACT`` = LAND at the critical one): a shortfall that still reaches a
+landing spot is flown to it; one that is predicted to reach the cut-off on the way to every
+landing spot lands where the vehicle is, the shortest time under load there is. That landing
+at step 4 does not depend on ``land``'s own forecast — it is the least the vehicle can fly
+(design choice, our assumption; a landing away from base or the destination is a recovery,
+not a delivery, and the executor stops the run after it). ``land`` is never chosen over a
+mission option that is safe or does not reach the cut-off, even when ``land`` itself is safe.
 
 Pure computation; the executor (``api.executor``) and the fault matrix
 (``benchmarks.faults.inflight``) both call :func:`assess_options` and :func:`choose`.
@@ -53,6 +75,7 @@ __all__ = [
     "OptionOutcome",
     "assess_options",
     "choose",
+    "land_pieces",
     "open_options",
     "remaining_pieces",
     "rtl_pieces",
@@ -70,6 +93,7 @@ OPTION_WORDS = {
     "continue": "go on, deliver and fly back",
     "rtl": "turn back now with the parcel",
     "stay": "go on and stay landed at the destination",
+    "land": "land now where it is",
 }
 
 
@@ -121,14 +145,28 @@ def stay_pieces(
     return []
 
 
+def land_pieces(
+    segments: Sequence[object], seg: int, alt_m: float, vertical_mps: float
+) -> list[Piece]:
+    """Down now where it is: the descent from ``alt_m`` with the loaded descent power
+    (``segments[2]``) up to the destination (segments 0-3; the dwell counts as loaded, the
+    larger power) and the empty one (``segments[6]``) after it (segments 4-6)."""
+    descent = segments[2] if seg <= 3 else segments[6]
+    out = [_piece(descent, max(float(alt_m), 0.0) / vertical_mps, "land_descent")]
+    return [p for p in out if p.duration_s > 0.0]
+
+
 def open_options(stage: str, seg: int, grounded: bool) -> tuple[str, ...]:
-    """The options still open: outbound in the air all three; on the ground at the
-    destination, or climbing away from it, go on or stay; on the way back only go on."""
+    """The options still open: outbound in the air go on, turn back or stay; on the ground at
+    the destination, or climbing away from it, go on or stay; on the way back go on; and in
+    the air, in every stage, land where it is (last)."""
     if stage == "outbound" and not grounded and seg <= 2:
-        return ("continue", "rtl", "stay")
-    if (stage == "destination" and grounded) or (stage == "return" and seg == 4):
-        return ("continue", "stay")
-    return ("continue",)
+        kinds: tuple[str, ...] = ("continue", "rtl", "stay")
+    elif (stage == "destination" and grounded) or (stage == "return" and seg == 4):
+        kinds = ("continue", "stay")
+    else:
+        kinds = ("continue",)
+    return kinds if grounded else (*kinds, "land")
 
 
 _SCREEN: dict[int, tuple[PackParams, np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -190,7 +228,7 @@ class OptionOutcome:
 
     Attributes
     ----------
-    kind : "continue", "rtl" or "stay"
+    kind : "continue", "rtl", "stay" or "land"
     soc_end : predicted end SOC, already with ``k·σ`` taken off [1]
     soc_margin : ``soc_end − reserve`` [1]
     voltage : its voltage forecast (None: the screen was certain it is fine)
@@ -257,7 +295,7 @@ def assess_options(
     ----------
     pack : the vehicle's pack model
     routes : the pieces of each option (:func:`remaining_pieces`, :func:`rtl_pieces`,
-        :func:`stay_pieces`)
+        :func:`stay_pieces`, :func:`land_pieces`)
     soc_now : the live SOC_eff (capped by the charge count) [1]
     k_sigma_soc : ``k·σ`` of the projection, taken off the start SOC [1]
     unavailable_soc : the estimate's unavailable charge ``soc − soc_eff`` [1]
@@ -281,14 +319,27 @@ def assess_options(
     return out
 
 
+def _rank(o: OptionOutcome) -> tuple[float, float]:
+    return (o.score, o.soc_margin)
+
+
 def choose(outcomes: Sequence[OptionOutcome]) -> OptionOutcome:
-    """``continue`` if it is safe; else the safe option with the largest score; else the
-    option with the largest score (module docstring)."""
+    """The option to carry out, in five steps (module docstring): ``continue`` if safe; the
+    safest safe mission option; the best mission option not reaching the cut-off ("low");
+    ``land`` when every mission option reaches it ("critical"); else the largest score."""
     if not outcomes:
         raise ValueError("no option to choose from")
     for o in outcomes:
         if o.kind == "continue" and o.safe:
             return o
-    safe = [o for o in outcomes if o.safe]
-    pool = safe or list(outcomes)
-    return max(pool, key=lambda o: (o.score, o.soc_margin))
+    mission = [o for o in outcomes if o.kind != "land"]
+    safe = [o for o in mission if o.safe]
+    if safe:
+        return max(safe, key=_rank)
+    low = [o for o in mission if o.score > -math.inf]
+    if low:
+        return max(low, key=_rank)
+    for o in outcomes:
+        if o.kind == "land":
+            return o
+    return max(outcomes, key=_rank)

@@ -23,6 +23,7 @@ from planner.safety.options import (
     OptionOutcome,
     assess_options,
     choose,
+    land_pieces,
     open_options,
     remaining_pieces,
     rtl_pieces,
@@ -153,9 +154,21 @@ def test_options_turn_back_go_on_or_stay(model: Any) -> None:
     w, d, v = 0.2, 1000.0, 8.0
     segs = delivery_profile(model.airframe, w, d, v, model.mission).segments
     h, vv = model.mission.cruise_height_m, model.mission.vertical_speed_mps
-    assert open_options("outbound", 1, False) == ("continue", "rtl", "stay")
+    # in the air, in every stage, land where it is is offered (last); never on the ground
+    assert open_options("outbound", 1, False) == ("continue", "rtl", "stay", "land")
+    assert open_options("outbound", 0, True) == ("continue",)
     assert open_options("destination", 3, True) == ("continue", "stay")
-    assert open_options("return", 5, False) == ("continue",)
+    assert open_options("return", 4, False) == ("continue", "stay", "land")
+    assert open_options("return", 5, False) == ("continue", "land")
+    assert open_options("return", 6, True) == ("continue",)
+    # land where it is: the descent from the height reached, loaded up to the destination,
+    # empty after it
+    land_out, land_back = land_pieces(segs, 1, h, vv), land_pieces(segs, 5, 20.0, vv)
+    assert [p.name for p in land_out] == ["land_descent"]
+    assert land_out[0].power_w == segs[2].power_w and land_back[0].power_w == segs[6].power_w
+    assert land_out[0].duration_s == pytest.approx(h / vv)
+    assert land_back[0].duration_s == pytest.approx(20.0 / vv)
+    assert land_pieces(segs, 0, 0.0, vv) == []
     # the RTL route is flown with the parcel: the loaded cruise power over the way back
     rtl = rtl_pieces(segs, 900.0, h, v, h, vv)
     assert [p.name for p in rtl] == ["rtl_cruise", "rtl_descent"]
@@ -200,6 +213,89 @@ def test_choose_prefers_completing_then_the_safest_and_a_landing_over_a_cut_off(
     cut = float("-inf")
     landing = choose([o("continue", False, cut), o("rtl", False, cut), o("stay", False, -0.5)])
     assert landing.kind == "stay"
+
+
+def _oc(kind: str, safe: bool, score: float, margin: float = 0.1) -> OptionOutcome:
+    return OptionOutcome(kind, 0.1 + margin, margin, None, safe, score)
+
+
+CUT = float("-inf")
+
+
+def test_choose_step_1_continue_when_safe_even_if_land_is_safer() -> None:
+    out = [_oc("continue", True, 0.2), _oc("rtl", True, 3.0), _oc("land", True, 9.0)]
+    assert choose(out).kind == "continue"
+
+
+def test_choose_step_2_the_safest_safe_mission_option_not_a_safe_land() -> None:
+    out = [_oc("continue", False, -0.5), _oc("rtl", True, 0.4), _oc("stay", True, 0.9),
+           _oc("land", True, 5.0)]  # fmt: skip
+    assert choose(out).kind == "stay"
+    # equal scores: the larger SOC margin
+    tie = [_oc("continue", False, -0.5), _oc("rtl", True, 0.4, 0.05), _oc("stay", True, 0.4, 0.2),
+           _oc("land", True, 5.0)]  # fmt: skip
+    assert choose(tie).kind == "stay"
+
+
+def test_choose_step_3_low_keeps_to_a_mission_option_without_a_cut_off() -> None:
+    # rtl eats the margin but reaches no cut-off; land is safe: the mission's spot (base) wins
+    out = [_oc("continue", False, CUT), _oc("rtl", False, -0.9), _oc("stay", False, CUT),
+           _oc("land", True, 0.5)]  # fmt: skip
+    assert choose(out).kind == "rtl"
+    out = [_oc("continue", False, -0.7), _oc("rtl", False, -0.9), _oc("stay", False, -0.2),
+           _oc("land", False, -0.1)]  # fmt: skip
+    assert choose(out).kind == "stay"
+
+
+def test_choose_step_4_critical_lands_where_it_is() -> None:
+    # every mission option reaches the cut-off: land, safe or not (the least there is to fly)
+    out = [_oc("continue", False, CUT, -0.1), _oc("rtl", False, CUT, 0.2),
+           _oc("stay", False, CUT, 0.3), _oc("land", True, 0.4, 0.35)]  # fmt: skip
+    assert choose(out).kind == "land"
+    out[-1] = _oc("land", False, CUT, 0.35)
+    assert choose(out).kind == "land"
+    # the old rule picked the largest SOC margin among the cut-offs, here "stay"
+    assert choose(out[:-1]).kind == "stay"
+
+
+def test_choose_step_5_no_land_offered_takes_the_largest_margin_as_before() -> None:
+    out = [_oc("continue", False, CUT, 0.05), _oc("stay", False, CUT, 0.2)]
+    assert choose(out).kind == "stay"
+    assert choose([_oc("continue", False, CUT, -0.3)]).kind == "continue"
+    with pytest.raises(ValueError, match="no option"):
+        choose([])
+
+
+def test_a_sagged_pack_in_the_climb_at_base_lands_where_it_is(model: Any) -> None:
+    """R ×4, SOC 0.60, 2 m up at base in the climb of a 0.2 kg, 500 m delivery at 8 m/s: going
+    on, turning back (the climb to cruise height with the parcel) and staying at the
+    destination are all predicted to reach the cut-off under load; the descent from 2 m is not
+    (the rule's ECM, RC branches loaded; a direct 1 s simulation from a rested pack agrees for
+    the land)."""
+    w, d, v, alt = 0.2, 500.0, 8.0, 2.0
+    segs = delivery_profile(model.airframe, w, d, v, model.mission).segments
+    h, vv = model.mission.cruise_height_m, model.mission.vertical_speed_mps
+    within = alt / h
+    kinds = open_options("outbound", 0, False)
+    assert kinds == ("continue", "rtl", "stay", "land")
+    routes = {
+        "continue": remaining_pieces(segs, 0, within),
+        "rtl": rtl_pieces(segs, 0.0, alt, v, h, vv),
+        "stay": stay_pieces(segs, 0, within, alt, vv),
+        "land": land_pieces(segs, 0, alt, vv),
+    }
+    out = assess_options(kinds, model.pack, routes, 0.60, 0.02, 0.0, 1.0, 4.0, 0.10)
+    by = {o.kind: o for o in out}
+    for k in ("continue", "rtl", "stay"):
+        assert by[k].voltage is not None and by[k].voltage.hit_cutoff, by[k]
+        assert by[k].score == CUT
+    land = by["land"]
+    assert land.voltage is not None and not land.voltage.hit_cutoff, land
+    assert choose(out).kind == "land"
+    p = np.concatenate([np.full(max(round(q.duration_s), 1), q.power_w) for q in routes["land"]])
+    pack = dataclasses.replace(model.pack, resistance_growth_frac=3.0)
+    res = simulate_power(pack, p[None, :], 1.0, 0.58, frequency_loss=False)
+    assert not res.hit_cutoff[0]
 
 
 def test_safety_inputs_reject_a_bad_resistance_factor() -> None:
