@@ -108,12 +108,13 @@ class EventOut(_Out):
     time: datetime = Field(description="Wall-clock time it was recorded (UTC).")
     kind: str = Field(
         description="accepted, start, params, estimate, replan, decision, payload_loaded, "
-        "mission, verify, takeoff, prediction, task_done, rtl, link_lost, link_restored, "
+        "mission, verify, takeoff, prediction, task_done, rtl, stay, land, continue, "
+        "stranded, link_lost, link_restored, "
         "abort_requested, abort, done, failed, interrupted, …"
     )
     task_id: str | None = None
     decision: Literal["GO", "NO-GO", "RTL", "STAY"] | str | None = Field(
-        default=None, description="Set on decisions: GO, NO-GO, RTL …"
+        default=None, description="Set on decisions: GO, NO-GO, RTL, LAND …"
     )
     reason: str | None = Field(default=None, description="Why, in words.")
     time_s: float | None = Field(default=None, description="Vehicle clock [s].")

@@ -35,12 +35,15 @@ class ExecutionEvent:
     kind : str
         ``start``, ``hold``, ``estimate``, ``replan``, ``decision``, ``mission``, ``upload``,
         ``verify``, ``takeoff``, ``progress``, ``prediction``, ``rtl``, ``link_lost``,
-        ``link_restored``, ``stay``, ``autopilot``, ``task_done``, ``stranded``, ``params``,
-        ``params_restored``, ``arm_check``, ``rejected``, ``abort``, ``done``, ``failed``.
+        ``link_restored``, ``stay``, ``land`` (LAND where it is: every option reaches the
+        cut-off under load), ``continue``, ``autopilot``, ``task_done``, ``stranded``,
+        ``params``, ``params_restored``, ``arm_check``, ``rejected``, ``abort``, ``done``,
+        ``failed``.
     task_id : str, int or None
         The task concerned.
     decision : str or None
-        ``GO``, ``NO-GO``, ``HOLD``, ``RTL``, ``LAND``, ``FORCED`` where a decision was made.
+        ``GO``, ``NO-GO``, ``HOLD``, ``RTL``, ``LAND``, ``CONTINUE``, ``FORCED`` where a decision
+        was made.
     reason : str
         Human-readable, with the numbers.
     data : dict

@@ -1,5 +1,5 @@
-"""Following one delivery in the air: where the vehicle is, the live projection, RTL / stay,
-and how the task ended (delivered and home, returned early, stayed or stranded).
+"""Following one delivery in the air: where the vehicle is, the live projection, RTL / stay /
+land, and how the task ended (delivered and home, returned early, stayed or stranded).
 
 Every loop: link drop check → battery estimate → stage and progress from position, height
 and reached items (:class:`api.executor.projection.Progress`) → projection from progress and
@@ -11,9 +11,9 @@ the route as planned is short when the projected end minus ``k·σ`` (the GO's `
 the live estimator, the learned multiplier's σ and the remaining share of the task,
 :func:`api.executor.projection.projection_sigma`) is below the reserve, or when its voltage
 under load falls below the cut-off plus the margin; then the options still open (go on, RTL
-with the parcel, stay at the destination) are compared by their predicted end and the safest
-is carried out (:mod:`api.executor.inflight`). The events give k, σ, the margins and the
-voltages.
+with the parcel, stay at the destination, land where it is) are compared by their predicted
+end and the safest is carried out (:mod:`api.executor.inflight`). The events give k, σ, the
+margins and the voltages.
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ class _Flight:
     model_error_abs_soc: float = 0.0
     rtl_sent: bool = False
     stayed: bool = False
+    landing: bool = False  # our LAND where it is (every option reached the cut-off)
     took_over: bool = False
     armed_seen: bool = False
     complete_seen: bool = False
@@ -87,8 +88,9 @@ class FlightMixin(RecorderMixin, InFlightMixin):
         """Start the mission and follow it until the vehicle is down.
 
         Returns "done" (delivered, landed at base, last item reached), "rtl" (back at base
-        early: RTL sent, or the autopilot took over), "stayed" (kept at the destination by this
-        executor) or "stranded" (down anywhere else, or at base without the mission done)."""
+        early: RTL or LAND sent, or the autopilot took over), "stayed" (kept at the destination
+        by this executor) or "stranded" (down anywhere else, or at base without the mission
+        done)."""
         link = self.link
         self._command("arm and start the mission", link.start_mission, row.id)
         t0 = link.now_s()
@@ -248,6 +250,7 @@ class FlightMixin(RecorderMixin, InFlightMixin):
                 not fl.took_over
                 and not fl.rtl_sent
                 and not fl.stayed
+                and not fl.landing
                 and snap.mode in own_modes
                 and snap.armed
             ):
@@ -260,8 +263,8 @@ class FlightMixin(RecorderMixin, InFlightMixin):
                     statustext=list(snap.statustext[-3:]),
                     soc=soc_now,
                 )
-            # 3. in-flight decisions (go on, RTL, stay)
-            acting = not (fl.rtl_sent or fl.stayed or fl.took_over) and snap.armed
+            # 3. in-flight decisions (go on, RTL, stay, land)
+            acting = not (fl.rtl_sent or fl.stayed or fl.landing or fl.took_over) and snap.armed
             if acting and row.id not in self.force_task_ids:
                 self._in_flight_rule(
                     fl, now, (seg, within, grounded), (soc_now, self._unavailable_soc()),
@@ -296,6 +299,7 @@ class FlightMixin(RecorderMixin, InFlightMixin):
             "planned_soc_end": row.soc_end,
             "rtl": fl.rtl_sent,
             "stayed": fl.stayed,
+            "landed_where_it_was": fl.landing,
             "autopilot_took_over": fl.took_over,
             "from_base_m": from_base,
             "to_destination_m": to_dest,
@@ -305,6 +309,16 @@ class FlightMixin(RecorderMixin, InFlightMixin):
             "mode": snap.mode,
             "statustext": list(snap.statustext[-3:]),
         }
+        if at_base and not airborne and fl.landing:  # our LAND where it is, at base
+            self._emit(
+                "task_done",
+                f"landed at base ({where}); estimated SOC {soc_end:.3f} (planned {row.soc_end})"
+                " after LAND where it was",
+                task_id=row.id,
+                **common,
+            )
+            self._disarm_if_armed(row.id)
+            return "rtl"
         if at_base and not airborne and (last_done or fl.rtl_sent or fl.took_over):
             early = fl.rtl_sent or fl.took_over
             self._emit(
@@ -330,6 +344,8 @@ class FlightMixin(RecorderMixin, InFlightMixin):
         if airborne:
             why = f"disarmed {snap.rel_alt_m:.0f} m above home"
         detail = "" if last_done else f"; mission item {reached} of {fl.last_seq} reached"
+        if fl.landing:  # deliberate: every option was predicted to reach the cut-off
+            why = f"{why} after our LAND where it was, every option predicted to reach the cut-off"
         self._emit(
             "stranded",
             f"stranded {place}, {where} ({why} in mode {snap.mode}{detail}); "

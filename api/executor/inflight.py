@@ -1,4 +1,5 @@
-"""The in-flight decision: go on, turn back, or stay at the destination (issue 13).
+"""The in-flight decision: go on, turn back, stay at the destination, or land where it is
+(issue 13).
 
 Called by :class:`api.executor.flight.FlightMixin` on every loop of a flight in the air or on
 the ground at the destination (and by the fault matrix, ``benchmarks.faults.inflight``,
@@ -13,9 +14,11 @@ through a minimal host). Two checks of the route as planned:
 When either is short, the options still open are compared by their predicted end
 (:func:`planner.safety.options.assess_options` and :func:`~planner.safety.options.choose`):
 go on and deliver and return, RTL now with the parcel, go on and stay landed at the
-destination. The choice is carried out: RTL; LAND at the destination (now when on the
-ground there or climbing away from it, else on landing there); or nothing (going on is the
-best there is; said once in an event). Every event gives the numbers of every option.
+destination, land now where it is (in the air, when every other option reaches the cut-off
+under load: ArduPilot's critical battery action). The choice is carried out: RTL; LAND at the
+destination (now when on the ground there or climbing away from it, else on landing there);
+LAND where it is (event ``land``); or nothing (going on is the best there is; said once in an
+event). Every event gives the numbers of every option.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from planner.safety.options import (
     OptionOutcome,
     assess_options,
     choose,
+    land_pieces,
     open_options,
     remaining_pieces,
     rtl_pieces,
@@ -149,6 +153,8 @@ class InFlightMixin:
                                        rm.speed_mps, rm.height_m, rm.vertical_mps)  # fmt: skip
         if "stay" in kinds:
             routes["stay"] = stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps)
+        if "land" in kinds:
+            routes["land"] = land_pieces(rm.segments, seg, alt or 0.0, rm.vertical_mps)
         outcomes = assess_options(
             kinds, rm.pack, routes, soc_now, k * sigma, unavail, pf, resistance_factor,
             self.reserve_soc, predicted_end - k * sigma, rm.margin_v, anchor,
@@ -195,6 +201,19 @@ class InFlightMixin:
                        decision="RTL", **data)  # fmt: skip
             fl.rtl_sent = True
             self._command("RTL", self.link.rtl, fl.row.id)
+            return
+        if best.kind == "land":
+            at = "position unknown" if from_base is None else f"{from_base:.0f} m from base"
+            self._emit(
+                "land",
+                f"every option reaches the cut-off under load: landing where it is, {at}: "
+                f"{message}",
+                task_id=fl.row.id,
+                decision="LAND",
+                **data,
+            )
+            fl.landing = True
+            self._command("LAND where it is", self.link.land, fl.row.id)
             return
         if stage == "destination" and grounded:
             self._stay(fl, "on the ground at the destination", message, data)

@@ -68,10 +68,11 @@ def test_sag_in_flight_is_named_r_with_its_ratio(table: Any) -> None:
     )
     if not _of(events, "battery_anomaly"):
         # the in-flight rule may act on the sag first: the vehicle's voltage under load is below
-        # anything its model gives (the anchor), so it turns back or stays at the destination
-        # on the voltage, and a flight not flown whole teaches nothing (no latch). Then that
-        # in-flight decision must have been made on the voltage, and the pack never cut off.
-        acted = [e for e in events if e.kind in ("rtl", "stay")]
+        # anything its model gives (the anchor), so it turns back, stays at the destination or,
+        # when every mission option is predicted to reach the cut-off, lands where it is, on the
+        # voltage, and a flight not flown whole teaches nothing (no latch). Then that in-flight
+        # decision must have been made on the voltage, and the pack never cut off.
+        acted = [e for e in events if e.kind in ("rtl", "stay", "land")]
         assert acted, [e.reason for e in events if e.kind in ("learn", "decision")]
         assert any(
             e.data.get("voltage_based") or (e.data.get("voltage_anchor_v") or 0.0) < 0.0

@@ -7,7 +7,10 @@ this start SOC the delivery flown as planned would still end far above the reser
 projection has nothing to say — but the voltage under load along the rest of the route drops
 below the cut-off plus the 0.2 V margin (the planner's ECM with the resistance the executor's
 EKF sees). The executor must compare its options on the voltage and act on it, with the
-numbers in the event, and the truth must not reach the cut-off.
+numbers in the event, and the truth must not reach the cut-off. Which option it takes depends
+on when the estimator has seen the sag (a loaded machine delays it): RTL when turning back
+reaches no cut-off, land where it is (still at base, in the climb) when every mission option
+is predicted to reach it.
 
 The autopilot's own voltage failsafe (BATT_LOW_VOLT 10.5 V, which the sagged pack crosses
 under load at once) is switched off so that the executor's decision is what is tested (as in
@@ -51,7 +54,7 @@ def test_sag_after_take_off_is_acted_on_by_the_voltage_under_load(table: Any) ->
     decision = next(e for e in events if e.kind == "decision")
     assert decision.decision == "GO", decision.reason
     assert "under load" in decision.reason  # the pre-task voltage, on the model's pack
-    acted = [e for e in events if e.kind in ("rtl", "stay", "continue")]
+    acted = [e for e in events if e.kind in ("rtl", "stay", "land", "continue")]
     assert acted, [e.reason for e in events if e.kind in ("prediction", "task_done")]
     first = acted[0]
     d = first.data
@@ -65,5 +68,11 @@ def test_sag_after_take_off_is_acted_on_by_the_voltage_under_load(table: Any) ->
     # every option was weighed and is in the event
     kinds = [o["kind"] for o in d["options"]]
     assert kinds[0] == "continue" and d["choice"] in kinds
-    assert first.kind in ("rtl", "stay")  # going on was not the safest
+    assert first.kind in ("rtl", "stay", "land")  # going on was not the safest
+    # the rule's critical step: when every mission option reaches the cut-off, land where it is
+    mission = [o for o in d["options"] if o["kind"] != "land"]
+    if all(o["hit_cutoff"] for o in mission):
+        assert first.kind == "land", d["options"]
+    else:  # "low": a mission option without a cut-off is kept to, land or not
+        assert first.kind != "land", d["options"]
     assert not truth.hit_cutoff
