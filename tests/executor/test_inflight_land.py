@@ -1,0 +1,105 @@
+"""Land where it is (the in-flight rule's critical step) carried out by the executor, and how a
+flight that the executor landed is classified when it is down.
+
+The rule is called on a minimal host (as the fault matrix does): a sagged pack (R ×4) at SOC
+0.60, 2 m up at base in the climb of a 0.2 kg / 500 m delivery at 8 m/s, where going on,
+turning back and staying at the destination are all predicted to reach the cut-off under load
+(tests/planner/safety/test_voltage.py, the same numbers). ``_finish`` is called with snapshots
+of a vehicle down at base and down 430 m out.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+from api.executor.flight import FlightMixin
+from api.executor.inflight import InFlightMixin, RouteModel
+from planner.drone.profile import delivery_profile
+from planner.table import DroneModel
+
+
+class _Host(FlightMixin):
+    """What ``_in_flight_rule`` and ``_finish`` read; events and commands are kept."""
+
+    def __init__(self) -> None:
+        self.reserve_soc = 0.10
+        self.base_radius_m = 10.0
+        self.arrive_radius_m = 10.0
+        self.events: list[tuple[str, str, dict[str, Any]]] = []
+        self.commands: list[str] = []
+        self.link = SimpleNamespace(
+            rtl=lambda: self.commands.append("rtl"),
+            land=lambda: self.commands.append("land"),
+            snapshot=lambda: SimpleNamespace(armed=False),
+        )
+
+    def _emit(self, kind: str, message: str, **data: Any) -> None:
+        self.events.append((kind, message, data))
+
+    def _command(self, what: str, fn: Any, task_id: Any) -> None:
+        self.commands.append(what)
+        fn()
+
+    def _soc(self) -> tuple[float, float]:
+        return 0.55, 0.01
+
+
+def _flight(model: Any) -> Any:
+    w, d, v = 0.2, 500.0, 8.0
+    segs = delivery_profile(model.airframe, w, d, v, model.mission).segments
+    m = model.mission
+    route = RouteModel(tuple(segs), v, m.cruise_height_m, m.vertical_speed_mps, model.pack, 1.0)
+    return SimpleNamespace(
+        row=SimpleNamespace(id="t1", soc_end=0.4), route=route, k_sigma=2.0,
+        progress=SimpleNamespace(stage="outbound", max_reached=1), rtl_sent=False,
+        stayed=False, landing=False, took_over=False, complete_seen=False, last_seq=8,
+        home_wp_seq=7,
+    )  # fmt: skip
+
+
+def test_every_mission_option_at_the_cut_off_lands_where_it_is() -> None:
+    model = DroneModel.default()
+    host, fl = _Host(), _flight(model)
+    InFlightMixin._in_flight_rule(
+        host, fl, 100.0, (0, 2.0 / 40.0, False), (0.60, 0.0), (0.40, 0.01, 0.28),
+        (0.0, 500.0, 2.0), 1.0, 4.0,
+    )  # fmt: skip
+    assert [e[0] for e in host.events] == ["land"], host.events
+    _kind, message, data = host.events[0]
+    assert data["decision"] == "LAND" and data["choice"] == "land"
+    assert message.startswith(
+        "every option reaches the cut-off under load: landing where it is, 0 m from base"
+    )
+    opts = {o["kind"]: o for o in data["options"]}
+    assert list(opts) == ["continue", "rtl", "stay", "land"]
+    assert all(opts[k]["hit_cutoff"] for k in ("continue", "rtl", "stay"))
+    assert not opts["land"]["hit_cutoff"]
+    assert data["voltage_based"] is True and data["resistance_factor"] == 4.0
+    assert fl.landing and not fl.rtl_sent and not fl.stayed
+    assert host.commands == ["LAND where it is", "land"]
+
+
+def _down() -> SimpleNamespace:
+    return SimpleNamespace(armed=False, rel_alt_m=0.0, mode="LAND", statustext=[])
+
+
+def test_down_at_base_after_our_land_is_a_return_and_elsewhere_a_deliberate_stranding() -> None:
+    model = DroneModel.default()
+    host, fl = _Host(), _flight(model)
+    fl.landing = True
+    assert host._finish(fl, _down(), 2.0, 498.0) == "rtl"
+    kind, message, data = host.events[-1]
+    assert kind == "task_done" and message.endswith("after LAND where it was")
+    assert data["landed_where_it_was"] is True
+    host2, fl2 = _Host(), _flight(model)
+    fl2.landing = True
+    assert host2._finish(fl2, _down(), 430.0, 70.0) == "stranded"
+    kind, message, data = host2.events[-1]
+    assert kind == "stranded" and data["decision"] == "HOLD"
+    assert "stranded away from base, 430 m from base" in message
+    assert "after our LAND where it was" in message
+    # without our LAND the same landing is the unexplained kind
+    host3, fl3 = _Host(), _flight(model)
+    assert host3._finish(fl3, _down(), 430.0, 70.0) == "stranded"
+    assert "LAND where it was" not in host3.events[-1][1]
