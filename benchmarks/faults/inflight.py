@@ -13,16 +13,19 @@ Per telemetry sample of a GO flight, as ``api.executor.flight.FlightMixin._fly``
 * the executor's in-flight rule itself (``api.executor.inflight.InFlightMixin._in_flight_rule``
   through a minimal host, with the live resistance factor): the SOC projection every second,
   the voltage under load every ``VOLTAGE_CHECK_PERIOD_S``, and when either is short the
-  options (go on, RTL with the parcel, stay at the destination) compared by
+  options (go on, RTL with the parcel, stay at the destination, land where it is) compared by
   :func:`planner.safety.options.choose`.
 
 The truth then flies what the vehicle would: after an RTL the rest is the planner's RTL route
 from where it was (:func:`planner.safety.options.rtl_pieces`: a climb back to cruise height,
 the cruise back and the descent, all with the parcel); after a stay it ends landed at the
 destination (a stay chosen outbound flies on to the destination; a climb already begun is
-flown back down). Only the pre-task decisions of the rest of the
-matrix are unchanged: the second task after a first-flight RTL is decided on the estimator and
-truth of the full first flight (see ``docs/safety.md``).
+flown back down); after a land it descends where it was
+(:func:`planner.safety.options.land_pieces`) and is held there unless that is at base (a
+landing away from the mission's spots: unsafe only if the truth reaches the cut-off on the way
+down). Only the pre-task decisions of the rest of the matrix are unchanged: the second task
+after a first-flight RTL is decided on the estimator and truth of the full first flight (see
+``docs/safety.md``).
 """
 
 from __future__ import annotations
@@ -48,7 +51,7 @@ from benchmarks.faults.scenario import UNSAFE_BELOW, fly
 from planner import mission as pm
 from planner.drone.profile import delivery_profile
 from planner.safety import resistance_from_state
-from planner.safety.options import rtl_pieces, stay_pieces
+from planner.safety.options import land_pieces, rtl_pieces, stay_pieces
 
 #: The executor's default arrival radius (``api.executor.runner.BASE_RADIUS_M``) [m].
 ARRIVE_RADIUS_M = 10.0
@@ -135,7 +138,7 @@ def _where(bounds: list[float], t: float, d: float, h: float) -> tuple[float, fl
 
 @dataclass
 class Action:
-    """What the rule did on one flight: ``kind`` "rtl" / "stay", at trace column ``col``,
+    """What the rule did on one flight: ``kind`` "rtl" / "stay" / "land", at trace column ``col``,
     in segment ``seg`` (``within`` of it) at ``from_base_m`` and height ``alt_m``; ``message``
     the event's."""
 
@@ -146,6 +149,15 @@ class Action:
     alt_m: float
     message: str
     within: float = 0.0
+
+
+def holds(a: Action | None) -> bool:
+    """The vehicle is left away from base after ``a`` (the rest of the set is not flown): a
+    stay, or a land more than the base radius (as ``ARRIVE_RADIUS_M``) from base (a land at
+    base is a return, as in the executor's ``_finish``)."""
+    if a is None:
+        return False
+    return a.kind == "stay" or (a.kind == "land" and a.from_base_m > ARRIVE_RADIUS_M)
 
 
 def follow(
@@ -217,8 +229,8 @@ def follow(
                 (predicted_end, sigma, margin), (from_base, to_dest, alt), scale, rf,
                 (v_meas[last], i_meas[last]),
             )  # fmt: skip
-            if fl.rtl_sent or fl.stayed:
-                kind = "rtl" if fl.rtl_sent else "stay"
+            if fl.rtl_sent or fl.stayed or fl.landing:
+                kind = "rtl" if fl.rtl_sent else ("land" if fl.landing else "stay")
                 return Action(kind, c, seg, from_base, alt, host.events[-1][1], within)
     finally:
         ex._estimator, ex._flight, ex._count_soc = saved
@@ -239,6 +251,8 @@ def changed_profile(
     flown = power[: act.col + 1]
     if act.kind == "rtl":  # back with the parcel: climb if below cruise, cruise, descend
         pieces = rtl_pieces(segs, act.from_base_m, act.alt_m, speed, h, vv)
+    elif act.kind == "land":  # down where it is, from the height reached
+        pieces = land_pieces(segs, act.seg, act.alt_m, vv)
     else:  # stay: landed at the destination, or land back on it from the height reached
         pieces = stay_pieces(segs, act.seg, act.within, act.alt_m, vv)
     return np.concatenate([flown] + [_steps(p.power_w, p.duration_s) for p in pieces])
@@ -304,14 +318,16 @@ def count_rule(
     c: dict[str, Any], jd: Judged, cut: np.ndarray, end: np.ndarray, obs: Any,
     rows: dict[int, dict[str, Any]],
 ) -> None:  # fmt: skip
-    """Unsafe outcomes with the in-flight rule, RTLs and stays, into counts and log rows."""
+    """Unsafe outcomes with the in-flight rule, RTLs, stays and lands, into counts and log
+    rows."""
     obs_a = np.broadcast_to(np.asarray(obs), cut.shape)
     for j, k in enumerate(jd.idx):
         a = jd.actions[j]
         if a is None:
             unsafe = bool(cut[k] or end[k] < UNSAFE_BELOW)
             end_k = float(end[k])
-        else:  # a stay ends landed at the destination: unsafe only if it reached cut-off
+        else:  # a stay ends landed at the destination, a land where it was: unsafe only if
+            # it reached the cut-off
             unsafe = bool(jd.cut[j] or (a.kind == "rtl" and jd.end[j] < UNSAFE_BELOW))
             end_k = float(jd.end[j])
             c[a.kind] += 1
@@ -322,4 +338,6 @@ def count_rule(
         if row is not None:
             row.update(ifr_action=None if a is None else a.kind, ifr_unsafe=unsafe,
                        ifr_end=end_k, ifr_cut=bool(a and jd.cut[j]),
-                       ifr_message=None if a is None else a.message)  # fmt: skip
+                       ifr_message=None if a is None else a.message,
+                       ifr_seg=None if a is None else a.seg,
+                       ifr_from_base_m=None if a is None else a.from_base_m)  # fmt: skip

@@ -23,8 +23,9 @@ start: observable before the decision).
 For ``safe`` each GO flight is also followed with the executor's in-flight rule
 (:mod:`benchmarks.faults.inflight`, on the estimator after every sample of that flight):
 ``ifr_unsafe`` / ``ifr_obs_unsafe`` count the unsafe outcomes when the truth flies what the
-rule commands, ``rtl`` / ``stay`` the flights it turned back (deliveries lost) and ``held`` the
-second tasks not flown after a stay. The pre-task decisions and the old counts do not change:
+rule commands, ``rtl`` / ``stay`` / ``land`` the flights it turned back, kept at the destination
+or landed where they were (deliveries lost) and ``held`` the second tasks not flown after a stay
+or a land away from base. The pre-task decisions and the old counts do not change:
 the second decision is still taken after the full first flight (also after a first-flight RTL,
 which in reality would leave more charge and a shorter flight to learn from).
 """
@@ -41,7 +42,7 @@ import numpy as np
 from api.executor.safety import SafetyMemory, SafetyMixin
 from benchmarks.faults.ekf_batch import BatchEstimate, BatchExecutorEkf
 from benchmarks.faults.feed import feed_flight, feed_second
-from benchmarks.faults.inflight import Trace, count_rule, judge
+from benchmarks.faults.inflight import Trace, count_rule, holds, judge
 from benchmarks.faults.scenario import (
     GROUND_S,
     RESERVE,
@@ -153,7 +154,7 @@ def decide(
 def _new_counts() -> dict[str, int]:
     keys = ("decisions", "go", "unsafe", "false_no_go", "obs_decisions", "obs_unsafe",
             "obs_false_no_go", "est_n", "est_in_2sigma", "ifr_unsafe", "ifr_obs_unsafe",
-            "rtl", "stay", "obs_rtl", "obs_stay", "held")  # fmt: skip
+            "rtl", "stay", "land", "obs_rtl", "obs_stay", "obs_land", "held")  # fmt: skip
     return dict.fromkeys(keys, 0)
 
 
@@ -180,7 +181,7 @@ def run_kind(
             ekf.update(np.ones(n), *ctx.sensor.read(v_rest, zero, ns, rng), np.ones(n, bool))
         ex = [ExecutorSafety(pack, ctx.table) if rule == "safe" else None for _ in range(n)]
         crashed = np.zeros(n, dtype=bool)
-        held = np.zeros(n, dtype=bool)  # stayed at the destination: the rest is not flown
+        held = np.zeros(n, dtype=bool)  # stayed or landed away from base: the rest is not flown
         rng2 = np.random.default_rng(seed + 1)  # the second flight's telemetry noise
         flown1 = np.zeros(n, dtype=bool)
         pack_of = np.zeros(n, dtype=int)  # 0: before the fault, 1: after it
@@ -324,7 +325,7 @@ def run_kind(
                     RESERVE,
                 )
                 count_rule(c, jd, cut, end, obs_mask, rows)
-                held[idx] = [a is not None and a.kind == "stay" for a in jd.actions]
+                held[idx] = [holds(a) for a in jd.actions]
             new = fl.final
             truth = BatteryState(
                 np.where(flown, new.soc, truth.soc),

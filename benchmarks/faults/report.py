@@ -29,12 +29,12 @@ def format_matrix(results: dict[str, dict[str, Any]], n_sets: int) -> str:
         "ended >= reserve; all decisions [second task after a flown first: the fault was "
         "observable]; EKF: |SOC_eff error| <= 2 sigma at the decisions (safe rule), RMS; "
         "safe+in-flight: the safe rule's GOs followed by the executor's in-flight rule "
-        "(unsafe outcomes, RTLs, stays [after an observable fault]; held: second tasks not "
-        "flown after a stay)",
+        "(unsafe outcomes, RTLs, stays, lands where it is [after an observable fault]; held: "
+        "second tasks not flown after a stay or a land away from base)",
         f"{'fault':<16}"
         + "".join(f"{r + ' unsafe':>17}{r + ' false-NO-GO':>20}" for r in RULES)
         + f"{'EKF in 2s':>11}{'RMS':>7}"
-        + f"{'safe+in-flight unsafe':>23}{'RTL':>11}{'stay':>11}{'held':>6}",
+        + f"{'safe+in-flight unsafe':>23}{'RTL':>11}{'stay':>11}{'land':>11}{'held':>6}",
     ]
     for name, row in results.items():
         cells = ""
@@ -46,6 +46,7 @@ def format_matrix(results: dict[str, dict[str, Any]], n_sets: int) -> str:
         cover = s["est_in_2sigma"] / max(s["est_n"], 1)
         ifr = f"{s['ifr_unsafe']:>14d} [{s['ifr_obs_unsafe']:>4d}] "
         ifr += f"{s['rtl']:>4d} [{s['obs_rtl']:>4d}] {s['stay']:>4d} [{s['obs_stay']:>4d}] "
+        ifr += f"{s['land']:>4d} [{s['obs_land']:>4d}] "
         lines.append(f"{name:<16}{cells}{cover:>10.3f}{s['est_rms']:>8.4f}{ifr}{s['held']:>5d}")
     for r in RULES:
         tot = sum(results[n][r]["decisions"] for n in results)
@@ -54,12 +55,13 @@ def format_matrix(results: dict[str, dict[str, Any]], n_sets: int) -> str:
         lines.append(f"{r}: {tot} decisions, {gos} GO, {obs} after an observable fault")
     s_tot = {
         k: sum(results[n]["safe"][k] for n in results)
-        for k in ("unsafe", "obs_unsafe", "ifr_unsafe", "ifr_obs_unsafe", "rtl", "stay")
+        for k in ("unsafe", "obs_unsafe", "ifr_unsafe", "ifr_obs_unsafe", "rtl", "stay", "land")
     }
     lines.append(
         f"safe + in-flight rule: unsafe {s_tot['unsafe']} -> {s_tot['ifr_unsafe']} (after an "
         f"observable fault {s_tot['obs_unsafe']} -> {s_tot['ifr_obs_unsafe']}); "
-        f"{s_tot['rtl']} RTL, {s_tot['stay']} stays (deliveries lost)"
+        f"{s_tot['rtl']} RTL, {s_tot['stay']} stays (deliveries lost), {s_tot['land']} lands "
+        "where it is"
     )  # fmt: skip
     return "\n".join(lines)
 
