@@ -204,15 +204,10 @@ def test_feed_steps_a_gap_with_the_autopilot_count_and_says_so(
     assert fed._flight.charge_as == pytest.approx(12.0 * 100.0)
 
 
-def test_flight_charge_is_the_autopilot_count_when_sample_times_are_not_the_vehicles(
-    h: Harness, row: SimpleNamespace
-) -> None:
-    """An accelerated mock on a loaded machine: the link clock ran ahead through a stall of
-    the simulator (a 30 s "gap" over 10 s of flight) and then held still while the vehicle
-    caught up (20 samples 1 s apart on the vehicle, stamped ~0 s apart). ∫I dt over those
-    stamps misses the 20 s; the autopilot's count does not (closed form: 12 A for 30 s)."""
+def _fed_on(samples: list[Any]) -> tuple[Any, list[int]]:
+    """A :class:`~api.executor.battery.BatteryMixin` host whose link hands out the first
+    ``seen[0]`` of ``samples`` (1 at first: the one that starts the estimator)."""
     from api.executor.battery import BatteryMixin
-    from api.link.telemetry import BatterySample
 
     class Fed(BatteryMixin, Harness):
         pass
@@ -220,22 +215,38 @@ def test_flight_charge_is_the_autopilot_count_when_sample_times_are_not_the_vehi
     fed = Fed()
     fed.estimator_factory = None
     fed._estimator, fed._est_t = None, None
-    amp = 12.0
-
-    def count(t_vehicle: float) -> float:
-        return amp * t_vehicle / 3600.0  # [A·h], the autopilot integrates in vehicle time
-
-    samples = [BatterySample(0.0, 11.4, amp, count(0.0), None)]
-    samples.append(BatterySample(30.0, 11.4, amp, count(10.0), None))  # stamped 30, vehicle 10
-    samples += [  # vehicle 11 … 30, stamped 30.001 … 30.020
-        BatterySample(30.0 + 0.001 * k, 11.4, amp, count(10.0 + k), None) for k in range(1, 21)
-    ]
     seen = [1]
     fed.link = SimpleNamespace(
         now_s=lambda: 0.0,
         snapshot=lambda: SimpleNamespace(armed=True),
         battery_samples=lambda after: [s for s in samples[: seen[0]] if s.time_s > after],
     )
+    return fed, seen
+
+
+def _count_ah(amp: float, t_vehicle_s: float) -> float:
+    """The autopilot's charge count [A·h] after ``t_vehicle_s`` at ``amp`` [A] (it integrates
+    in vehicle time)."""
+    return amp * t_vehicle_s / 3600.0
+
+
+def test_flight_charge_is_the_autopilot_count_when_sample_times_are_not_the_vehicles(
+    h: Harness, row: SimpleNamespace
+) -> None:
+    """An accelerated mock on a loaded machine: the link clock ran ahead through a stall of
+    the simulator (a 30 s "gap" over 10 s of flight) and then held still while the vehicle
+    caught up (20 samples 1 s apart on the vehicle, stamped ~0 s apart). ∫I dt over those
+    stamps misses the 20 s; the autopilot's count does not (closed form: 12 A for 30 s)."""
+    from api.link.telemetry import BatterySample
+
+    amp = 12.0
+    samples = [BatterySample(0.0, 11.4, amp, _count_ah(amp, 0.0), None)]
+    samples.append(BatterySample(30.0, 11.4, amp, _count_ah(amp, 10.0), None))  # vehicle 10 s
+    samples += [  # vehicle 11 … 30, stamped 30.001 … 30.020
+        BatterySample(30.0 + 0.001 * k, 11.4, amp, _count_ah(amp, 10.0 + k), None)
+        for k in range(1, 21)
+    ]
+    fed, seen = _fed_on(samples)
     fed._feed_estimator()
     fed._flight_started(row, 0.9, 0.01, 6.0)
     seen[0] = len(samples)
@@ -253,30 +264,16 @@ def test_samples_stamped_at_one_link_time_keep_their_charge(
     no interval of their own: their charge belongs to the next sample's interval, and the
     flight's charge is still the autopilot's count (closed form: 12 A for 31 vehicle s). The
     old feed moved its count past them and lost 20 s of it (12 A × 11 s: a 65 % fade)."""
-    from api.executor.battery import BatteryMixin
     from api.link.telemetry import BatterySample
 
-    class Fed(BatteryMixin, Harness):
-        pass
-
-    fed = Fed()
-    fed.estimator_factory = None
-    fed._estimator, fed._est_t = None, None
     amp = 12.0
-
-    def count(t_vehicle: float) -> float:
-        return amp * t_vehicle / 3600.0  # [A·h]
-
-    samples = [BatterySample(0.0, 11.4, amp, count(0.0), None)]
-    samples.append(BatterySample(10.0, 11.4, amp, count(10.0), None))
-    samples += [BatterySample(10.0, 11.4, amp, count(10.0 + k), None) for k in range(1, 21)]
-    samples.append(BatterySample(11.0, 11.4, amp, count(31.0), None))
-    seen = [1]
-    fed.link = SimpleNamespace(
-        now_s=lambda: 0.0,
-        snapshot=lambda: SimpleNamespace(armed=True),
-        battery_samples=lambda after: [s for s in samples[: seen[0]] if s.time_s > after],
-    )
+    samples = [BatterySample(0.0, 11.4, amp, _count_ah(amp, 0.0), None)]
+    samples.append(BatterySample(10.0, 11.4, amp, _count_ah(amp, 10.0), None))
+    samples += [
+        BatterySample(10.0, 11.4, amp, _count_ah(amp, 10.0 + k), None) for k in range(1, 21)
+    ]
+    samples.append(BatterySample(11.0, 11.4, amp, _count_ah(amp, 31.0), None))
+    fed, seen = _fed_on(samples)
     fed._feed_estimator()
     fed._flight_started(row, 0.9, 0.01, 6.0)
     steps: list[float] = []

@@ -12,12 +12,11 @@ acknowledged a fade that did not exist.
 
 from __future__ import annotations
 
-import sys
-import time
 from typing import Any
 
 import pytest
 from support.sitl_flight import fine_soc_table, fly
+from support.stall import hold_the_interpreter
 
 from planner.schedule import Task
 
@@ -32,17 +31,6 @@ def table() -> Any:
     return fine_soc_table()
 
 
-def _hold_the_interpreter(wall_s: float) -> None:
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(30.0)
-    try:
-        end = time.monotonic() + wall_s
-        while time.monotonic() < end:
-            pass
-    finally:
-        sys.setswitchinterval(old)
-
-
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_a_stall_in_flight_is_neither_a_link_loss_nor_a_fade(table: Any, autopilot: str) -> None:
     seen = {"predictions": 0, "stalled": False}
@@ -51,7 +39,7 @@ def test_a_stall_in_flight_is_neither_a_link_loss_nor_a_fade(table: Any, autopil
         if ev.kind == "prediction":
             seen["predictions"] += 1
             if seen["predictions"] == 4:  # outbound, about a fifth of the flight
-                _hold_the_interpreter(STALL_S)
+                hold_the_interpreter(STALL_S)
                 seen["stalled"] = True
 
     flight = fly(table, [TASK], 1.0, reserve_soc=0.10, autopilot=autopilot, on_event=on_event)

@@ -11,10 +11,10 @@ of a healthy pack (NO-GO for the rest of Table IX).
 
 from __future__ import annotations
 
-import sys
 import time
 
 import pytest
+from support.stall import hold_the_interpreter
 
 from api.link import VehicleLink
 from api.link import clock as clock_mod
@@ -83,19 +83,6 @@ def test_a_real_vehicle_clock_is_the_wall(wall: Wall) -> None:
     assert c.now_s() == pytest.approx(7.25, abs=1e-12)
 
 
-def _hold_the_interpreter(wall_s: float) -> None:
-    """Stop every other thread of this process for ``wall_s`` as a long garbage collection
-    does: keep the interpreter lock without a switch."""
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(30.0)
-    try:
-        end = time.monotonic() + wall_s
-        while time.monotonic() < end:
-            pass
-    finally:
-        sys.setswitchinterval(old)
-
-
 @pytest.mark.sitl
 def test_a_stall_of_this_process_is_not_vehicle_time() -> None:
     sitl_mock = pytest.importorskip("sitl_mock")
@@ -106,7 +93,7 @@ def test_a_stall_of_this_process_is_not_vehicle_time() -> None:
             link.wait_for(lambda s: s.battery_voltage_v is not None, 10.0, "battery telemetry")
             time.sleep(1.5)  # the rate is measured over 1 wall s
             ahead: list[float] = []
-            _hold_the_interpreter(1.0)
+            hold_the_interpreter(1.0)
             end = time.monotonic() + 1.0
             while time.monotonic() < end:
                 ahead.append(link.now_s() - float(veh.sim_time_s))
