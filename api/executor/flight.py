@@ -309,22 +309,15 @@ class FlightMixin(RecorderMixin, InFlightMixin):
             "mode": snap.mode,
             "statustext": list(snap.statustext[-3:]),
         }
-        if at_base and not airborne and fl.landing:  # our LAND where it is, at base
-            self._emit(
-                "task_done",
-                f"landed at base ({where}); estimated SOC {soc_end:.3f} (planned {row.soc_end})"
-                " after LAND where it was",
-                task_id=row.id,
-                **common,
-            )
-            self._disarm_if_armed(row.id)
-            return "rtl"
-        if at_base and not airborne and (last_done or fl.rtl_sent or fl.took_over):
-            early = fl.rtl_sent or fl.took_over
+        # down at base: delivered, or back early (our RTL, our LAND where it was, or the
+        # autopilot's own mode; at most one of them: each stops the other two)
+        early = fl.rtl_sent or fl.landing or fl.took_over
+        if at_base and not airborne and (last_done or early):
             self._emit(
                 "task_done",
                 f"landed at base ({where}); estimated SOC {soc_end:.3f} (planned {row.soc_end})"
                 + (" after RTL" if fl.rtl_sent else "")
+                + (" after LAND where it was" if fl.landing else "")
                 + (" after the autopilot took over" if fl.took_over else ""),
                 task_id=row.id,
                 **common,
