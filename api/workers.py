@@ -59,6 +59,7 @@ logger.addHandler(logging.NullHandler())
 PRELOAD = (
     "api.workers",
     "api.pooled_route",
+    "api.plan_compute",
     "api.routes.range",
     "api.routes.fleet",
     "api.taskfile",

@@ -76,6 +76,7 @@ def child(port: int, data_dir: Path) -> None:
     from pydantic import BaseModel
 
     import api.json_body_route as json_body_route
+    import api.plan_compute as plan_compute
     import api.plan_quota as quota
     import api.routes.plans as plans
     import api.taskfile as taskfile
@@ -105,7 +106,7 @@ def child(port: int, data_dir: Path) -> None:
     validate = PlanRequest.model_validate_json
     PlanRequest.model_validate_json = timed("validate", validate)  # type: ignore[method-assign]
     patch(vehicle_model, "decision_context", "context")
-    patch(plans, "plan_document", "document")
+    patch(plan_compute, "plan_document", "document")
     patch(taskfile, "planner_tasks", "tasks")
     patch(Store, "add_plan_json", "add_plan")
     in_store = [0]  # > 0 while _store_plan runs: its encodings are counted apart
@@ -128,7 +129,7 @@ def child(port: int, data_dir: Path) -> None:
         OPT_SORT_KEYS = orjson.OPT_SORT_KEYS
         dumps = staticmethod(by_place(orjson.dumps))
 
-    plans.orjson = quota.orjson = Encoder  # type: ignore[assignment]
+    plans.orjson = plan_compute.orjson = quota.orjson = Encoder  # type: ignore[assignment]
     BaseModel.model_dump = by_place(BaseModel.model_dump)  # type: ignore[method-assign]
 
     make_handler = json_body_route.JsonBodyRoute.get_route_handler

@@ -22,7 +22,8 @@ from starlette.concurrency import run_in_threadpool
 
 from api.deps import GuardedRoute, OptionalTokenDep, StoreDep, TokenDep
 from api.errors import ConflictError, FieldError, NotFoundError
-from api.json_body_route import BODY_JSON_KEY, JsonBodyRoute
+from api.json_body_route import JsonBodyRoute
+from api.plan_compute import plan_encoded
 from api.plan_quota import store_plan
 from api.schemas import Message, PlanList, PlanOut, PlanRequest
 from api.taskfile import (  # noqa: F401  (re-exported: go_no_go, deps)
@@ -31,7 +32,6 @@ from api.taskfile import (  # noqa: F401  (re-exported: go_no_go, deps)
     planner_tasks,
     planner_tasks_from_request,
 )
-from api.workers import compute, worker_table
 
 router = APIRouter(tags=["plans"], route_class=GuardedRoute)
 
@@ -49,13 +49,6 @@ TABLE_IX_REQUEST: dict[str, Any] = {
     "policy": "hlf",
     "reserve_soc": 0.1,
 }
-
-
-#: Plans of at most this many tasks with a cheap policy are computed on the event loop (measured
-#: on the default table: 6 tasks ≈ 0.5 ms including sorties, less than a round trip to a worker
-#: process); bigger ones and the exact orders in the work pool (api.workers), so that a long
-#: plan never stalls the other requests.
-INLINE_MAX_TASKS = 6
 
 
 def new_id() -> str:
@@ -92,16 +85,8 @@ async def create_plan(body: PlanRequest, request: Request) -> Response:
             f"vehicle {body.vehicle_id!r} has no SOC estimate yet (no battery sample at rest): "
             "give initial_soc",
         )
-    if body.policy in ("hlf", "given") and len(body.tasks) <= INLINE_MAX_TASKS:
-        # About a millisecond of CPU: cheaper on the event loop than a thread-pool round trip.
-        encoded = orjson.dumps(plan_document(body, ctx.table, ctx.safety, ctx.soc))
-    else:
-        # The worker gets the request's bytes when the body was validated from them (its own
-        # validation of them is cheaper than a pickle of the model each way) and answers the
-        # encoded document (cheaper than a pickle of it and an encoding here).
-        sent = request.scope.get(BODY_JSON_KEY, body)
-        payload = (sent, ctx.safety, ctx.soc, ctx.table_path)
-        encoded = await compute(request.app.state, plan_job, payload)
+    # On the event loop, or in the work pool (api.plan_compute says which and why).
+    encoded = await plan_encoded(body, ctx, request)
     # Stored on the event loop either way (about a millisecond: the committed insert); a
     # thread-pool round trip cost more CPU than it kept off the loop.
     return _store_plan(body, ctx, encoded, store, request)
@@ -121,18 +106,6 @@ router.add_api_route(
     openapi_extra={"requestBody": {"content": {"application/json": {"example": TABLE_IX_REQUEST}}}},
     route_class_override=JsonBodyRoute,
 )
-
-
-def plan_job(payload: tuple[PlanRequest | bytes, Any, float, str | None]) -> bytes:
-    """The encoded plan document of a request (runs in a worker: :func:`worker_table`, or the
-    vehicle's own table from its cached file). The request is its validated model, or the JSON
-    bytes it was validated from (:data:`~api.json_body_route.BODY_JSON_KEY`)."""
-    from api.vehicle_model import table_at
-
-    sent, safety, soc, table_path = payload
-    body = PlanRequest.model_validate_json(sent) if isinstance(sent, bytes) else sent
-    table = worker_table() if table_path is None else table_at(table_path)
-    return orjson.dumps(plan_document(body, table, safety, soc))
 
 
 def answer_json(plan_id: str, document: bytes, annotations: dict[str, Any]) -> bytes:

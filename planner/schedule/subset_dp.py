@@ -111,6 +111,20 @@ class SubsetDP(GroupReads):
         self._answers: dict[tuple[str, tuple[int, ...]], tuple[tuple[int, ...], Key]] = {}
         self._groups: set[tuple[int, ...]] = set()  # the groups filled so far (sorted members)
 
+    def __getstate__(self) -> dict[str, object]:
+        """What a copy in another process needs (:func:`planner.schedule.subset_memo.install`):
+        the arrays, the groups filled and their answers; not the lock, nor the cost model's
+        transition function (made again, from the copy's own table, if it is filled further)."""
+        state = dict(self.__dict__)
+        del state["lock"], state["pc"]  # (pc: the popcounts shared by every DP of n tasks)
+        state["_ends"] = state["_table"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self.pc = popcount(self.n)
+        self.lock = threading.Lock()
+
     def run(self, ends: Ends, compiled: bool | None = None, table: TableEnds | None = None) -> None:
         """Fill the DP, layer by layer; ``ends`` answers a layer's queries. With numba (the
         ``fast`` extra, unless ``compiled`` is False) a layer's transitions are listed and

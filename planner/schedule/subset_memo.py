@@ -18,6 +18,13 @@ beside its DPs, so a reused ``id`` cannot match. A DP is filled under its own lo
 plans in several threads); a subset once filled never changes, so readers of a filled group
 need no lock.
 
+A DP remembered in one process can be handed to another (the service's work pool, issue 17):
+inside :func:`recording` a plan notes every table-model DP it reads and whether it had to compute
+any part of one; :func:`install` puts such DPs (pickled copies) into this process's memo, and
+inside :func:`remembered_only` a plan reads remembered DPs only and raises :class:`NotRemembered`
+before it would compute any part of one. So a plan found complete in a worker's memo can be
+answered next time in the service's own process at the cost of reading it.
+
 Any other cost model keeps the request-local sharing: the last DPs of this thread, matched by
 the identity of the cost model, the task list and each of its tasks.
 """
@@ -27,7 +34,9 @@ from __future__ import annotations
 import operator
 import threading
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from typing import Any
 
 from planner.schedule.cost import CostModel
@@ -36,7 +45,18 @@ from planner.schedule.table_cost import TableCostModel
 from planner.schedule.task_ends import table_ends
 from planner.schedule.tasks import Task
 
-__all__ = ["MEMO_BYTES", "MEMO_MODELS", "clear_memo", "memo_bytes", "shared_dp"]
+__all__ = [
+    "MEMO_BYTES",
+    "MEMO_MODELS",
+    "NotRemembered",
+    "Reads",
+    "clear_memo",
+    "install",
+    "memo_bytes",
+    "recording",
+    "remembered_only",
+    "shared_dp",
+]
 
 #: Bytes of remembered DPs per model (assumption: a DP of 12 tasks holds about 0.46 MB, so
 #: about 17 of them; a re-plan reuses the full battery's).
@@ -96,27 +116,123 @@ def _tasks_key(tasks: Sequence[Task]) -> tuple[tuple[float, float], ...]:
     return key
 
 
-def _remembered(cost: TableCostModel, tasks: Sequence[Task], soc0: float, mode: str) -> SubsetDP:
+def _model_memo(cost: TableCostModel) -> _ModelMemo:
+    """``cost``'s memo, made if need be, as the most recently used (under ``_MEMO_LOCK``)."""
+    memo = _MEMO.pop(id(cost), None)  # put back last: the least recently used goes first
+    if memo is None or memo.cost is not cost:
+        if len(_MEMO) >= MEMO_MODELS:
+            _MEMO.pop(next(iter(_MEMO)))
+        memo = _ModelMemo(cost)
+    _MEMO[id(cost)] = memo
+    return memo
+
+
+def _keep(memo: _ModelMemo, key: _DPKey, dp: SubsetDP) -> None:
+    """Remember ``dp`` under ``key``, within :data:`MEMO_BYTES` (under ``_MEMO_LOCK``)."""
+    memo.dps[key] = dp
+    memo.nbytes += _nbytes(dp)
+    while memo.nbytes > MEMO_BYTES and len(memo.dps) > 1:
+        _, old = memo.dps.popitem(last=False)
+        memo.nbytes -= _nbytes(old)
+
+
+def _remembered(cost: TableCostModel, key: _DPKey, n: int) -> SubsetDP:
     """The remembered DP of these inputs, or a new empty one, remembered from now on."""
-    key: _DPKey = (mode, float(soc0), _tasks_key(tasks))
     with _MEMO_LOCK:
-        memo = _MEMO.pop(id(cost), None)  # put back last: the least recently used goes first
-        if memo is None or memo.cost is not cost:
-            if len(_MEMO) >= MEMO_MODELS:
-                _MEMO.pop(next(iter(_MEMO)))
-            memo = _ModelMemo(cost)
-        _MEMO[id(cost)] = memo
+        memo = _model_memo(cost)
         dp = memo.dps.get(key)
         if dp is not None:
             memo.dps.move_to_end(key)
             return dp
-        dp = SubsetDP(len(tasks), float(soc0), mode)
-        memo.dps[key] = dp
-        memo.nbytes += _nbytes(dp)
-        while memo.nbytes > MEMO_BYTES and len(memo.dps) > 1:
-            _, old = memo.dps.popitem(last=False)
-            memo.nbytes -= _nbytes(old)
+        dp = SubsetDP(n, key[1], key[0])
+        _keep(memo, key, dp)
         return dp
+
+
+class NotRemembered(Exception):
+    """Inside :func:`remembered_only`, a plan asked for a subset DP (or a group of one) that this
+    process does not hold computed. Not a :class:`~planner.errors.PlannerError`: the input is
+    fine, the plan just has work to do (where the caller wants it done)."""
+
+
+@dataclass
+class Reads:
+    """What a plan read inside :func:`recording`: each table-model DP by its key, and whether
+    any part of one was computed (or a DP of another cost model was used, which no other
+    process can be handed)."""
+
+    dps: dict[_DPKey, SubsetDP] = field(default_factory=dict)
+    computed: bool = False
+
+    def handed(self) -> list[tuple[_DPKey, SubsetDP]]:
+        """The DPs to hand to another process: all of them when the plan computed none (that
+        plan can then be made there from them alone), else none."""
+        return [] if self.computed or not self.dps else list(self.dps.items())
+
+
+class _Share(threading.local):
+    only = False
+    reads: Reads | None = None
+
+
+_SHARE = _Share()
+
+
+@contextmanager
+def remembered_only() -> Iterator[None]:
+    """In this block (this thread), a plan reads remembered DPs only: one that would compute any
+    part of a subset DP raises :class:`NotRemembered` first, and leaves the memo as it was."""
+    before = _SHARE.only
+    _SHARE.only = True
+    try:
+        yield
+    finally:
+        _SHARE.only = before
+
+
+@contextmanager
+def recording() -> Iterator[Reads]:
+    """In this block (this thread), note the DPs a plan reads (:class:`Reads`)."""
+    before = _SHARE.reads
+    reads = _SHARE.reads = Reads()
+    try:
+        yield reads
+    finally:
+        _SHARE.reads = before
+
+
+def install(cost: TableCostModel, handed: Sequence[tuple[_DPKey, SubsetDP]]) -> int:
+    """Remember DPs handed from another process (:meth:`Reads.handed`, pickled there) for
+    ``cost``, which must be the same table model as theirs (the caller checks its
+    ``content_hash``). A key already remembered keeps its own DP. Returns how many were added."""
+    if type(cost) is not TableCostModel:
+        return 0
+    added = 0
+    with _MEMO_LOCK:
+        memo = _model_memo(cost)
+        for key, dp in handed:
+            mode, soc0, tasks = key
+            if key in memo.dps or (dp.mode, dp.soc0, dp.n) != (mode, soc0, len(tasks)):
+                continue
+            _keep(memo, key, dp)
+            added += 1
+    return added
+
+
+def _held(dp: SubsetDP, members: Sequence[int] | None) -> bool:
+    """Whether ``dp`` answers for ``members`` (None: all its tasks) without computing."""
+    if dp.complete:
+        return True
+    return members is not None and tuple(sorted(members)) in dp._groups
+
+
+def _read_only(cost: TableCostModel, key: _DPKey, members: Sequence[int] | None) -> SubsetDP:
+    with _MEMO_LOCK:
+        hit = _MEMO.get(id(cost))
+        dp = hit.dps.get(key) if hit is not None and hit.cost is cost else None
+    if dp is None or not _held(dp, members):
+        raise NotRemembered(f"the {key[0]} DP of {len(key[2])} tasks from SOC {key[1]:.6g}")
+    return dp
 
 
 def _filled(
@@ -126,7 +242,18 @@ def _filled(
     mode: str,
     members: Sequence[int] | None,
 ) -> SubsetDP:
-    dp = _remembered(cost, tasks, soc0, mode)
+    key: _DPKey = (mode, float(soc0), _tasks_key(tasks))
+    reads = _SHARE.reads
+    if _SHARE.only:
+        dp = _read_only(cost, key, members)
+        if reads is not None:
+            reads.dps[key] = dp
+        return dp
+    dp = _remembered(cost, key, len(tasks))
+    if reads is not None:
+        reads.dps[key] = dp
+        if not _held(dp, members):
+            reads.computed = True
     if dp.complete:
         return dp
     n = len(tasks)
@@ -169,6 +296,10 @@ def shared_dp(
     """
     if type(cost) is TableCostModel and tasks:
         return _filled(cost, tasks, soc0, mode, members)
+    if _SHARE.only:
+        raise NotRemembered(f"a DP on {type(cost).__name__}, which is not remembered")
+    if _SHARE.reads is not None:
+        _SHARE.reads.computed = True
     recent: list[Any] | None = getattr(_RECENT, "entries", None)
     if recent is None:
         recent = _RECENT.entries = []

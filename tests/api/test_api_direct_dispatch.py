@@ -27,6 +27,7 @@ import anyio
 import pytest
 from fastapi.testclient import TestClient
 
+import api.plan_compute as plan_compute
 import api.routes.plans as plans
 from api.app import create_app
 from api.direct_dispatch import DirectDispatch
@@ -290,7 +291,7 @@ def test_store_faults_and_internal_errors_answer_the_same(make_pair: Any, monkey
         raise RuntimeError("a bug")
 
     with monkeypatch.context() as m:
-        m.setattr(plans, "plan_document", broken)
+        m.setattr(plan_compute, "plan_document", broken)
         r = pair.post(GOOD)
         assert r.status_code == 500 and r.json() == {"detail": "internal error (RuntimeError)"}
     for client in (pair.fast, pair.plain):
