@@ -13,8 +13,10 @@ request finds the caches cold, after idle gaps and the other processes of a shar
 so figures from separate micro-benchmarks do not add up to the request. The route makes no
 ``await`` that suspends between its first and last stage, so the timers count no other
 request's work. That holds for a plan computed on the event loop (``hlf``/``given``, up to
-6 tasks); a pooled plan awaits its worker, and its rows would count other requests' work, so
-bodies such as ``optimal-12`` are not for this tool. Each timer adds about a microsecond.
+6 tasks, and an exact plan whose subset DPs the service holds: ``optimal-12`` after its first
+two requests, api/plan_compute.py); a pooled plan awaits its worker, and its rows would count
+other requests' work, so bodies such as ``optimal-replan`` are not for this tool. Each timer
+adds about a microsecond.
 
 Run::
 
