@@ -2,19 +2,19 @@
 
 - ``hlf`` and ``given`` plans of at most :data:`INLINE_MAX_TASKS` tasks: on the event loop
   (about a millisecond of CPU including sorties, less than a round trip to a worker).
-- ``optimal`` and ``worst`` plans of at most :data:`EXACT_INLINE_MAX_TASKS` tasks: on the event
-  loop when every subset DP the plan reads is held complete in the service's own process
-  (:func:`planner.schedule.subset_memo.remembered_only`: the plan then costs what reading the
-  DPs and chaining the rows cost, a few tenths of a millisecond for 12 tasks); else in the work
-  pool. A DP to compute costs tens of milliseconds for 12 tasks (a plan of 12 tasks never seen
-  about 70 ms, measured in docs/scaling.md), which must never stall the other requests.
+- ``optimal`` and ``worst`` plans (at most 12 tasks: ``api.schemas.MAX_EXACT_POLICY_TASKS``):
+  on the event loop when every subset DP the plan reads is held complete in the service's own
+  process (:func:`planner.schedule.subset_memo.remembered_only`: the plan then costs what
+  reading the DPs and chaining the rows cost, a few tenths of a millisecond for 12 tasks); else
+  in the work pool. A DP to compute costs tens of milliseconds (a plan of 12 tasks never seen
+  64–81 ms, measured in docs/scaling.md), which must never stall the other requests.
 - Everything else in the work pool (:mod:`api.workers`).
 
 How the service comes to hold an exact plan's DPs: the DPs live in the memo of the worker that
 computed them (:mod:`planner.schedule.subset_memo`). When the service's own attempt found a DP
 missing it asks the worker for them (``wanted``); a worker that answered the plan from its memo
 alone, computing no part of any DP, hands back every DP the plan read (pickled arrays, about
-0.46 MB for 12 tasks), and the service installs them when its table is the worker's (the same
+0.46 MB per DP of 12 tasks), and the service installs them when its table is the worker's (the same
 ``content_hash``). From then on the same request is answered on the event loop, with the same
 numbers: a DP is a pure function of the table, the tasks and the start SOC. A re-plan from a SOC
 not planned before needs a DP from that SOC: its worker computes one, hands nothing back, and the
@@ -33,17 +33,13 @@ from api.schemas import PlanRequest
 from api.taskfile import plan_document
 from api.workers import compute, worker_table
 
-__all__ = ["EXACT_INLINE_MAX_TASKS", "INLINE_MAX_TASKS", "plan_encoded", "plan_job"]
+__all__ = ["INLINE_MAX_TASKS", "plan_encoded", "plan_job"]
 
 #: Plans of at most this many tasks with a cheap policy are computed on the event loop (measured
 #: on the default table: 6 tasks ≈ 0.5 ms including sorties, less than a round trip to a worker
 #: process); bigger ones and the exact orders in the work pool (api.workers), so that a long
 #: plan never stalls the other requests.
 INLINE_MAX_TASKS = 6
-#: Exact plans (``optimal``, ``worst``) of at most this many tasks are tried on the event loop
-#: from the DPs the service holds (module docstring); 12 is issue 17's bound for a plan with
-#: sorties (above it a held DP's reads and the sorties' chains grow past a millisecond).
-EXACT_INLINE_MAX_TASKS = 12
 _EXACT = ("optimal", "worst")
 
 
@@ -54,7 +50,7 @@ async def plan_encoded(body: PlanRequest, ctx: Any, request: Any) -> bytes:
     if body.policy in ("hlf", "given") and n <= INLINE_MAX_TASKS:
         return orjson.dumps(plan_document(body, ctx.table, ctx.safety, ctx.soc))
     state = request.app.state
-    exact = body.policy in _EXACT and n <= EXACT_INLINE_MAX_TASKS
+    exact = body.policy in _EXACT
     if exact:
         from planner.schedule.subset_memo import NotRemembered, remembered_only
 
