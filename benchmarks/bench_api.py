@@ -33,7 +33,11 @@ of a change in one run. Both services are up at once and each phase runs on one,
 ``--rounds N`` repeats the whole sequence N times and prints medians (and the CPU's min–max), so
 that a change of the shared machine's load falls on both alike. ``--repo PATH`` runs the service
 from another checkout instead of this one. Server CPU counts the service process and its
-work-pool processes (``api.workers``).
+work-pool processes (``api.workers``). Before each phase every service is left to become idle
+(``service_load.settle``: under 5 % of a CPU over 1 s): a phase that saturated a service leaves
+requests queued and workers busy after its load generator stops, and up to session 10 that
+load fell on the next phase (an exact re-plan's p99 of 24–113 ms alone, 198–343 ms right after
+``fresh-047``).
 
 Run::
 
@@ -406,6 +410,10 @@ def main(argv: list[str] | None = None) -> int:
                         )  # fmt: skip
                     for name, path, body, drawn, mix in phases(args, arrivals):
                         for label, sport, proc in procs:
+                            # every service idle first: a phase that saturated one (its queue
+                            # and pool still draining) must not load the next phase
+                            for _, _, each in procs:
+                                settle(each.pid, timeout_s=60.0)
                             runs.setdefault(f"{label} {name}{tag}", []).append(
                                 hey_phase(f"http://127.0.0.1:{sport}{path}", body, args.rate,
                                           args.duration, args.connections, proc.pid, arrivals,
