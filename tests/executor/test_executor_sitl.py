@@ -8,6 +8,7 @@ not from anything the executor says.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 from collections.abc import Iterator
 from typing import Any
@@ -108,17 +109,29 @@ def _healthy(
 
 def _mock_ratios(table: Any, run: tuple[Executor, Any, list[ExecutionEvent]]) -> dict[Any, float]:
     """Measured ΔSOC on the mock over the table's ΔSOC, per Table IX task, from the baseline
-    run: the drop of the executor's rested estimate across each task against the table's
-    prediction from the same start.
+    run: the drop of the mock's true SOC_eff (its truth log) from each task's decision to the
+    next, against the table's prediction from the same start.
 
     The mock flies with accelerations, its own landing stages and idle power, so its energy
     per delivery need not equal the table's eq-11 profile; placing the scenario with measured
-    ratios keeps it valid whatever the mock's physics are.
+    ratios keeps it valid whatever the mock's physics are. Measured on the truth, not on the
+    executor's rested estimates: those were 0.001-0.003 below SOC_eff after the baseline's
+    first task in 4 local runs, and in one CI run far enough off to place the scenario 0.007
+    high (start 0.617 against 0.609-0.611), so that task 6 arrived at the voltage rule's edge
+    and was flown. The scenario's own estimate at task 6 was within 0.001 of SOC_eff in the 4
+    local runs.
     """
-    ex, _truth, events = run
-    # before each decision (not the one-off "no battery current" notice, which has no SOC)
-    before = [e.data["soc"] for e in _of(events, "estimate") if "soc" in e.data]
+    ex, truth, events = run
     assert ex.flown[:5] == HLF_IX[:5], _story(ex, events)
+    samples = truth.samples
+    times = [s.time_s for s in samples]
+
+    def soc_eff_at(t: float) -> float:  # the sample nearest t (on the ground, at rest)
+        i = bisect.bisect_left(times, t)
+        near = min((j for j in (i - 1, i) if 0 <= j < len(times)), key=lambda j: abs(times[j] - t))
+        return float(samples[near].soc_eff)
+
+    before = [soc_eff_at(d.time_s) for d in _of(events, "decision")]
     by_id = {t.id: t for t in TABLE_IX}
     return {
         tid: (before[k] - before[k + 1]) / _delta(table, by_id[tid], before[k])
