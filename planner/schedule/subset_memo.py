@@ -88,11 +88,17 @@ def clear_memo() -> None:
         _MEMO.clear()
 
 
+def _held_memo(cost: TableCostModel) -> _ModelMemo | None:
+    """``cost``'s memo if there is one (under ``_MEMO_LOCK``; a reused ``id`` does not match)."""
+    hit = _MEMO.get(id(cost))
+    return hit if hit is not None and hit.cost is cost else None
+
+
 def memo_bytes(cost: TableCostModel) -> int:
     """Bytes of the DPs remembered for ``cost`` (0 if none)."""
     with _MEMO_LOCK:
-        hit = _MEMO.get(id(cost))
-        return hit.nbytes if hit is not None and hit.cost is cost else 0
+        hit = _held_memo(cost)
+        return 0 if hit is None else hit.nbytes
 
 
 _LAST_KEY = threading.local()  # per thread: the last task list's key, by identity
@@ -228,8 +234,8 @@ def _held(dp: SubsetDP, members: Sequence[int] | None) -> bool:
 
 def _read_only(cost: TableCostModel, key: _DPKey, members: Sequence[int] | None) -> SubsetDP:
     with _MEMO_LOCK:
-        hit = _MEMO.get(id(cost))
-        dp = hit.dps.get(key) if hit is not None and hit.cost is cost else None
+        hit = _held_memo(cost)
+        dp = None if hit is None else hit.dps.get(key)
     if dp is None or not _held(dp, members):
         raise NotRemembered(f"the {key[0]} DP of {len(key[2])} tasks from SOC {key[1]:.6g}")
     return dp
