@@ -152,8 +152,8 @@ def land_pieces(
     (``segments[2]``) up to the destination (segments 0-3; the dwell counts as loaded, the
     larger power) and the empty one (``segments[6]``) after it (segments 4-6)."""
     descent = segments[2] if seg <= 3 else segments[6]
-    out = [_piece(descent, max(float(alt_m), 0.0) / vertical_mps, "land_descent")]
-    return [p for p in out if p.duration_s > 0.0]
+    piece = _piece(descent, max(float(alt_m), 0.0) / vertical_mps, "land_descent")
+    return [piece] if piece.duration_s > 0.0 else []
 
 
 def open_options(stage: str, seg: int, grounded: bool) -> tuple[str, ...]:
