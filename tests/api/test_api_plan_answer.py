@@ -81,18 +81,17 @@ def _answers(client: TestClient, requests: list[dict[str, Any]], **kw: Any) -> l
 def test_pooled_and_inline_plans_answer_the_same(api_settings: Any, api_table: Any) -> None:
     clear_memo()  # no DP of these tasks held in this (the service's) process: all four pooled
     requests = [_request("optimal", 0.6, 8), _request("hlf", 0.47, 12)]
-    json_type = {"headers": {"content-type": "application/json"}}
     # application/*+json takes FastAPI's way (api/json_body_route.py): the worker is then
     # handed a pickle of the model instead of the bytes
     other_type = {"headers": {"content-type": "application/x-plan+json"}}
     pooled = api_settings.with_updates(work_pool_size=1)
     with TestClient(create_app(pooled, table=api_table)) as client:
-        from_bytes = _answers(client, requests, **json_type)
+        from_bytes = _answers(client, requests, **JSON)
         from_model = _answers(client, requests, **other_type)
         assert client.app.state.work_pool.stats["done"] == 4  # type: ignore[attr-defined]
     inline = api_settings.with_updates(work_pool_size=0)
     with TestClient(create_app(inline, table=api_table)) as client:
-        in_process = _answers(client, requests, **json_type)
+        in_process = _answers(client, requests, **JSON)
     assert from_bytes == from_model == in_process
 
 
