@@ -66,16 +66,21 @@ def _feasible_subsets(
         # order; and, under the monotonicity condition, for any start SOC between two whose
         # walks gave the same answer (_bracketed)
         with _WALKED_LOCK:  # a series is read and grown in two lists
-            series = brackets.setdefault((contents, float(reserve)), ([], []))
+            series = brackets.get((contents, float(reserve)))
+            if series is None:
+                if len(brackets) >= _WALKED_MAX:
+                    brackets.clear()
+                series = brackets[(contents, float(reserve))] = ([], [])
             by_pos = _bracketed(series, float(soc0))
         if by_pos is None:
             by_pos = fixed_order_feasible(cost, walk, range(len(walk)), soc0, reserve)
             with _WALKED_LOCK:
                 _add_walk(series, float(soc0), by_pos)
-        if len(memo) >= _WALKED_MAX:
-            memo.clear()
-            brackets.clear()
-        memo[key] = by_pos
+            # only walks are remembered by their exact SOC: an answer read from the brackets
+            # is read again as cheaply, and a re-plan's SOCs drawn anew would fill the memo
+            if len(memo) >= _WALKED_MAX:
+                memo.clear()
+            memo[key] = by_pos
     return _from_positions(by_pos, rank)
 
 
@@ -88,9 +93,9 @@ def _feasible_subsets(
 _Walks = dict[tuple[Any, ...], list[bool]]
 _Series = tuple[list[float], list[list[bool]]]
 _WALKED: dict[int, tuple[CostModel, _Walks, dict[tuple[Any, ...], _Series]]] = {}
-_WALKED_MAX = 256  # walks per model (at most 8 kB each, at 10 tasks)
+_WALKED_MAX = 256  # walks per model (at most 8 kB each, at 10 tasks), and series per model
 _WALKED_MODELS = 4
-#: Start SOCs walked per series (then the series is started anew).
+#: Start SOCs walked per series (then it keeps only the ends of its runs, :func:`_prune`).
 _SERIES_MAX = 64
 
 
@@ -124,14 +129,37 @@ def _bracketed(series: _Series, soc0: float) -> list[bool] | None:
 
 def _add_walk(series: _Series, soc0: float, by_pos: list[bool]) -> None:
     socs, found = series
-    if len(socs) >= _SERIES_MAX:
-        socs.clear()
-        found.clear()
     i = bisect.bisect_left(socs, soc0)
     if i < len(socs) and socs[i] == soc0:
         return
     socs.insert(i, soc0)
     found.insert(i, by_pos)
+    if len(socs) > _SERIES_MAX:
+        _prune(series, soc0)
+
+
+def _prune(series: _Series, soc0: float) -> None:
+    """Keep only the first and last start SOC of every run of equal answers; when even those
+    are more than half of :data:`_SERIES_MAX`, the half of them nearest ``soc0`` (the SOC just
+    walked: a vehicle's next re-plan starts near its last). A SOC inside a run stays bracketed
+    by the run's ends: :func:`_bracketed` needs *some* walked SOC below and above with the same
+    answer, not the nearest ones. So a series keeps what it learnt of where the answer changes,
+    and a vehicle's re-plans find fewer and fewer SOCs to walk (until session 12 a full series
+    was cleared and learnt again from nothing)."""
+    socs, found = series
+    last = len(socs) - 1
+    keep = [
+        i
+        for i in range(len(socs))
+        if i in (0, last) or found[i] != found[i - 1] or found[i] != found[i + 1]
+    ]
+    half = _SERIES_MAX // 2
+    if len(keep) > half:
+        at = bisect.bisect_left([socs[i] for i in keep], soc0)
+        start = min(max(0, at - half // 2), len(keep) - half)
+        keep = keep[start : start + half]
+    socs[:] = [socs[i] for i in keep]
+    found[:] = [found[i] for i in keep]
 
 
 def _from_positions(by_pos: list[bool], rank: Sequence[int]) -> list[bool]:

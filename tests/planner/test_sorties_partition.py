@@ -131,9 +131,9 @@ def test_remembered_walks_are_the_walks_of_each_group(default_table: DeltaSocTab
         asks += [(tasks, soc0, 0.15), (tasks, 0.9 * soc0, 0.1)]  # another reserve, SOC
         for group, soc0, reserve in asks:
             members = list(range(n))
-            before = len(sorties_module._walked(cost))
+            before = len(sorties_module._walked(cost)[0])
             got = sorties_module._feasible_subsets(cost, group, members, policy, soc0, reserve)
-            remembered += len(sorties_module._walked(cost)) == before
+            remembered += len(sorties_module._walked(cost)[0]) == before
             rank = hlf_order(group) if policy == "hlf" else tuple(range(n))
             want = fixed_order_feasible(cost, group, rank, soc0, reserve)
             assert got == want, (case, policy, n)
@@ -189,6 +189,64 @@ def test_walks_between_two_equal_walks_are_the_walks(
         distinct += len(answers)
     assert distinct > 8 * 2  # the ranges cross feasibility changes
     assert len(walks) < asks * 2 // 3, (len(walks), asks, distinct)
+
+
+def test_a_full_series_keeps_the_ends_of_its_runs() -> None:
+    # _prune keeps the first and last start SOC of each run of equal answers; a SOC inside a
+    # run is still bracketed by them, one between two runs is not; of more run ends than half
+    # the bound, the half nearest the SOC just walked.
+    from planner.schedule import sorties as sorties_module
+
+    a, b, c = [True, False], [True, True], [False, False]
+    socs = [0.1 * i for i in range(10)]
+    series: tuple[list[float], list[list[bool]]] = (list(socs), [a, a, a, b, b, b, b, c, c, c])
+    sorties_module._prune(series, 0.5)
+    assert series[0] == [socs[i] for i in (0, 2, 3, 6, 7, 9)]
+    assert series[1] == [a, a, b, b, c, c]
+    assert sorties_module._bracketed(series, 0.05) == a
+    assert sorties_module._bracketed(series, 0.45) == b
+    assert sorties_module._bracketed(series, 0.25) is None  # between the runs of a and b
+    # 70 SOCs, each its own run: the 32 nearest the SOC just walked stay
+    many = ([0.1 * i for i in range(70)], [[i % 2 == 0] for i in range(70)])
+    sorties_module._prune(many, 0.1 * 35)
+    assert many == ([0.1 * i for i in range(19, 51)], [[i % 2 == 0] for i in range(19, 51)])
+
+
+def test_drawn_start_socs_need_fewer_and_fewer_walks(
+    default_table: DeltaSocTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A vehicle re-plans Table IX's tasks from start SOCs drawn anew in [0.45, 0.49] (as
+    # benchmarks/bench_api.py's replan-047; the answer changes at 7 SOCs there): every answer
+    # is the walk from that SOC, and a full series keeps where its answer changes, so the last
+    # 100 of 400 asks walk at most 10 times (5 on this table; a series cleared when full, as
+    # up to session 11, walked 20 times there).
+    from planner.schedule import hlf_order
+    from planner.schedule import order as order_module
+    from planner.schedule import sorties as sorties_module
+    from planner.schedule.order import fixed_order_feasible
+    from planner.schedule.table_cost import TableCostModel
+
+    monkeypatch.setattr(sorties_module, "_WALKED", {})
+    cost = TableCostModel(default_table)
+    walks: list[int] = []
+    asked: list[float] = []
+
+    def counted(*args: object) -> list[bool]:
+        walks.append(len(asked))
+        return fixed_order_feasible(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(order_module, "fixed_order_feasible", counted)
+    table_ix = [(0.3, 100.0), (0.1, 200.0), (0.4, 300.0), (0.3, 400.0), (0.4, 600.0), (0.2, 900.0)]
+    tasks = [Task(str(i + 1), w, d) for i, (w, d) in enumerate(table_ix)]
+    rank = hlf_order(tasks)
+    rng = random.Random(47)
+    for _ in range(400):
+        soc0 = rng.uniform(0.45, 0.49)
+        got = sorties_module._feasible_subsets(cost, tasks, list(range(6)), "hlf", soc0, 0.1)
+        assert got == fixed_order_feasible(cost, tasks, rank, soc0, 0.1), soc0
+        asked.append(soc0)
+    late = sum(1 for w in walks if w >= 300)
+    assert late <= 10, (late, len(walks))
 
 
 def test_remembered_cover_tables_are_the_tables(monkeypatch: pytest.MonkeyPatch) -> None:
