@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from api.executor.events import MISSION_STATE_COMPLETE
-from api.executor.inflight import InFlightMixin, RouteModel, route_model
+from api.executor.inflight import InFlightMixin, RouteModel, flight_meter, route_model
 from api.executor.projection import (
     Progress,
     consumption_scale,
@@ -37,6 +37,7 @@ from api.executor.vehicle import AIRBORNE_ALT_M, LANDED_ON_GROUND
 from api.link import LinkError, LinkTimeout, convert
 from planner import mission as pm
 from planner.safety import resistance_from_state
+from planner.safety.flight_meter import FlightMeter
 
 #: Below this height above home a vehicle without a landed state counts as on the ground [m];
 #: assumption: PX4 SIH's rel_alt wanders about ±1 m on the ground.
@@ -64,6 +65,7 @@ class _Flight:
     armed_seen: bool = False
     complete_seen: bool = False
     route: RouteModel | None = None
+    meter: FlightMeter | None = None  # the flight's measured energy (the voltage forecast's)
 
 
 def on_ground(snap: Any) -> bool:
@@ -124,6 +126,8 @@ class FlightMixin(RecorderMixin, InFlightMixin):
             **in_flight_rule(row.decision_detail),
         )
         fl.route = route_model(self.table, row, speed_mps, getattr(self, "pack", None))
+        window_s = max(60.0, duration / 4.0)
+        fl.meter = flight_meter(fl.route, window_s)
         self._emit(
             "takeoff",
             f"mission started; expected {duration:.0f} s",
@@ -134,7 +138,6 @@ class FlightMixin(RecorderMixin, InFlightMixin):
         ap = self.autopilot or "ardupilot"
         own_modes = {convert.mode_name(ap, convert.custom_mode_of(ap, m)) for m in ("rtl", "land")}
         history: deque[tuple[float, float, float]] = deque()  # (time, soc, planned frac)
-        window_s = max(60.0, duration / 4.0)
         lost_since: float | None = None
         next_report = t0
         while True:
@@ -192,6 +195,9 @@ class FlightMixin(RecorderMixin, InFlightMixin):
                 history.popleft()
             _t_old, soc_old, f_old = history[0]
             scale = consumption_scale(soc0, soc_now, fl.planned_delta, frac, (soc_old, f_old))
+            if fl.meter is not None:
+                fl.meter.add(now, snap.battery_voltage_v, snap.battery_current_a, frac,
+                             self._resistance_live())  # fmt: skip
             # decide on the estimate capped by the charge count (safety._charge_offset)
             soc_now += self._charge_offset()  # type: ignore[attr-defined]
             left = fl.planned_delta * (1.0 - frac) * scale
@@ -365,6 +371,12 @@ class FlightMixin(RecorderMixin, InFlightMixin):
         if est is None:
             return 0.0
         return max(float(getattr(est, "soc", 0.0)) - float(getattr(est, "soc_eff", 0.0)), 0.0)
+
+    def _resistance_live(self) -> float | None:
+        """The live estimator's resistance factor, or None (no estimate yet) [1]."""
+        est = getattr(getattr(self, "_estimator", None), "estimate", None)
+        live = getattr(est, "resistance_factor", None) if est is not None else None
+        return None if live is None or live != live else float(live)
 
     def _resistance_seen(self) -> float:
         """The resistance factor the live estimator sees, or the vehicle's stored one

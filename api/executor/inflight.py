@@ -28,6 +28,7 @@ from typing import Any
 
 from planner.drone.profile import delivery_profile
 from planner.errors import InfeasibleError
+from planner.safety.flight_meter import FlightMeter, ForecastInputs
 from planner.safety.options import (
     SCREEN_SOC_SLACK,
     OptionOutcome,
@@ -89,6 +90,16 @@ def route_model(table: Any, row: Any, speed_mps: float, pack: Any) -> RouteModel
     )  # fmt: skip
 
 
+def flight_meter(rm: RouteModel | None, window_s: float) -> FlightMeter | None:
+    """The :class:`~planner.safety.flight_meter.FlightMeter` of the route ``rm`` (its plan's
+    battery energy on the nominal model), with the recent window ``window_s`` [s]; None
+    without a route model."""
+    if rm is None:
+        return None
+    motor_j = sum(max(float(s.energy_j), 0.0) for s in rm.segments)
+    return FlightMeter(motor_j / float(rm.pack.converter_efficiency), float(window_s))
+
+
 class InFlightMixin:
     """The decision and its commands (mixed into the flight follower)."""
 
@@ -119,6 +130,10 @@ class InFlightMixin:
             # down at the destination (or already climbing away from it: land back)
             if stage == "destination" or (stage == "return" and seg == 4):
                 self._stay(fl, "at the destination", rm.choice_message, rm.choice_data)
+            elif not grounded and now - rm.last_check_s >= VOLTAGE_CHECK_PERIOD_S:
+                rm.last_check_s = now
+                self._watch_stay(fl, rm, (seg, within), soc, projection, position, scale,
+                                 resistance_factor, measured)  # fmt: skip
             return
         soc_short = margin < 0.0
         if rm is None:
@@ -129,17 +144,18 @@ class InFlightMixin:
         if not due and not (soc_short and rm.last_choice != "continue"):
             return
         k = fl.k_sigma
-        pf = rm.multiplier * max(scale, 1.0)
-        anchor = load_anchor(rm.pack, soc_now, measured[0], measured[1], resistance_factor)
+        fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
+        pack, pf, resistance_factor = fi.pack, fi.power_factor, fi.resistance_factor
+        anchor = load_anchor(pack, soc_now, measured[0], measured[1], resistance_factor)
         routes = {"continue": remaining_pieces(rm.segments, seg, within)}
         if not soc_short:
             rm.last_check_s = now
             low = predicted_end - k * sigma - SCREEN_SOC_SLACK
-            if voltage_screen(rm.pack, routes["continue"], low, soc_now, pf, resistance_factor,
+            if voltage_screen(pack, routes["continue"], low, soc_now, pf, resistance_factor,
                               rm.margin_v, anchor):  # fmt: skip
                 return
             cont = assess_options(
-                ("continue",), rm.pack, routes, soc_now, k * sigma, unavail, pf,
+                ("continue",), pack, routes, soc_now, k * sigma, unavail, pf,
                 resistance_factor, self.reserve_soc, predicted_end - k * sigma, rm.margin_v,
                 anchor,
             )[0]  # fmt: skip
@@ -156,7 +172,7 @@ class InFlightMixin:
         if "land" in kinds:
             routes["land"] = land_pieces(rm.segments, seg, alt or 0.0, rm.vertical_mps)
         outcomes = assess_options(
-            kinds, rm.pack, routes, soc_now, k * sigma, unavail, pf, resistance_factor,
+            kinds, pack, routes, soc_now, k * sigma, unavail, pf, resistance_factor,
             self.reserve_soc, predicted_end - k * sigma, rm.margin_v, anchor,
         )  # fmt: skip
         best = choose(outcomes)
@@ -179,6 +195,8 @@ class InFlightMixin:
             "plain_projection_short": predicted_end < self.reserve_soc,
             "voltage_based": not soc_short,
             "power_factor": pf,
+            "power_factor_source": fi.source,
+            "capacity_factor": capacity_factor(rm.pack, pack),
             "resistance_factor": resistance_factor,
             "voltage_anchor_v": None if anchor is None else anchor.delta_v,
             "choice": best.kind,
@@ -226,6 +244,58 @@ class InFlightMixin:
             self._emit("stay", f"going on to the destination to stay landed there: {message}",
                        task_id=fl.row.id, decision="STAY", **data)  # fmt: skip
 
+    def _watch_stay(
+        self, fl: Any, rm: RouteModel, where: tuple[int, float], soc: tuple[float, float],
+        projection: tuple[float, float, float], position: tuple[float | None, ...],
+        scale: float, resistance_factor: float, measured: tuple[float | None, float | None],
+    ) -> None:  # fmt: skip
+        """On the way to the destination to stay there: the critical step still holds. When
+        the rest of that way is now predicted to reach the cut-off under load, land where it
+        is (as ArduPilot's critical battery action lands whatever the vehicle was doing; until
+        session 12 a stay, once chosen, was never assessed again)."""
+        seg, within = where
+        soc_now, unavail = soc
+        predicted_end, sigma, _margin = projection
+        from_base, _to_dest, alt = position
+        k = fl.k_sigma
+        fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
+        pack, pf, resistance_factor = fi.pack, fi.power_factor, fi.resistance_factor
+        anchor = load_anchor(pack, soc_now, measured[0], measured[1], resistance_factor)
+        routes = {
+            "stay": stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps),
+            "land": land_pieces(rm.segments, seg, alt or 0.0, rm.vertical_mps),
+        }
+        outcomes = assess_options(
+            ("stay", "land"), pack, routes, soc_now, k * sigma, unavail, pf,
+            resistance_factor, self.reserve_soc, None, rm.margin_v, anchor,
+        )  # fmt: skip
+        stay = outcomes[0]
+        if stay.voltage is None or not stay.voltage.hit_cutoff:
+            return
+        at = "position unknown" if from_base is None else f"{from_base:.0f} m from base"
+        options = "; ".join(o.describe() for o in outcomes)
+        self._emit(
+            "land",
+            f"on the way to stay at the destination the rest now reaches the cut-off under "
+            f"load: landing where it is, {at}: live estimate SOC {soc_now:.3f}, predicted end "
+            f"{predicted_end:.3f}; options: {options}",
+            task_id=fl.row.id,
+            decision="LAND",
+            soc=soc_now,
+            predicted_end_soc=predicted_end,
+            stage=fl.progress.stage,
+            power_factor=pf,
+            power_factor_source=fi.source,
+            capacity_factor=capacity_factor(rm.pack, pack),
+            resistance_factor=resistance_factor,
+            voltage_anchor_v=None if anchor is None else anchor.delta_v,
+            choice="land",
+            options=[_option_dict(o) for o in outcomes],
+        )
+        rm.stay_at_destination = False
+        fl.landing = True
+        self._command("LAND where it is", self.link.land, fl.row.id)
+
     def _stay(self, fl: Any, where: str, message: str, data: dict[str, Any]) -> None:
         self._emit("stay", f"{where}; {message}: staying (LAND) instead of flying back",
                    task_id=fl.row.id, decision="LAND", **data)  # fmt: skip
@@ -258,6 +328,28 @@ class InFlightMixin:
                        decision="RTL", **data)  # fmt: skip
             fl.rtl_sent = True
             self._command("RTL", self.link.rtl, fl.row.id)
+
+
+def forecast_inputs(
+    fl: Any, rm: RouteModel, scale: float, resistance_factor: float, soc_now: float,
+    measured: tuple[float | None, float | None],
+) -> ForecastInputs:  # fmt: skip
+    """The voltage forecast's power factor, pack and resistance factor: from the flight's
+    measured energy when the flight has a meter with a current (``fl.meter``,
+    :class:`planner.safety.flight_meter.FlightMeter`), else (and while a sag is being learnt)
+    the learned multiplier × the SOC consumption ratio on the vehicle's pack."""
+    meter: FlightMeter | None = getattr(fl, "meter", None)
+    if meter is None:
+        pf = rm.multiplier * max(scale, 1.0)
+        return ForecastInputs(pf, rm.pack, max(float(resistance_factor), 1.0), "consumption")
+    return meter.inputs(rm.pack, rm.multiplier, scale, resistance_factor, soc_now, *measured)
+
+
+def capacity_factor(pack: Any, faded: Any) -> float:
+    """How many times faster the forecast's SOC falls on ``faded`` than on ``pack`` [1]."""
+    if faded is pack:
+        return 1.0
+    return float((1.0 - pack.capacity_fade_frac) / (1.0 - faded.capacity_fade_frac))
 
 
 def _option_dict(o: OptionOutcome) -> dict[str, Any]:

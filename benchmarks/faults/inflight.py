@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from api.executor.flight import _Flight
-from api.executor.inflight import InFlightMixin, route_model
+from api.executor.inflight import InFlightMixin, flight_meter, route_model
 from api.executor.projection import (
     Progress,
     consumption_scale,
@@ -181,13 +181,14 @@ def follow(
                  progress=Progress(plan, 3, 4, ARRIVE_RADIUS_M), soc0=math.nan,
                  planned_delta=float(dec.delta_soc), **in_flight_rule(dec))  # fmt: skip
     fl.route = route_model(table, row, speed, table.model.pack)
+    window_s = max(60.0, plan.duration_s / 4.0)
+    fl.meter = flight_meter(fl.route, window_s)
     host = _Host(reserve)
     r_stored = resistance_from_state(ex.safety_memory.load())
     r_live = trace.r_factor[k].tolist()
     v_meas, i_meas = trace.voltage_v[k].tolist(), trace.current_a[k].tolist()
     sampled = trace.sampled[k, :length].tolist()
     history: deque[tuple[float, float, float]] = deque()
-    window_s = max(60.0, plan.duration_s / 4.0)
     soc_eff, sig = trace.soc_eff[k].tolist(), trace.sigma[k].tolist()
     soc_c, charge = trace.soc[k].tolist(), trace.charge_as[k].tolist()
     saved = (ex._estimator, getattr(ex, "_flight", None), getattr(ex, "_count_soc", None))
@@ -213,6 +214,8 @@ def follow(
                 history.popleft()
             _t, soc_old, f_old = history[0]
             scale = consumption_scale(fl.soc0, soc_now, fl.planned_delta, frac, (soc_old, f_old))
+            if fl.meter is not None:  # the executor's meter: the newest sample, each second
+                fl.meter.add(now, v_meas[last], i_meas[last], frac, r_live[last])
             ex._estimator = SimpleNamespace(estimate=SimpleNamespace(soc=soc_c[c], sigma=soc_std))
             ex._flight = SimpleNamespace(charge_as=charge[c])
             soc_now += ex._charge_offset()

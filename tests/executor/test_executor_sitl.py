@@ -448,8 +448,10 @@ def test_rejected_mission_is_typed(vehicle: tuple[Any, VehicleLink], table: Any)
 
 def test_heavier_parcel_in_flight_triggers_rtl(table: Any) -> None:
     # The parcel weighs 0.4 kg but was declared as 0.1 kg: the planned GO was made for the
-    # wrong load. In flight the live estimate falls faster than planned, the projection to the
-    # end of the task crosses the reserve while outbound, and the executor sends it home.
+    # wrong load. In flight the vehicle draws more power than planned and its live estimate
+    # falls faster: the projection to the end of the task crosses the reserve, or (session 12)
+    # the voltage forecast on the measured power reaches the cut-off, while outbound, and the
+    # executor sends it home.
     def on_event(ev: ExecutionEvent, veh: Any) -> None:
         if ev.kind == "mission":
             veh.set_payload(0.4)
@@ -461,7 +463,12 @@ def test_heavier_parcel_in_flight_triggers_rtl(table: Any) -> None:
     assert decision.decision == "GO" and decision.data["soc_end"] >= RESERVE
     rtl = _of(events, "rtl")
     assert rtl and rtl[0].decision == "RTL"
-    assert rtl[0].data["predicted_end_soc"] < RESERVE and "reserve" in rtl[0].reason
+    first = rtl[0].data
+    if first.get("voltage_based"):  # the measured power: (0.82 / 0.52 kg)^1.5 ≈ 2 in the hover
+        assert first["power_factor_source"] == "power" and first["power_factor"] > 1.3, first
+        assert "cut-off" in rtl[0].reason
+    else:
+        assert first["predicted_end_soc"] < RESERVE and "reserve" in rtl[0].reason
     assert ex.returned == [1] and ex.flown == []
     landings = [e for e in truth.events if e.kind == "landed"]
     assert len(landings) == 1  # home, without landing at the destination

@@ -103,3 +103,39 @@ def test_down_at_base_after_our_land_is_a_return_and_elsewhere_a_deliberate_stra
     host3, fl3 = _Host(), _flight(model)
     assert host3._finish(fl3, _down(), 430.0, 70.0) == "stranded"
     assert "LAND where it was" not in host3.events[-1][1]
+
+
+def test_on_the_way_to_a_stay_a_cut_off_ahead_lands_where_it_is() -> None:
+    # A stay chosen outbound (go on to the destination and stay landed there) is watched on
+    # the way: every VOLTAGE_CHECK_PERIOD_S the rest of that way is forecast again, and when
+    # it now reaches the cut-off under load the vehicle lands where it is (the critical step,
+    # as ArduPilot's critical battery action). Half-way along the 500 m cruise out, 40 m up,
+    # at SOC 0.60: on the nominal pack the rest of the way is clear (nothing happens); on the
+    # R ×4 pack of the test above it reaches the cut-off in the descent at the destination.
+    from api.executor.inflight import VOLTAGE_CHECK_PERIOD_S
+
+    model = DroneModel.default()
+    where, soc, projection = (1, 0.5, False), (0.60, 0.0), (0.40, 0.01, 0.28)
+    position = (250.0, 250.0, 40.0)
+    host, fl = _Host(), _flight(model)
+    fl.route.stay_at_destination = True
+    InFlightMixin._in_flight_rule(host, fl, 100.0, where, soc, projection, position, 1.0, 1.0)
+    assert host.events == [] and not fl.landing
+    host, fl = _Host(), _flight(model)
+    fl.route.stay_at_destination = True
+    fl.route.last_check_s = 100.0 - VOLTAGE_CHECK_PERIOD_S / 2.0
+    InFlightMixin._in_flight_rule(host, fl, 100.0, where, soc, projection, position, 1.0, 4.0)
+    assert host.events == [] and not fl.landing  # not due yet
+    InFlightMixin._in_flight_rule(
+        host, fl, 100.0 + VOLTAGE_CHECK_PERIOD_S, where, soc, projection, position, 1.0, 4.0
+    )
+    assert [e[0] for e in host.events] == ["land"], host.events
+    _kind, message, data = host.events[0]
+    assert message.startswith(
+        "on the way to stay at the destination the rest now reaches the cut-off under load: "
+        "landing where it is, 250 m from base"
+    )
+    opts = {o["kind"]: o for o in data["options"]}
+    assert opts["stay"]["hit_cutoff"] and data["decision"] == "LAND"
+    assert fl.landing and not fl.route.stay_at_destination
+    assert host.commands == ["LAND where it is", "land"]
