@@ -7,8 +7,11 @@ through a minimal host). Two checks of the route as planned:
 
 * the SOC projection (``predicted_end − k·σ < reserve``: short), every loop;
 * the voltage under load along the rest of the route (:mod:`planner.safety.voltage`: the ECM
-  with the power × learned multiplier × the flight's measured/planned ratio and the
-  resistance the estimator has seen), every :data:`VOLTAGE_CHECK_PERIOD_S`; a quick bound
+  with the power × the flight's measured power factor, its pack faded by what the SOC ratio
+  has beyond it, and the larger of the resistance the estimator has seen and the one the
+  newest sample shows — :mod:`planner.safety.flight_meter`; without a current, or while a sag
+  is still being learnt, the power × learned multiplier × the SOC consumption ratio), every
+  :data:`VOLTAGE_CHECK_PERIOD_S`; a quick bound
   (:func:`planner.safety.options.voltage_screen`) skips the ECM when it is certainly fine.
 
 When either is short, the options still open are compared by their predicted end
@@ -16,9 +19,10 @@ When either is short, the options still open are compared by their predicted end
 go on and deliver and return, RTL now with the parcel, go on and stay landed at the
 destination, land now where it is (in the air, when every other option reaches the cut-off
 under load: ArduPilot's critical battery action). The choice is carried out: RTL; LAND at the
-destination (now when on the ground there or climbing away from it, else on landing there);
-LAND where it is (event ``land``); or nothing (going on is the best there is; said once in an
-event). Every event gives the numbers of every option.
+destination (now when on the ground there or climbing away from it, else on landing there,
+the rest of the way watched every :data:`VOLTAGE_CHECK_PERIOD_S`: LAND where it is when it now
+reaches the cut-off); LAND where it is (event ``land``); or nothing (going on is the best there
+is; said once in an event). Every event gives the numbers of every option.
 """
 
 from __future__ import annotations
