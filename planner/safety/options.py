@@ -159,18 +159,14 @@ def land_pieces(
 def open_options(stage: str, seg: int, grounded: bool) -> tuple[str, ...]:
     """The options still open: outbound in the air go on, turn back or stay; on the ground at
     the destination, or climbing away from it, go on or stay; on the way back go on; and in
-    the air, in every stage, land where it is (last). On the ground at base before the climb
-    (outbound, segment 0) land is open too: it keeps the vehicle down (session 12: a sag the
-    newest sample shows before lift-off no longer has only "go on" to choose)."""
+    the air, in every stage, land where it is (last)."""
     if stage == "outbound" and not grounded and seg <= 2:
         kinds: tuple[str, ...] = ("continue", "rtl", "stay")
     elif (stage == "destination" and grounded) or (stage == "return" and seg == 4):
         kinds = ("continue", "stay")
     else:
         kinds = ("continue",)
-    if grounded and not (stage == "outbound" and seg == 0):
-        return kinds
-    return (*kinds, "land")
+    return kinds if grounded else (*kinds, "land")
 
 
 _SCREEN: dict[int, tuple[PackParams, np.ndarray, np.ndarray, np.ndarray]] = {}

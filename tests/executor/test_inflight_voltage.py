@@ -56,6 +56,12 @@ def test_sag_after_take_off_is_acted_on_by_the_voltage_under_load(table: Any) ->
     assert "under load" in decision.reason  # the pre-task voltage, on the model's pack
     acted = [e for e in events if e.kind in ("rtl", "stay", "land", "continue")]
     assert acted, [e.reason for e in events if e.kind in ("prediction", "task_done")]
+    # still on the ground at base going on is the only option: when the newest sample already
+    # shows the sag there (session 12), a "continue" with that one option comes first
+    while acted and [o["kind"] for o in acted[0].data["options"]] == ["continue"]:
+        assert acted[0].kind == "continue", acted[0].reason
+        acted.pop(0)
+    assert acted, [e.reason for e in events if e.kind in ("prediction", "task_done")]
     first = acted[0]
     d = first.data
     print(f"{first.kind}: {first.reason}")

@@ -156,7 +156,7 @@ def test_options_turn_back_go_on_or_stay(model: Any) -> None:
     h, vv = model.mission.cruise_height_m, model.mission.vertical_speed_mps
     # in the air, in every stage, land where it is is offered (last); never on the ground
     assert open_options("outbound", 1, False) == ("continue", "rtl", "stay", "land")
-    assert open_options("outbound", 0, True) == ("continue", "land")  # down at base: stay down
+    assert open_options("outbound", 0, True) == ("continue",)
     assert open_options("destination", 3, True) == ("continue", "stay")
     assert open_options("return", 4, False) == ("continue", "stay", "land")
     assert open_options("return", 5, False) == ("continue", "land")
