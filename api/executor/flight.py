@@ -381,11 +381,10 @@ class FlightMixin(RecorderMixin, InFlightMixin):
     def _resistance_seen(self) -> float:
         """The resistance factor the live estimator sees, or the vehicle's stored one
         (whichever is larger; ≥ 1) [1]."""
-        est = getattr(getattr(self, "_estimator", None), "estimate", None)
-        live = float(getattr(est, "resistance_factor", 1.0) or 1.0) if est is not None else 1.0
+        live = self._resistance_live()
         memory = getattr(self, "safety_memory", None)
         stored = resistance_from_state(memory.load()) if memory is not None else 1.0
-        return max(live if live == live else 1.0, stored, 1.0)
+        return max(1.0 if live is None else live, stored, 1.0)
 
     def _planned_curve(self, row: Any, speed_mps: float) -> tuple[float, Any]:
         """Expected flight time [s] and the planned energy fraction used after ``t`` s if every
