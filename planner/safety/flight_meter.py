@@ -35,7 +35,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from planner.battery.parameters import PackParams
-from planner.safety.voltage_anchor import ANCHOR_MIN_C_RATE, rc_resistances
+from planner.safety.voltage_anchor import loaded_sample, rc_resistances
 
 __all__ = [
     "MIN_ENERGY_FRAC",
@@ -108,16 +108,15 @@ class FlightMeter:
         """One loop of the flight at time ``t`` [s]: the newest battery sample (held since
         ``last_t``: a gap is counted with its last sample, as the charge count does), the
         planned energy fraction flown ``frac`` [1] and the estimator's resistance factor."""
-        ok = (
+        if (
             voltage_v is not None
             and current_a is not None
             and math.isfinite(voltage_v)
             and math.isfinite(current_a)
-        )
-        if ok and self.last_t is not None:
-            dt = max(float(t) - self.last_t, 0.0)
-            self.measured_j += max(float(voltage_v) * float(current_a), 0.0) * dt  # type: ignore[arg-type]
-        if ok:
+        ):
+            if self.last_t is not None:
+                dt = max(float(t) - self.last_t, 0.0)
+                self.measured_j += max(float(voltage_v) * float(current_a), 0.0) * dt
             self.have_current = True
         self.last_t = float(t)
         self.frac = float(frac)
@@ -195,14 +194,14 @@ def sample_resistance_multiple(
 ) -> float | None:
     """The common multiple of the model's resistances that gives the sample's voltage under
     load with both RC branches at their steady state: ``(OCV(s) − V) / (I·(R_s + R_TS + R_TL))``
-    at the live ``soc_eff`` [1]; None below :data:`ANCHOR_MIN_C_RATE` (the drop is then too
-    small against the sensor's noise), or without a sample. A branch not yet built up makes
-    the pack's true multiple larger, never smaller."""
-    if voltage_v is None or current_a is None:
+    at the live ``soc_eff`` [1]; None for a sample the anchor does not take either
+    (:func:`~planner.safety.voltage_anchor.loaded_sample`: none, not finite, no positive
+    voltage, less than 0.5 C). A branch not yet built up makes the pack's true multiple
+    larger, never smaller."""
+    sample = loaded_sample(pack, voltage_v, current_a)
+    if sample is None:
         return None
-    v, i = float(voltage_v), float(current_a)
-    if not (math.isfinite(v) and math.isfinite(i)) or i < ANCHOR_MIN_C_RATE * pack.capacity_ah:
-        return None
+    v, i = sample
     s = min(max(float(soc_eff), 0.0), 1.0)
     r_ts, r_tl = rc_resistances(pack, s)
     r = float(pack.r_series_ohm(s)) + r_ts + r_tl

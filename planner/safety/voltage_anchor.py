@@ -27,6 +27,7 @@ __all__ = [
     "MIN_RESISTANCE_MULTIPLE",
     "LoadAnchor",
     "load_anchor",
+    "loaded_sample",
     "measured_min_voltage",
     "rc_resistances",
 ]
@@ -89,13 +90,10 @@ def load_anchor(
     voltage_v, current_a : the sample's pack voltage [V] and current (> 0 discharging) [A]
     resistance_factor : the resistance already assumed (× nominal, < 1 taken as 1) [1]
     """
-    if voltage_v is None or current_a is None:
+    sample = loaded_sample(pack, voltage_v, current_a)
+    if sample is None:
         return None
-    v, i = float(voltage_v), float(current_a)
-    if not (math.isfinite(v) and math.isfinite(i) and v > 0.0):
-        return None
-    if i < ANCHOR_MIN_C_RATE * float(pack.capacity_ah):
-        return None
+    v, i = sample
     rf = max(float(resistance_factor), 1.0)
     s = min(max(float(soc_eff), 0.0), 1.0)
     voc = float(pack.voc_v(s))
@@ -111,6 +109,23 @@ def load_anchor(
     if v < lowest:
         return LoadAnchor(v - lowest, i, v)
     return LoadAnchor(0.0, i, v)
+
+
+def loaded_sample(
+    pack: PackParams, voltage_v: float | None, current_a: float | None
+) -> tuple[float, float] | None:
+    """(voltage [V], current [A]) of a battery sample that can say something about the pack
+    under load: both given and finite, a positive voltage and at least
+    :data:`ANCHOR_MIN_C_RATE` of current; else None (PX4 SIH reports no current; below that
+    current the drop is too small against the sensor's noise)."""
+    if voltage_v is None or current_a is None:
+        return None
+    v, i = float(voltage_v), float(current_a)
+    if not (math.isfinite(v) and math.isfinite(i) and v > 0.0):
+        return None
+    if i < ANCHOR_MIN_C_RATE * float(pack.capacity_ah):
+        return None
+    return v, i
 
 
 def measured_min_voltage(

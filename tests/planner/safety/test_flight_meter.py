@@ -109,6 +109,7 @@ def test_the_sample_resistance_multiple_is_the_one_the_voltage_was_made_with() -
     assert sample_resistance_multiple(pack, 0.5, 11.0, 2.0) is None
     assert sample_resistance_multiple(pack, 0.5, None, 20.0) is None
     assert sample_resistance_multiple(pack, 0.5, math.nan, 20.0) is None
+    assert sample_resistance_multiple(pack, 0.5, 0.0, 20.0) is None  # as the anchor: no voltage
     # a sample showing R ×3 raises a resistance factor of 1.2 to 3
     s, i = 0.5, 20.0
     r_ts, r_tl = rc_resistances(pack, s)
