@@ -195,11 +195,11 @@ class FlightMixin(RecorderMixin, InFlightMixin):
                 history.popleft()
             _t_old, soc_old, f_old = history[0]
             scale = consumption_scale(soc0, soc_now, fl.planned_delta, frac, (soc_old, f_old))
-            if fl.meter is not None:
-                fl.meter.add(now, snap.battery_voltage_v, snap.battery_current_a, frac,
-                             self._resistance_live())  # fmt: skip
             # decide on the estimate capped by the charge count (safety._charge_offset)
             soc_now += self._charge_offset()  # type: ignore[attr-defined]
+            if fl.meter is not None:
+                fl.meter.add(now, snap.battery_voltage_v, snap.battery_current_a, frac,
+                             self._resistance_live(), soc_now)  # fmt: skip
             left = fl.planned_delta * (1.0 - frac) * scale
             predicted_end = soc_now - left
             sigma = projection_sigma(

@@ -9,8 +9,9 @@ through a minimal host). Two checks of the route as planned:
 * the voltage under load along the rest of the route (:mod:`planner.safety.voltage`: the ECM
   with the power × the flight's measured power factor, its pack faded by what the SOC ratio
   has beyond it, and the larger of the resistance the estimator has seen and the one the
-  newest sample shows — :mod:`planner.safety.flight_meter`; without a current, or while a sag
-  is still being learnt, the power × learned multiplier × the SOC consumption ratio), every
+  newest sample shows — :mod:`planner.safety.flight_meter`; while a sag is still being learnt,
+  at least the largest multiple it can have, :mod:`planner.safety.sag_bound`; without a
+  current, the power × learned multiplier × the SOC consumption ratio), every
   :data:`VOLTAGE_CHECK_PERIOD_S`; a quick bound
   (:func:`planner.safety.options.voltage_screen`) skips the ECM when it is certainly fine.
 
@@ -45,6 +46,7 @@ from planner.safety.options import (
     stay_pieces,
     voltage_screen,
 )
+from planner.safety.sag_bound import SagBound
 from planner.safety.voltage import VOLTAGE_MARGIN_V, load_anchor
 
 #: Seconds between two voltage checks of the route (and between two re-assessments once
@@ -96,12 +98,14 @@ def route_model(table: Any, row: Any, speed_mps: float, pack: Any) -> RouteModel
 
 def flight_meter(rm: RouteModel | None, window_s: float) -> FlightMeter | None:
     """The :class:`~planner.safety.flight_meter.FlightMeter` of the route ``rm`` (its plan's
-    battery energy on the nominal model), with the recent window ``window_s`` [s]; None
-    without a route model."""
+    battery energy on the nominal model, a sag bound on its pack), with the recent window
+    ``window_s`` [s]; None without a route model."""
     if rm is None:
         return None
     motor_j = sum(max(float(s.energy_j), 0.0) for s in rm.segments)
-    return FlightMeter(motor_j / float(rm.pack.converter_efficiency), float(window_s))
+    return FlightMeter(
+        motor_j / float(rm.pack.converter_efficiency), float(window_s), sag=SagBound(rm.pack)
+    )
 
 
 class InFlightMixin:

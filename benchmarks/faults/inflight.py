@@ -214,11 +214,11 @@ def follow(
                 history.popleft()
             _t, soc_old, f_old = history[0]
             scale = consumption_scale(fl.soc0, soc_now, fl.planned_delta, frac, (soc_old, f_old))
-            if fl.meter is not None:  # the executor's meter: the newest sample, each second
-                fl.meter.add(now, v_meas[last], i_meas[last], frac, r_live[last])
             ex._estimator = SimpleNamespace(estimate=SimpleNamespace(soc=soc_c[c], sigma=soc_std))
             ex._flight = SimpleNamespace(charge_as=charge[c])
             soc_now += ex._charge_offset()
+            if fl.meter is not None:  # the executor's meter: the newest sample, each second
+                fl.meter.add(now, v_meas[last], i_meas[last], frac, r_live[last], soc_now)
             left = fl.planned_delta * (1.0 - frac) * scale
             predicted_end = soc_now - left
             sigma = projection_sigma(

@@ -21,10 +21,13 @@ ratio mixed:
   larger than the estimator's.
 
 While the estimator's resistance factor is still rising (by more than :data:`SETTLING_RISE`
-over :data:`SETTLING_S`: a sag is being learnt), neither its factor nor the sample's has caught
-up with the pack, and the forecast keeps the pessimistic SOC ratio as its power factor
-(:meth:`FlightMeter.settling`). Without a current measurement (PX4 SIH reports none) there is
-no power ratio and the forecast is the one of session 11. Pure computation.
+over :data:`SETTLING_S`: a sag is being learnt, :meth:`FlightMeter.settling`), neither its
+factor nor the sample's has caught up with the pack. The forecast then takes the largest
+multiple the sag can have (:class:`planner.safety.sag_bound.SagBound`, session 13) as its
+resistance factor, with the measured power; a meter without that bound (no pack given), or
+before the bound has a loaded sample, keeps the pessimistic SOC ratio as the power factor, as
+session 12 did. Without a current measurement (PX4 SIH reports none) there is no power ratio
+and the forecast is the one of session 11. Pure computation.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from planner.battery.parameters import PackParams
+from planner.safety.sag_bound import SagBound
 from planner.safety.voltage_anchor import loaded_sample, rc_resistances
 
 __all__ = [
@@ -69,8 +73,9 @@ MAX_FADE_FRAC = 0.95
 class ForecastInputs:
     """What the in-flight forecast runs with: the power factor (× the planned motor power),
     the pack (faded when the SOC falls faster than the power explains), the resistance factor
-    and where the power factor came from (``"power"``: the measured energy; ``"consumption"``:
-    the SOC ratio, without a current or while a sag is being learnt)."""
+    and where the power factor came from (``"power"``: the measured energy; ``"sag bound"``:
+    the measured energy while a sag is being learnt, the resistance factor at least the sag
+    bound; ``"consumption"``: the SOC ratio, without a current or a bound)."""
 
     power_factor: float
     pack: PackParams
@@ -85,7 +90,8 @@ class FlightMeter:
 
     ``planned_battery_j``: the plan's battery energy of the whole delivery on the nominal
     model (the profile's motor energies / the converter efficiency) [J]; ``window_s``: the
-    recent window [s] (the executor's, as for the SOC ratio).
+    recent window [s] (the executor's, as for the SOC ratio); ``sag``: the flight's sag bound
+    on the vehicle's pack model (None: the SOC ratio while a sag is being learnt).
     """
 
     planned_battery_j: float
@@ -96,6 +102,7 @@ class FlightMeter:
     have_current: bool = False
     _energy: deque[tuple[float, float, float]] = field(default_factory=deque)
     _rf: deque[tuple[float, float]] = field(default_factory=deque)
+    sag: SagBound | None = None
 
     def add(
         self,
@@ -104,10 +111,12 @@ class FlightMeter:
         current_a: float | None,
         frac: float,
         live_resistance_factor: float | None,
+        soc_eff: float | None = None,
     ) -> None:
         """One loop of the flight at time ``t`` [s]: the newest battery sample (held since
         ``last_t``: a gap is counted with its last sample, as the charge count does), the
-        planned energy fraction flown ``frac`` [1] and the estimator's resistance factor."""
+        planned energy fraction flown ``frac`` [1], the estimator's resistance factor and its
+        live ``soc_eff`` [1] (for the sag bound)."""
         if (
             voltage_v is not None
             and current_a is not None
@@ -119,6 +128,8 @@ class FlightMeter:
                 self.measured_j += max(float(voltage_v) * float(current_a), 0.0) * dt
             self.have_current = True
         self.last_t = float(t)
+        if self.sag is not None:
+            self.sag.add(t, voltage_v, current_a, soc_eff)
         self.frac = float(frac)
         energy = self._energy
         energy.append((float(t), self.measured_j, self.frac))
@@ -172,11 +183,19 @@ class FlightMeter:
             rf = max(rf, g)
         ratio = self.power_ratio()
         mult = float(multiplier)
-        if ratio is None or self.settling():
+        bound = None
+        if ratio is not None and self.settling():
+            bound = None if self.sag is None else self.sag.multiple(soc_eff)
+            if bound is None:
+                ratio = None
+        if ratio is None:
             return ForecastInputs(mult * max(consumption_scale, 1.0), pack, rf, "consumption")
         power = max(1.0, ratio / mult)
         capacity = max(1.0, float(consumption_scale) / power)
-        return ForecastInputs(mult * power, faded_pack(pack, capacity), rf, "power")
+        faded = faded_pack(pack, capacity)
+        if bound is not None:
+            return ForecastInputs(mult * power, faded, max(rf, bound), "sag bound")
+        return ForecastInputs(mult * power, faded, rf, "power")
 
 
 def faded_pack(pack: PackParams, capacity_factor: float) -> PackParams:
