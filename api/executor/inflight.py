@@ -47,7 +47,7 @@ from planner.safety.options import (
     voltage_screen,
 )
 from planner.safety.sag_bound import SagBound
-from planner.safety.voltage import VOLTAGE_MARGIN_V, load_anchor
+from planner.safety.voltage import VOLTAGE_MARGIN_V, LoadAnchor, load_anchor
 
 #: Seconds between two voltage checks of the route (and between two re-assessments once
 #: going on was chosen while short) [s] (assumption: the voltage under load moves by less
@@ -154,7 +154,7 @@ class InFlightMixin:
         k = fl.k_sigma
         fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
         pack, pf, resistance_factor = fi.pack, fi.power_factor, fi.resistance_factor
-        anchor = load_anchor(pack, soc_now, measured[0], measured[1], resistance_factor)
+        anchor = forecast_anchor(fi, soc_now, measured)
         routes = {"continue": remaining_pieces(rm.segments, seg, within)}
         if not soc_short:
             rm.last_check_s = now
@@ -268,7 +268,7 @@ class InFlightMixin:
         k = fl.k_sigma
         fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
         pack, pf, resistance_factor = fi.pack, fi.power_factor, fi.resistance_factor
-        anchor = load_anchor(pack, soc_now, measured[0], measured[1], resistance_factor)
+        anchor = forecast_anchor(fi, soc_now, measured)
         routes = {
             "stay": stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps),
             "land": land_pieces(rm.segments, seg, alt or 0.0, rm.vertical_mps),
@@ -351,6 +351,21 @@ def forecast_inputs(
         pf = rm.multiplier * max(scale, 1.0)
         return ForecastInputs(pf, rm.pack, max(float(resistance_factor), 1.0), "consumption")
     return meter.inputs(rm.pack, rm.multiplier, scale, resistance_factor, soc_now, *measured)
+
+
+def forecast_anchor(
+    fi: ForecastInputs, soc_now: float, measured: tuple[float | None, float | None]
+) -> LoadAnchor | None:
+    """The load anchor of the newest sample against the forecast's pack and resistance factor
+    (:func:`planner.safety.voltage.load_anchor`). With the sag bound as the resistance factor
+    a credit is not taken: the bound is the largest multiple that sample allows, so a voltage
+    above the model's series drop at it says the bound is loose, not that the vehicle's pack is
+    another (a credit there forecast on the sample's multiple at the lowered SOC, below the
+    sag's: four RTLs of the fault matrix reached the cut-off)."""
+    anchor = load_anchor(fi.pack, soc_now, measured[0], measured[1], fi.resistance_factor)
+    if anchor is not None and fi.source == "sag bound" and anchor.delta_v > 0.0:
+        return None
+    return anchor
 
 
 def capacity_factor(pack: Any, faded: Any) -> float:

@@ -14,8 +14,10 @@ from types import SimpleNamespace
 from typing import Any
 
 from api.executor.flight import FlightMixin
-from api.executor.inflight import InFlightMixin, RouteModel
+from api.executor.inflight import InFlightMixin, RouteModel, forecast_anchor
 from planner.drone.profile import delivery_profile
+from planner.safety.flight_meter import ForecastInputs
+from planner.safety.voltage_anchor import rc_resistances
 from planner.table import DroneModel
 
 
@@ -139,3 +141,25 @@ def test_on_the_way_to_a_stay_a_cut_off_ahead_lands_where_it_is() -> None:
     assert opts["stay"]["hit_cutoff"] and data["decision"] == "LAND"
     assert fl.landing and not fl.route.stay_at_destination
     assert host.commands == ["LAND where it is", "land"]
+
+
+def test_the_forecast_takes_no_credit_against_the_sag_bound() -> None:
+    # A sample whose voltage is above the model's series drop at the forecast's resistance
+    # factor: on the measured power that is a credit (the vehicle's pack is not its model's);
+    # against the sag bound it says only that the bound is loose, and no credit is taken (the
+    # credit forecast on the sample's multiple at the lowered SOC, below the sag's). A charge
+    # (a voltage below every RC branch built) is kept in both.
+    pack = DroneModel.default().pack
+    s, i, rf = 0.5, 20.0, 4.0
+    r_s = float(pack.r_series_ohm(s))
+    high = float(pack.voc_v(s)) - 0.5 * i * r_s * rf  # above OCV − I·R_s·rf
+    r_ts, r_tl = rc_resistances(pack, s)
+    low = float(pack.voc_v(s)) - 1.2 * i * (r_s + r_ts + r_tl) * rf  # below every branch built
+    power = ForecastInputs(1.0, pack, rf, "power")
+    bounded = ForecastInputs(1.0, pack, rf, "sag bound")
+    credit = forecast_anchor(power, s, (high, i))
+    assert credit is not None and credit.delta_v > 0.0
+    assert forecast_anchor(bounded, s, (high, i)) is None
+    for fi in (power, bounded):
+        charge = forecast_anchor(fi, s, (low, i))
+        assert charge is not None and charge.delta_v < 0.0
