@@ -165,7 +165,7 @@ class InFlightMixin:
             cont = assess_options(
                 ("continue",), pack, routes, soc_now, k * sigma, unavail, pf,
                 resistance_factor, self.reserve_soc, predicted_end - k * sigma, rm.margin_v,
-                anchor,
+                anchor, fi.branches_v,
             )[0]  # fmt: skip
             if cont.safe:
                 return
@@ -181,7 +181,7 @@ class InFlightMixin:
             routes["land"] = land_pieces(rm.segments, seg, alt or 0.0, rm.vertical_mps)
         outcomes = assess_options(
             kinds, pack, routes, soc_now, k * sigma, unavail, pf, resistance_factor,
-            self.reserve_soc, predicted_end - k * sigma, rm.margin_v, anchor,
+            self.reserve_soc, predicted_end - k * sigma, rm.margin_v, anchor, fi.branches_v,
         )  # fmt: skip
         best = choose(outcomes)
         cont = outcomes[0]
@@ -275,7 +275,7 @@ class InFlightMixin:
         }
         outcomes = assess_options(
             ("stay", "land"), pack, routes, soc_now, k * sigma, unavail, pf,
-            resistance_factor, self.reserve_soc, None, rm.margin_v, anchor,
+            resistance_factor, self.reserve_soc, None, rm.margin_v, anchor, fi.branches_v,
         )  # fmt: skip
         stay = outcomes[0]
         if stay.voltage is None or not stay.voltage.hit_cutoff:

@@ -81,6 +81,7 @@ class ForecastInputs:
     pack: PackParams
     resistance_factor: float
     source: str
+    branches_v: tuple[float, float] | None = None
 
 
 @dataclass
@@ -194,7 +195,8 @@ class FlightMeter:
         capacity = max(1.0, float(consumption_scale) / power)
         faded = faded_pack(pack, capacity)
         if bound is not None:
-            return ForecastInputs(mult * power, faded, max(rf, bound), "sag bound")
+            branches = None if self.sag is None else self.sag.branch_voltages(bound)
+            return ForecastInputs(mult * power, faded, max(rf, bound), "sag bound", branches)
         return ForecastInputs(mult * power, faded, rf, "power")
 
 

@@ -263,10 +263,12 @@ def _outcome(
     reserve_soc: float,
     soc_end_cap: float | None,
     anchor: LoadAnchor | None = None,
+    branches_v: tuple[float, float] | None = None,
 ) -> OptionOutcome:
     f = forecast_voltage(
         pack, pieces, soc_low, multiplier=power_factor, resistance_factor=resistance_factor,
         unavailable_soc=unavailable_soc, loaded=True, margin_v=margin_v, anchor=anchor,
+        branches_v=branches_v,
     )  # fmt: skip
     end = f.soc_end if soc_end_cap is None else min(f.soc_end, soc_end_cap)
     margin = end - reserve_soc
@@ -288,6 +290,7 @@ def assess_options(
     continue_end: float | None = None,
     margin_v: float = VOLTAGE_MARGIN_V,
     anchor: LoadAnchor | None = None,
+    branches_v: tuple[float, float] | None = None,
 ) -> list[OptionOutcome]:
     """The outcome of each option of ``kinds`` (``routes[kind]``: its pieces).
 
@@ -306,6 +309,8 @@ def assess_options(
         is the smaller of this and the ECM's [1]
     margin_v : [V]
     anchor : what the vehicle's voltage under load showed (None: the model alone)
+    branches_v : the RC branches' voltages now [V] (None: their steady state for each
+        option's first piece; :func:`planner.safety.voltage.forecast_voltage`)
     """
     start = float(soc_now) - float(k_sigma_soc)
     out = []
@@ -313,7 +318,7 @@ def assess_options(
         cap = continue_end if kind == "continue" else None
         o = _outcome(
             kind, routes.get(kind, []), pack, start, unavailable_soc, power_factor,
-            resistance_factor, margin_v, reserve_soc, cap, anchor,
+            resistance_factor, margin_v, reserve_soc, cap, anchor, branches_v,
         )  # fmt: skip
         out.append(o)
     return out

@@ -149,6 +149,16 @@ class SagBound:
         m = (ocv - v - built) / (r_s * i + since)
         return m if math.isfinite(m) else None
 
+    def branch_voltages(self, multiple: float) -> tuple[float, float] | None:
+        """The two branches' voltages now at the sag multiple ``multiple`` (``A_b + m·B_b``,
+        which with the bound's ``m`` explain the newest sample's whole drop) [V]; None before
+        the first sample."""
+        if len(self._branches) != 2:
+            return None
+        m = float(multiple) if self.onset_t is not None else 0.0
+        ts, tl = self._branches
+        return ts.before_v + m * ts.since_v, tl.before_v + m * tl.since_v
+
     def _model_branches(self, soc: float) -> list[_Branch]:
         r_ts, c_ts, r_tl, c_tl = (float(np.asarray(x).reshape(-1)[0]) for x in self.pack.rc(soc))
         return [_Branch(r_ts, r_ts * c_ts), _Branch(r_tl, r_tl * c_tl)]

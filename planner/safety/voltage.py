@@ -24,7 +24,8 @@ voltage at each piece's end — where a constant-power piece has its lowest volt
 Start state: a rested pack (pre-task) or, in flight, the estimate's charge and unavailable
 charge with the RC branches at their steady state for the first piece's current (their
 largest value under that load; assumption: conservative, the estimator's RC states are not
-reported). Pure computation.
+reported). While a sag is being learnt, the branches the sag bound runs on the measured
+currents instead (``branches_v``; :mod:`planner.safety.sag_bound`). Pure computation.
 
 The anchor (what the vehicle's own voltage under load says) is in
 :mod:`planner.safety.voltage_anchor`, the route's pieces in :mod:`planner.safety.voltage_pieces`;
@@ -290,6 +291,7 @@ def forecast_voltage(
     max_step_s: float = MAX_STEP_S,
     anchor: LoadAnchor | None = None,
     screen: bool = False,
+    branches_v: tuple[float, float] | None = None,
 ) -> VoltageForecast:
     """Simulate ``pieces`` (motor power × ``multiplier``) on ``pack`` with its resistances ×
     ``resistance_factor`` from ``soc_eff`` and report the minimum voltage (module docstring).
@@ -308,6 +310,9 @@ def forecast_voltage(
     max_step_s : longest step inside a piece [s]
     anchor : in flight, what the vehicle's voltage under load showed (:func:`load_anchor`):
         every step's voltage is corrected by it (:class:`LoadAnchor`); None: the model alone
+    branches_v : in flight, the two RC branches' voltages at the start [V] (the sag bound's,
+        :meth:`planner.safety.sag_bound.SagBound.branch_voltages`) instead of their steady
+        state for the first piece (``loaded`` only)
     screen : first try the closed-form bounds of :mod:`planner.safety.voltage_bound` where
         they apply (a rested pack, no unavailable charge, no anchor, a margin ≥ 0): when the
         lower bound clears the cut-off plus the margin, or the upper bound is already below
@@ -346,6 +351,10 @@ def forecast_voltage(
     power = power * float(multiplier)
     unavail = min(max(float(unavailable_soc), 0.0), 1.0 - s0)
     state = _start_state(p, s0, unavail, power[0] if loaded else 0.0)
+    if loaded and branches_v is not None:
+        state = BatteryState(state.soc, state.c_unavail_as,
+                             np.array([max(float(branches_v[0]), 0.0)]),
+                             np.array([max(float(branches_v[1]), 0.0)]))  # fmt: skip
     if anchor is not None and anchor.delta_v > 0.0:
         # the vehicle's voltage is above anything the model gives at its current: the model's
         # drop is not this vehicle's; extrapolate from the vehicle's own sample instead

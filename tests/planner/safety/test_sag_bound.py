@@ -15,6 +15,7 @@ seen, from the rate-capacity term: SOC_eff falls faster than the charge count).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -23,6 +24,8 @@ from planner.battery.parameters import PackParams
 from planner.battery.simulate import simulate_power
 from planner.safety.flight_meter import FlightMeter
 from planner.safety.sag_bound import SagBound
+from planner.safety.voltage import forecast_voltage
+from planner.safety.voltage_pieces import Piece
 from planner.table import DroneModel
 
 PACK = DroneModel.default().pack
@@ -140,3 +143,38 @@ def test_while_a_sag_is_learnt_the_forecast_takes_the_bound_and_the_measured_pow
         plain.add(float(k + 1), float(v[k]), float(i[k]), (k + 1) / n, rf, float(s[k]))
     fi = plain.inputs(PACK, 1.0, 2.5, 1.5, float(s[n - 1]), float(v[n - 1]), float(i[n - 1]))
     assert fi.source == "consumption" and fi.power_factor == 2.5
+
+
+def test_the_branches_now_are_the_packs_and_start_the_forecast() -> None:
+    # 40 s after a 3× sag struck at second 100: the branches' voltages at the bound's multiple
+    # are the simulated pack's own RC states (within 3 %: the bound's m is up to 4 % above the
+    # true one, and B is scaled by it), and a forecast of the next minute at 180 W started
+    # from the pack's true state is the direct simulation's minimum voltage (within 0.02 V:
+    # 10 s steps against 1 s), above the one started from the branches' steady state.
+    m, at, n = 3.0, 100, 140
+    v, i, s = _flown(m, at)
+    bound = SagBound(PACK)
+    _bounds(bound, v[:n], i[:n], s[:n])
+    got = bound.branch_voltages(bound.multiple(float(s[n - 1])) or math.nan)
+    assert got is not None
+    first = simulate_power(PACK, PROFILE[:at], 1.0, 0.9)
+    flown = simulate_power(_sagged(m), PROFILE[at:n], 1.0, first.final_state)
+    truth = flown.final_state
+    true_ts, true_tl = float(truth.v_ts_v[0]), float(truth.v_tl_v[0])
+    assert got[0] == pytest.approx(true_ts, rel=0.03)
+    assert got[1] == pytest.approx(true_tl, rel=0.03)
+    ahead = simulate_power(_sagged(m), np.full(60, 180.0), 1.0, truth)
+    direct = float(np.nanmin(ahead.voltage_v))
+    soc_eff = float(np.ravel(flown.soc_eff)[-1])
+    unavail = float(truth.soc[0]) - soc_eff
+    piece = [Piece("cruise", 180.0, 60.0)]
+
+    def forecast(branches: tuple[float, float] | None) -> float:
+        return forecast_voltage(
+            PACK, piece, soc_eff, resistance_factor=m, unavailable_soc=unavail, loaded=True,
+            margin_v=0.0, branches_v=branches,
+        ).min_voltage_v  # fmt: skip
+
+    from_state, steady = forecast((true_ts, true_tl)), forecast(None)
+    assert from_state == pytest.approx(direct, abs=0.02)
+    assert steady < from_state - 0.1
