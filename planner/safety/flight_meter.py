@@ -187,15 +187,15 @@ class FlightMeter:
         bound = None
         if ratio is not None and self.settling():
             bound = None if self.sag is None else self.sag.multiple(soc_eff)
-            if bound is None:
+            if bound is None:  # no bound while a sag is being learnt: the SOC ratio
                 ratio = None
         if ratio is None:
             return ForecastInputs(mult * max(consumption_scale, 1.0), pack, rf, "consumption")
         power = max(1.0, ratio / mult)
         capacity = max(1.0, float(consumption_scale) / power)
         faded = faded_pack(pack, capacity)
-        if bound is not None:
-            branches = None if self.sag is None else self.sag.branch_voltages(bound)
+        if bound is not None and self.sag is not None:  # a bound comes from self.sag
+            branches = self.sag.branch_voltages(bound)
             return ForecastInputs(mult * power, faded, max(rf, bound), "sag bound", branches)
         return ForecastInputs(mult * power, faded, rf, "power")
 

@@ -109,11 +109,13 @@ class SagBound:
         or not finite: held from before) at the live ``soc_eff`` [1]."""
         i = current_a if current_a is not None and math.isfinite(current_a) else self._held_a
         self._held_a = i
-        s = soc_eff if soc_eff is not None and math.isfinite(soc_eff) else None
+        s = None
+        if soc_eff is not None and math.isfinite(soc_eff):
+            s = min(max(float(soc_eff), 0.0), 1.0)
         if s is not None and self.first_soc is None:
-            self.first_soc = min(max(float(s), 0.0), 1.0)
+            self.first_soc = s
         if not self._branches and s is not None:
-            self._branches = self._model_branches(float(s))
+            self._branches = self._model_branches(s)
         if self.last_t is not None and i is not None:
             dt = max(float(t) - self.last_t, 0.0)
             self.charge_as += max(float(i), 0.0) * dt
@@ -125,8 +127,8 @@ class SagBound:
         if sample is None or s is None or self.onset_t is not None or not self._branches:
             return
         v, cur = sample
-        ocv = float(self.pack.voc_v(min(max(float(s), 0.0), 1.0)))
-        r_s = float(self.pack.r_series_ohm(min(max(float(s), 0.0), 1.0)))
+        ocv = float(self.pack.voc_v(s))
+        r_s = float(self.pack.r_series_ohm(s))
         so_far = r_s * cur + sum(b.before_v for b in self._branches)
         if so_far > 0.0 and (ocv - v) / so_far > 1.0 + ONSET_RISE:
             self.onset_t = float(t)
@@ -144,8 +146,9 @@ class SagBound:
             s = max(s, min(max(counted, 0.0), 1.0))
         ocv = float(self.pack.voc_v(s))
         r_s = float(self.pack.r_series_ohm(s))
+        # before an onset every branch's since_v is 0: everything built is in before_v
         built = sum(b.before_v for b in self._branches)
-        since = sum(b.since_v for b in self._branches) if self.onset_t is not None else 0.0
+        since = sum(b.since_v for b in self._branches)
         m = (ocv - v - built) / (r_s * i + since)
         return m if math.isfinite(m) else None
 
@@ -155,8 +158,8 @@ class SagBound:
         the first sample."""
         if len(self._branches) != 2:
             return None
-        m = float(multiple) if self.onset_t is not None else 0.0
-        ts, tl = self._branches
+        m = float(multiple)
+        ts, tl = self._branches  # since_v is 0 before an onset
         return ts.before_v + m * ts.since_v, tl.before_v + m * tl.since_v
 
     def _model_branches(self, soc: float) -> list[_Branch]:

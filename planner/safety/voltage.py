@@ -350,11 +350,8 @@ def forecast_voltage(
     power, dt, names = _grid(pieces, max_step_s)
     power = power * float(multiplier)
     unavail = min(max(float(unavailable_soc), 0.0), 1.0 - s0)
-    state = _start_state(p, s0, unavail, power[0] if loaded else 0.0)
-    if loaded and branches_v is not None:
-        state = BatteryState(state.soc, state.c_unavail_as,
-                             np.array([max(float(branches_v[0]), 0.0)]),
-                             np.array([max(float(branches_v[1]), 0.0)]))  # fmt: skip
+    state = _start_state(p, s0, unavail, power[0] if loaded else 0.0,
+                         branches_v if loaded else None)  # fmt: skip
     if anchor is not None and anchor.delta_v > 0.0:
         # the vehicle's voltage is above anything the model gives at its current: the model's
         # drop is not this vehicle's; extrapolate from the vehicle's own sample instead
@@ -392,9 +389,15 @@ def forecast_voltage(
     )
 
 
-def _start_state(pack: PackParams, soc_eff: float, unavail: float, motor_w: float) -> BatteryState:
+def _start_state(
+    pack: PackParams, soc_eff: float, unavail: float, motor_w: float,
+    branches_v: tuple[float, float] | None = None,
+) -> BatteryState:  # fmt: skip
     q = float(pack.capacity_as)
     soc = min(soc_eff + unavail, 1.0)
+    if branches_v is not None:  # the RC branches given (in flight, the sag bound's)
+        v_ts, v_tl = (np.array([max(float(v), 0.0)]) for v in branches_v)
+        return BatteryState(np.array([soc]), np.array([unavail * q]), v_ts, v_tl)
     if motor_w <= 0.0:
         return BatteryState(np.array([soc]), np.array([unavail * q]), np.zeros(1), np.zeros(1))
     r_ts, r_tl = _rc_resistances(pack, soc_eff)
