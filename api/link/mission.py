@@ -154,6 +154,10 @@ def download(link: VehicleLink, *, timeout_s: float = 30.0) -> list[MissionItem]
                 except LinkTimeout:
                     break
                 if msg.get_type() == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
+                    if int(msg.type) == MAV_MISSION_INVALID_SEQUENCE:
+                        # a late NACK of an upload's duplicate item (ArduPilot NACKs an item
+                        # it no longer expects, as upload() knows): not this download's answer
+                        continue
                     raise MissionRejected(int(msg.type), "download")
                 if want(msg):
                     return msg

@@ -57,6 +57,7 @@ class FakeVehicle(PeerThread):
         self.autopilot = autopilot
         self.loss_frac = loss_frac
         self.reject_upload = reject_upload
+        self.stale_nack = False  # NACK (INVALID_SEQUENCE) once before answering a list request
         self.battery = battery
         self.rng = random.Random(seed)
         self.conn = mavutil.mavlink_connection(
@@ -142,6 +143,9 @@ class FakeVehicle(PeerThread):
                         self.mission[0].x, self.mission[0].y = 451234567, 76543210  # home rewritten
                     self._send("mission_ack_send", 255, 190, 0, 0)
             elif t == "MISSION_REQUEST_LIST":
+                if self.stale_nack:  # a late NACK of an upload's duplicate item, then the count
+                    self.stale_nack = False
+                    self._send("mission_ack_send", 255, 190, 13, 0)
                 self._send("mission_count_send", 255, 190, len(self.mission), 0)
             elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 if msg.seq < len(self.mission):

@@ -45,6 +45,21 @@ def test_upload_under_20_percent_loss(autopilot: str) -> None:
             assert len(got) == len(items)
 
 
+def test_a_late_nack_of_an_uploaded_item_does_not_fail_the_read_back() -> None:
+    # Under loss the link re-sends an item the vehicle already has; ArduPilot NACKs it
+    # (INVALID_SEQUENCE), and that NACK can arrive after the upload's ACK, while the
+    # read-back asks for the mission's count (a CI run failed this way under 20 % loss).
+    # The read-back takes it for what it is and reads the mission; before, it raised
+    # MissionRejected and the verified upload failed.
+    with FakeVehicle("ardupilot") as veh, VehicleLink(veh.url).connect(5.0) as link:
+        items = build_delivery_mission(TASK, BASE, "ardupilot")
+        veh.stale_nack = True
+        got = link.upload_mission(items, timeout_s=10.0)
+        assert not veh.stale_nack  # the NACK was sent
+        assert len(got) == len(items)
+        assert planned_speeds_mps(got) == pytest.approx([9.5, 9.5], rel=1e-6)
+
+
 def test_rejected_upload_is_typed() -> None:
     with FakeVehicle("px4", reject_upload=4) as veh, VehicleLink(veh.url).connect(5.0) as link:
         with pytest.raises(MissionRejected) as err:
