@@ -260,9 +260,11 @@ class ArduPilot(Personality):
         return auto
 
     def limits_rtl(self, v: Any, auto: Limits) -> Limits:
-        vh, up, dn, ah, az = auto
-        if v.params["RTL_SPEED"] > 0:
-            vh = v.params["RTL_SPEED"] / 100.0
+        # RTL_SPEED, else WPNAV_SPEED: not the mission's DO_CHANGE_SPEED (real ArduCopter 4.7
+        # SITL came home at 10 m/s from a cruise at 8)
+        _vh, up, dn, ah, az = auto
+        p = v.params
+        vh = (p["RTL_SPEED"] if p["RTL_SPEED"] > 0 else p["WPNAV_SPEED"]) / 100.0
         return vh, up, dn, ah, az
 
     def landing_speeds(self, v: Any) -> tuple[float, float, float]:
@@ -272,6 +274,12 @@ class ArduPilot(Personality):
 
     def rtl_alt_m(self, v: Any) -> float:
         return float(v.params["RTL_ALT"]) / 100.0
+
+    def rtl_over_home(self, v: Any) -> tuple[float, float]:
+        final = float(v.params["RTL_ALT_FINAL"]) / 100.0
+        if final > 0:  # descends to RTL_ALT_FINAL and stays there
+            return math.inf, final
+        return float(v.params["RTL_LOIT_TIME"]) / 1000.0, -1.0
 
     def takeoff_mode_done(self, v: Any) -> bool:
         return False  # GUIDED take-off: hovers at the altitude

@@ -193,6 +193,10 @@ class CommandHandling:
                 self.params.set(name, value)
                 self._event("param", f"{name} = {self.params[name]}")
         self._send_param(name)
+        for changed, text in self.pers.after_param_set(self, name):
+            self._event("param", f"{changed} = {self.params[changed]} ({text})")
+            self._send_statustext(mavlink.MAV_SEVERITY_CRITICAL, text)
+            self._send_param(changed)
 
     def _send_param(self, name: str) -> None:
         assert self.endpoint is not None

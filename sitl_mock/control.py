@@ -9,7 +9,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock import mission as mis
-from sitl_mock.flight import Fall, GoTo, Primitive, Wait
+from sitl_mock.flight import Brake, Fall, GoTo, Primitive, Wait
 from sitl_mock.mission import MissionItem
 from sitl_mock.vehicle_state import (
     IN_AIR,
@@ -76,6 +76,9 @@ class FlightControl:
         if self.landed_state == ON_GROUND:
             self._disarm("RTL on the ground")
             return
+        # brake to a stop on the course flown (real ArduCopter and PX4 overshoot 12-15 m from
+        # 8 m/s before they turn), climb to the return height, come home, hold, land
+        yield Brake(self._limits_rtl)
         rtl_alt = self.pers.rtl_alt_m(self)
         if self.body.alt_m < rtl_alt:
             yield from self._climb_to(rtl_alt, self._limits_rtl)
@@ -85,6 +88,11 @@ class FlightControl:
             max(self.body.alt_m, rtl_alt),
             self._limits_rtl,
         )
+        hold_s, hold_alt = self.pers.rtl_over_home(self)
+        if 0.0 <= hold_alt < self.body.alt_m:
+            yield GoTo(self.home[0], self.home[1], hold_alt, self._limits_rtl)
+        if hold_s > 0:
+            yield Wait(hold_s)
         yield from self._descend_land()
         self._disarm("RTL complete")
 

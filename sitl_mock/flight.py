@@ -195,6 +195,31 @@ class GoTo(Primitive):
         return used, arrived
 
 
+class Brake(Primitive):
+    """Slow to a stop along the course flown, at the horizontal acceleration of ``limits()``
+    (the climb rate is held at 0)."""
+
+    def __init__(self, limits: Limits) -> None:
+        self.limits = limits
+
+    def advance(self, ctx: FlightContext, tau_s: float) -> tuple[float, bool]:
+        b = ctx.body
+        v = b.groundspeed_mps
+        a = max(self.limits()[3], 1e-3)
+        if v <= 0.0:
+            b.groundspeed_mps = 0.0
+            return 0.0, True
+        used = min(tau_s, v / a)
+        v1 = max(v - a * used, 0.0)
+        s = 0.5 * (v + v1) * used
+        b.climb_mps = 0.0
+        ctx.account(used, 0.5 * (v + v1), b.course_deg, 0.0)
+        direct = GEOD.Direct(b.lat_deg, b.lon_deg, b.course_deg, s)
+        b.lat_deg, b.lon_deg = float(direct["lat2"]), float(direct["lon2"])
+        b.groundspeed_mps = v1
+        return used, v1 <= 0.0
+
+
 class Limits(Protocol):
     def __call__(self) -> tuple[float, float, float, float, float]: ...
 

@@ -44,6 +44,9 @@ ARDUPILOT_PARAMS: tuple[tuple[str, float, int], ...] = (
     ("LAND_ALT_LOW", 1000, INT16),  # [cm]
     ("RTL_ALT", 1500, INT32),  # [cm]
     ("RTL_SPEED", 0, INT16),  # 0 = WPNAV_SPEED [cm/s]
+    ("RTL_CLIMB_MIN", 0, INT16),  # climb before the return [cm] (accepted; not flown)
+    ("RTL_LOIT_TIME", 5000, INT32),  # hover over home before the descent [ms]
+    ("RTL_ALT_FINAL", 0, INT16),  # 0 = land; > 0 hover there [cm]
     ("PLDP_SPEED_DN", 0, REAL32),  # payload-place descent, 0 = LAND_SPEED [cm/s]
     ("PLDP_DELAY", 0, REAL32),  # wait after release [s]
     ("BATT_CAPACITY", 3300, INT32),  # [mAh]; set from the pack at start
@@ -61,9 +64,11 @@ ARDUPILOT_PARAMS: tuple[tuple[str, float, int], ...] = (
 #: PX4 parameters (SI units, as PX4 uses them).
 PX4_PARAMS: tuple[tuple[str, float, int], ...] = (
     ("MAV_SYS_ID", 1, INT32),
-    ("MPC_XY_CRUISE", 5.0, REAL32),  # mission horizontal speed [m/s]
+    ("MPC_XY_CRUISE", 5.0, REAL32),  # mission and RTL horizontal speed [m/s]
+    ("MPC_XY_VEL_MAX", 12.0, REAL32),  # caps MPC_XY_CRUISE [m/s]
     ("MPC_TKO_SPEED", 1.5, REAL32),  # take-off climb [m/s]
     ("MPC_Z_V_AUTO_UP", 3.0, REAL32),  # climb in missions [m/s]
+    ("MPC_Z_VEL_MAX_UP", 3.0, REAL32),  # caps MPC_Z_V_AUTO_UP [m/s]
     ("MPC_Z_V_AUTO_DN", 1.5, REAL32),  # descent in missions [m/s]
     ("MPC_Z_VEL_MAX_DN", 1.5, REAL32),  # caps every descent, missions included [m/s]
     ("MPC_LAND_SPEED", 0.7, REAL32),  # final landing descent [m/s]
@@ -71,7 +76,9 @@ PX4_PARAMS: tuple[tuple[str, float, int], ...] = (
     ("MPC_ACC_HOR", 3.0, REAL32),  # [m/s²]
     ("MPC_ACC_UP_MAX", 4.0, REAL32),  # [m/s²]
     ("MIS_TAKEOFF_ALT", 2.5, REAL32),  # [m]
-    ("RTL_RETURN_ALT", 60.0, REAL32),  # [m]
+    ("RTL_RETURN_ALT", 30.0, REAL32),  # [m]; 30 on the real SIH (firmware default 60)
+    ("RTL_DESCEND_ALT", 10.0, REAL32),  # RTL descends to it, waits RTL_LAND_DELAY [m]
+    ("RTL_LAND_DELAY", 0.0, REAL32),  # [s]; −1 hovers there until told otherwise
     ("COM_DISARM_LAND", 2.0, REAL32),  # disarm this long after landing [s]
     ("BAT1_CAPACITY", -1.0, REAL32),  # [mAh]; set from the pack at start
     ("BAT1_N_CELLS", 3, INT32),

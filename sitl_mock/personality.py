@@ -132,6 +132,16 @@ class Personality(ABC):
         """Return altitude above home [m]."""
 
     @abstractmethod
+    def rtl_over_home(self, v: Any) -> tuple[float, float]:
+        """What an RTL does once over home: (hover this long [s], at this height [m]; the
+        current height when negative), then it lands (an infinite hover never lands)."""
+
+    def after_param_set(self, v: Any, name: str) -> list[tuple[str, str]]:
+        """Parameters the stack changes on its own after ``name`` was set: (name, the text it
+        sends) for each (none by default)."""
+        return []
+
+    @abstractmethod
     def takeoff_mode_done(self, v: Any) -> bool:
         """At the end of a take-off-mode climb: True if the mode ended (else it hovers)."""
 

@@ -83,6 +83,14 @@ def feasibility_error(mission: Sequence[MissionItem]) -> str | None:
     return None
 
 
+#: (speed, its cap, the text PX4 sends when it lowers the speed) of mc_pos_control.
+PX4_SPEED_CAPS = (
+    ("MPC_XY_CRUISE", "MPC_XY_VEL_MAX", "Cruise speed has been constrained by max speed"),
+    ("MPC_Z_V_AUTO_UP", "MPC_Z_VEL_MAX_UP", "Ascent speed has been constrained by max speed"),
+    ("MPC_Z_V_AUTO_DN", "MPC_Z_VEL_MAX_DN", "Descent speed has been constrained by max speed"),
+)
+
+
 def capped_descent_mps(requested_mps: float, cap_mps: float) -> float:
     """A descent speed [m/s] after PX4's MPC_Z_VEL_MAX_DN cap (0 or less: no cap)."""
     return min(requested_mps, cap_mps) if cap_mps > 0 else requested_mps
@@ -237,7 +245,10 @@ class PX4(Personality):
         return vh, v._speed_override_up or v.params["MPC_TKO_SPEED"], dn, ah, az
 
     def limits_rtl(self, v: Any, auto: Limits) -> Limits:
-        return auto
+        # MPC_XY_CRUISE: not the mission's DO_CHANGE_SPEED (real PX4 1.18 SIH came home at
+        # 5 m/s from a cruise at 8)
+        _vh, up, dn, ah, az = auto
+        return min(v.params["MPC_XY_CRUISE"], v.params["MPC_XY_VEL_MAX"]), up, dn, ah, az
 
     def landing_speeds(self, v: Any) -> tuple[float, float, float]:
         p = v.params
@@ -247,6 +258,21 @@ class PX4(Personality):
 
     def rtl_alt_m(self, v: Any) -> float:
         return float(v.params["RTL_RETURN_ALT"])
+
+    def rtl_over_home(self, v: Any) -> tuple[float, float]:
+        delay = float(v.params["RTL_LAND_DELAY"])
+        return (math.inf if delay < 0 else delay), float(v.params["RTL_DESCEND_ALT"])
+
+    def after_param_set(self, v: Any, name: str) -> list[tuple[str, str]]:
+        # mc_pos_control's parameter update: a speed above its cap is lowered to it and saved
+        # (PX4 1.18 MulticopterPositionControl::parameters_update; the real one runs it within
+        # 0.1 s of the change, here at once after the echo)
+        out = []
+        for speed, cap, text in PX4_SPEED_CAPS:
+            if v.params[speed] > v.params[cap]:
+                v.params.set(speed, v.params[cap])
+                out.append((speed, text))
+        return out
 
     def takeoff_mode_done(self, v: Any) -> bool:
         v._set_mode_raw(AUTO_LOITER, reason="takeoff complete")  # AUTO.TAKEOFF ends in LOITER

@@ -269,8 +269,8 @@ class FlightMixin(RecorderMixin, InFlightMixin):
                     statustext=list(snap.statustext[-3:]),
                     soc=soc_now,
                 )
-            # 3. in-flight decisions (go on, RTL, stay, land)
-            acting = not (fl.rtl_sent or fl.stayed or fl.landing or fl.took_over) and snap.armed
+            # 3. in-flight decisions (go on, RTL, stay, land), and the watch after our RTL
+            acting = not (fl.stayed or fl.landing or fl.took_over) and snap.armed
             if acting and row.id not in self.force_task_ids:
                 self._in_flight_rule(
                     fl, now, (seg, within, grounded), (soc_now, self._unavailable_soc()),

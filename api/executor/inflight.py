@@ -28,26 +28,35 @@ is; said once in an event). Every event gives the numbers of every option.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from api.executor.inflight_watch import (
+    WatchMixin,
+    _option_dict,
+    capacity_factor,
+    forecast_anchor,
+    forecast_inputs,
+)
+from planner.drone.power import hover_power_w
 from planner.drone.profile import delivery_profile
 from planner.errors import InfeasibleError
-from planner.safety.flight_meter import FlightMeter, ForecastInputs
+from planner.safety.flight_meter import FlightMeter
 from planner.safety.options import (
     SCREEN_SOC_SLACK,
-    OptionOutcome,
     assess_options,
     choose,
     land_pieces,
     open_options,
     remaining_pieces,
     rtl_pieces,
+    rtl_turn_s,
     stay_pieces,
     voltage_screen,
 )
 from planner.safety.sag_bound import SagBound
-from planner.safety.voltage import VOLTAGE_MARGIN_V, LoadAnchor, load_anchor
+from planner.safety.voltage import VOLTAGE_MARGIN_V
 
 #: Seconds between two voltage checks of the route (and between two re-assessments once
 #: going on was chosen while short) [s] (assumption: the voltage under load moves by less
@@ -67,6 +76,10 @@ class RouteModel:
     pack: Any
     multiplier: float
     margin_v: float = VOLTAGE_MARGIN_V
+    hover_w: float | None = None  # the loaded hover power (an RTL's turn and hold) [W]
+    rtl_at_s: float | None = None  # when our RTL was sent [s]
+    rtl_turn_s: float = 0.0  # the turn its forecast counted then (rtl_turn_s) [s]
+    rtl_scale: float = 1.0  # the SOC consumption ratio then (the plan's progress stops there)
     last_check_s: float = float("-inf")
     last_choice: str | None = None
     stay_at_destination: bool = False
@@ -90,9 +103,10 @@ def route_model(table: Any, row: Any, speed_mps: float, pack: Any) -> RouteModel
     detail = getattr(row, "decision_detail", None)
     mult = float(getattr(detail, "multiplier", 1.0) or 1.0)
     m = model.mission
+    hover = float(hover_power_w(model.airframe, float(row.payload_kg)))
     return RouteModel(
         tuple(prof.segments), float(speed_mps), float(m.cruise_height_m),
-        float(m.vertical_speed_mps), pack, mult,
+        float(m.vertical_speed_mps), pack, mult, hover_w=hover if math.isfinite(hover) else None,
     )  # fmt: skip
 
 
@@ -108,7 +122,7 @@ def flight_meter(rm: RouteModel | None, window_s: float) -> FlightMeter | None:
     )
 
 
-class InFlightMixin:
+class InFlightMixin(WatchMixin):
     """The decision and its commands (mixed into the flight follower)."""
 
     reserve_soc: float
@@ -134,6 +148,15 @@ class InFlightMixin:
         stage = fl.progress.stage
         predicted_end, sigma, margin = projection
         soc_now, unavail = soc
+        if getattr(fl, "rtl_sent", False):  # our RTL under way: the critical step still holds
+            if (
+                rm is not None and rm.rtl_at_s is not None and not grounded
+                and now - rm.last_check_s >= VOLTAGE_CHECK_PERIOD_S
+            ):  # fmt: skip
+                rm.last_check_s = now
+                self._watch_rtl(fl, rm, now, soc, projection, position, scale,
+                                resistance_factor, measured)  # fmt: skip
+            return
         if rm is not None and rm.stay_at_destination:
             # down at the destination (or already climbing away from it: land back)
             if stage == "destination" or (stage == "return" and seg == 4):
@@ -173,8 +196,9 @@ class InFlightMixin:
         kinds = open_options(stage, seg, grounded)
         from_base, to_dest, alt = position
         if "rtl" in kinds:
-            routes["rtl"] = rtl_pieces(rm.segments, from_base or 0.0, alt or 0.0,
-                                       rm.speed_mps, rm.height_m, rm.vertical_mps)  # fmt: skip
+            routes["rtl"] = rtl_pieces(rm.segments, from_base or 0.0, alt or 0.0, rm.speed_mps,
+                                       rm.height_m, rm.vertical_mps, hover_w=rm.hover_w,
+                                       away_mps=rm.speed_mps if seg == 1 else 0.0)  # fmt: skip
         if "stay" in kinds:
             routes["stay"] = stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps)
         if "land" in kinds:
@@ -226,6 +250,10 @@ class InFlightMixin:
             self._emit("rtl", f"{message} (plan said {fl.row.soc_end})", task_id=fl.row.id,
                        decision="RTL", **data)  # fmt: skip
             fl.rtl_sent = True
+            rm.rtl_at_s, rm.rtl_turn_s = now, rtl_turn_s(rm.speed_mps if seg == 1 else 0.0)
+            rm.rtl_scale = scale  # the ratios against the plan, kept for the watch on the way
+            if getattr(fl, "meter", None) is not None:
+                fl.meter.freeze()
             self._command("RTL", self.link.rtl, fl.row.id)
             return
         if best.kind == "land":
@@ -251,58 +279,6 @@ class InFlightMixin:
             rm.choice_message, rm.choice_data = message, data
             self._emit("stay", f"going on to the destination to stay landed there: {message}",
                        task_id=fl.row.id, decision="STAY", **data)  # fmt: skip
-
-    def _watch_stay(
-        self, fl: Any, rm: RouteModel, where: tuple[int, float], soc: tuple[float, float],
-        projection: tuple[float, float, float], position: tuple[float | None, ...],
-        scale: float, resistance_factor: float, measured: tuple[float | None, float | None],
-    ) -> None:  # fmt: skip
-        """On the way to the destination to stay there: the critical step still holds. When
-        the rest of that way is now predicted to reach the cut-off under load, land where it
-        is (as ArduPilot's critical battery action lands whatever the vehicle was doing; until
-        session 12 a stay, once chosen, was never assessed again)."""
-        seg, within = where
-        soc_now, unavail = soc
-        predicted_end, sigma, _margin = projection
-        from_base, _to_dest, alt = position
-        k = fl.k_sigma
-        fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
-        pack, pf, resistance_factor = fi.pack, fi.power_factor, fi.resistance_factor
-        anchor = forecast_anchor(fi, soc_now, measured)
-        routes = {
-            "stay": stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps),
-            "land": land_pieces(rm.segments, seg, alt or 0.0, rm.vertical_mps),
-        }
-        outcomes = assess_options(
-            ("stay", "land"), pack, routes, soc_now, k * sigma, unavail, pf,
-            resistance_factor, self.reserve_soc, None, rm.margin_v, anchor, fi.branches_v,
-        )  # fmt: skip
-        stay = outcomes[0]
-        if stay.voltage is None or not stay.voltage.hit_cutoff:
-            return
-        at = "position unknown" if from_base is None else f"{from_base:.0f} m from base"
-        options = "; ".join(o.describe() for o in outcomes)
-        self._emit(
-            "land",
-            f"on the way to stay at the destination the rest now reaches the cut-off under "
-            f"load: landing where it is, {at}: live estimate SOC {soc_now:.3f}, predicted end "
-            f"{predicted_end:.3f}; options: {options}",
-            task_id=fl.row.id,
-            decision="LAND",
-            soc=soc_now,
-            predicted_end_soc=predicted_end,
-            stage=fl.progress.stage,
-            power_factor=pf,
-            power_factor_source=fi.source,
-            capacity_factor=capacity_factor(rm.pack, pack),
-            resistance_factor=resistance_factor,
-            voltage_anchor_v=None if anchor is None else anchor.delta_v,
-            choice="land",
-            options=[_option_dict(o) for o in outcomes],
-        )
-        rm.stay_at_destination = False
-        fl.landing = True
-        self._command("LAND where it is", self.link.land, fl.row.id)
 
     def _stay(self, fl: Any, where: str, message: str, data: dict[str, Any]) -> None:
         self._emit("stay", f"{where}; {message}: staying (LAND) instead of flying back",
@@ -336,53 +312,3 @@ class InFlightMixin:
                        decision="RTL", **data)  # fmt: skip
             fl.rtl_sent = True
             self._command("RTL", self.link.rtl, fl.row.id)
-
-
-def forecast_inputs(
-    fl: Any, rm: RouteModel, scale: float, resistance_factor: float, soc_now: float,
-    measured: tuple[float | None, float | None],
-) -> ForecastInputs:  # fmt: skip
-    """The voltage forecast's power factor, pack and resistance factor: from the flight's
-    measured energy when the flight has a meter with a current (``fl.meter``,
-    :class:`planner.safety.flight_meter.FlightMeter`), else (and while a sag is being learnt)
-    the learned multiplier × the SOC consumption ratio on the vehicle's pack."""
-    meter: FlightMeter | None = getattr(fl, "meter", None)
-    if meter is None:
-        pf = rm.multiplier * max(scale, 1.0)
-        return ForecastInputs(pf, rm.pack, max(float(resistance_factor), 1.0), "consumption")
-    return meter.inputs(rm.pack, rm.multiplier, scale, resistance_factor, soc_now, *measured)
-
-
-def forecast_anchor(
-    fi: ForecastInputs, soc_now: float, measured: tuple[float | None, float | None]
-) -> LoadAnchor | None:
-    """The load anchor of the newest sample against the forecast's pack and resistance factor
-    (:func:`planner.safety.voltage.load_anchor`). With the sag bound as the resistance factor
-    a credit is not taken: the bound is the largest multiple that sample allows, so a voltage
-    above the model's series drop at it says the bound is loose, not that the vehicle's pack is
-    another (a credit there forecast on the sample's multiple at the lowered SOC, below the
-    sag's: four RTLs of the fault matrix reached the cut-off)."""
-    anchor = load_anchor(fi.pack, soc_now, measured[0], measured[1], fi.resistance_factor)
-    if anchor is not None and fi.source == "sag bound" and anchor.delta_v > 0.0:
-        return None
-    return anchor
-
-
-def capacity_factor(pack: Any, faded: Any) -> float:
-    """How many times faster the forecast's SOC falls on ``faded`` than on ``pack`` [1]."""
-    if faded is pack:
-        return 1.0
-    return float((1.0 - pack.capacity_fade_frac) / (1.0 - faded.capacity_fade_frac))
-
-
-def _option_dict(o: OptionOutcome) -> dict[str, Any]:
-    v = o.voltage
-    return {
-        "kind": o.kind,
-        "soc_end": o.soc_end,
-        "soc_margin": o.soc_margin,
-        "min_voltage_v": None if v is None else v.min_voltage_v,
-        "hit_cutoff": False if v is None else v.hit_cutoff,
-        "safe": o.safe,
-        "score": o.score,
-    }

@@ -186,7 +186,10 @@ class TaskMixin:
             commands=[i.command for i in items],
             speeds_mps=pm.planned_speeds_mps(items),
         )
-        # 6. upload and verify.
+        # 6. the autopilot's own RTL as the in-flight rule forecasts a turn back (speed,
+        # height, no wait over home), then upload and verify.
+        if self.set_params:
+            self._set_rtl_params(row, speed)
         got = self._upload(items, row.id)
         read_back = pm.planned_speeds_mps(got)
         self._emit(
@@ -223,6 +226,15 @@ class TaskMixin:
             outcome=outcome,
         )
         return []
+
+    def _set_rtl_params(self, row: Any, speed_mps: float) -> None:
+        """:func:`planner.mission.rtl_params` for this task, set (and read back) unless this
+        execution already set those values."""
+        height = float(row.cruise_alt_m or self.config.cruise_height_m)  # as the mission's
+        wanted = pm.rtl_params(self.autopilot or "", float(speed_mps), height)
+        todo = {n: v for n, v in wanted.items() if self.changed_params.get(n, (0.0, None))[1] != v}
+        if todo:
+            self._apply_params(todo, task_id=row.id)
 
     def _upload(self, items: list[Any], task_id: Any) -> list[Any]:
         """Upload and verify; a rejection is retried after a pause (PX4 answered ERROR once

@@ -120,6 +120,15 @@ class CommandFailed(LinkError):
 PARAM_ROUNDS = 4
 
 
+#: Vehicle seconds between the last PARAM_SET and reading the values back [s] (assumption:
+#: PX4's mc_pos_control runs its parameter update within 0.1 s of a change; 10x that).
+PARAM_SETTLE_S = 1.0
+
+
+class ParamNotHeld(ParamError):
+    """A parameter read back after :data:`PARAM_SETTLE_S` is not the value set."""
+
+
 def _retry(fn: Callable[[], Any]) -> Any:
     # ParamError too: PX4 streams PARAM_VALUE while it boots, and an old value of the same
     # name can arrive after our PARAM_SET and before its echo.
@@ -165,8 +174,9 @@ class VehicleMixin:
             )
             raise err from exc
 
-    def _apply_params(self, wanted: dict[str, float]) -> None:
-        """Set each parameter, remembering the vehicle's value first (restored at the end)."""
+    def _apply_params(self, wanted: dict[str, float], task_id: Any = None) -> None:
+        """Set each parameter in order, remembering the vehicle's value first (restored at the
+        end), then read them back after :data:`PARAM_SETTLE_S` (:meth:`_verify_params`)."""
         for name, value in wanted.items():
             try:
                 old = float(_retry(lambda n=name: self.link.get_param(n)))
@@ -184,7 +194,34 @@ class VehicleMixin:
                 self.changed_params[name] = (old, float(got))
             else:
                 self.changed_params[name] = (self.changed_params[name][0], float(got))
-            self._emit("params", f"{name} = {got:g} (was {old:g})", name=name, value=got, was=old)
+            self._emit("params", f"{name} = {got:g} (was {old:g})", task_id=task_id, name=name,
+                       value=got, was=old)  # fmt: skip
+        self._verify_params(wanted, task_id)
+
+    def _verify_params(self, wanted: dict[str, float], task_id: Any = None) -> None:
+        """Read back, :data:`PARAM_SETTLE_S` after the last set, every parameter this call set:
+        an autopilot may lower one after echoing it (PX4's position controller caps its mission
+        descent at ``MPC_Z_VEL_MAX_DN`` and saves that). A value not kept raises
+        :class:`ParamNotHeld` (the execution fails on the ground: the plan's speeds are not
+        what the vehicle would fly)."""
+        names = [n for n in wanted if n in self.changed_params]
+        if not names:
+            return
+        self._wait_link_s(PARAM_SETTLE_S)  # type: ignore[attr-defined]
+        off = {}
+        for name in names:
+            got = float(_retry(lambda n=name: self.link.get_param(n)))
+            if not convert.floats_close(got, float(wanted[name]), rel=1e-6, abs_=1e-6):
+                off[name] = got
+        if off:
+            said = ", ".join(f"{n} = {off[n]:g} (set {wanted[n]:g})" for n in off)
+            texts = self._texts.since(self.link.now_s() - 10.0 * PARAM_SETTLE_S)
+            self._emit("params_not_kept", f"the vehicle did not keep {said}", task_id=task_id,
+                       decision="NO-GO", not_kept=off, statustext=texts)  # fmt: skip
+            raise ParamNotHeld(
+                f"the vehicle did not keep {said}: the plan's speeds and its RTL forecast "
+                "assume the values set; not flying"
+            )
 
     def _restore_params(self) -> None:
         """Put back every parameter this execution changed (best effort, each reported)."""

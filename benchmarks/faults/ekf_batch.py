@@ -223,6 +223,23 @@ class BatchExecutorEkf:
         self._dr = np.where(a, self._dr, old[3])
         self._rc = tuple(np.where(a, new, prev) for new, prev in zip(self._rc, old[4], strict=True))
 
+    def take(self, idx: np.ndarray) -> BatchExecutorEkf:
+        """A copy of the filters ``idx`` as they are now (every per-filter array sliced; the
+        update is element by element, so each runs on as it would in the whole batch)."""
+        out = object.__new__(type(self))
+        n = self.x.shape[0]
+        for name, val in self.__dict__.items():
+            if isinstance(val, np.ndarray) and val.ndim and val.shape[0] == n:
+                val = val[idx].copy()
+            elif (
+                isinstance(val, tuple)
+                and val
+                and all(isinstance(a, np.ndarray) and a.ndim and a.shape[0] == n for a in val)
+            ):
+                val = tuple(a[idx].copy() for a in val)
+            setattr(out, name, val)
+        return out
+
     def clone_soc(self) -> None:
         """What-if (stochastic cloning): freeze a copy of the SOC with its covariance, so that
         :meth:`delta_since_clone` gives the SOC_eff drop since now with the σ of the difference

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
 
@@ -47,11 +47,12 @@ from api.executor.projection import (
     projection_sigma,
     route_plan,
 )
+from benchmarks.faults.rtl_route import rtl_route, rtl_where
 from benchmarks.faults.scenario import UNSAFE_BELOW, fly
 from planner import mission as pm
 from planner.drone.profile import delivery_profile
 from planner.safety import resistance_from_state
-from planner.safety.options import land_pieces, rtl_pieces, stay_pieces
+from planner.safety.options import land_pieces, stay_pieces
 
 #: The executor's default arrival radius (``api.executor.runner.BASE_RADIUS_M``) [m].
 ARRIVE_RADIUS_M = 10.0
@@ -149,6 +150,7 @@ class Action:
     alt_m: float
     message: str
     within: float = 0.0
+    after_rtl: bool = False  # a land by the watch after our RTL (benchmarks.faults.watch)
 
 
 def holds(a: Action | None) -> bool:
@@ -162,12 +164,17 @@ def holds(a: Action | None) -> bool:
 
 def follow(
     table: Any, ex: Any, dec: Any, w: float, d: float, speed: float, trace: Trace, k: int,
-    length: int, count_soc: float, reserve: float,
+    length: int, count_soc: float, reserve: float, rtl_route: list[Any] | None = None,
 ) -> Action | None:  # fmt: skip
     """The executor's in-flight loop over set ``k``'s flight, one pass per second of its first
     ``length`` (the flight, or up to the truth's cut-off): progress from the position every
     second, the estimate as last fed (a battery-telemetry gap leaves it stale, as in the
-    executor, whose loop goes on reading position and heartbeat)."""
+    executor, whose loop goes on reading position and heartbeat).
+
+    ``rtl_route``: the flight is the one an RTL changed (``trace`` its telemetry,
+    :mod:`benchmarks.faults.watch`): after the RTL the positions are along these pieces and
+    the loop goes on into the rule's watch; its land is returned (``after_rtl``), else the
+    RTL."""
     mission = table.model.mission
     config = pm.DeliveryConfig(
         cruise_height_m=mission.cruise_height_m, vertical_speed_mps=mission.vertical_speed_mps
@@ -193,11 +200,17 @@ def follow(
     soc_c, charge = trace.soc[k].tolist(), trace.charge_as[k].tolist()
     saved = (ex._estimator, getattr(ex, "_flight", None), getattr(ex, "_count_soc", None))
     ex._count_soc = count_soc
+    turned: Action | None = None  # our RTL, when the loop goes on past it
     try:
         last = -1  # the last column with a battery sample
         for c in range(length):
             now = float(c + 1)
             from_base, alt, grounded = _where(bounds, now, d, plan.height_m)
+            if turned is not None and rtl_route is not None:  # along the RTL route
+                from_base, alt, grounded = rtl_where(
+                    rtl_route, float(c - turned.col), turned.from_base_m, turned.alt_m, speed,
+                    mission.vertical_speed_mps, plan.height_m,
+                )  # fmt: skip
             to_dest = abs(d - from_base)
             # position and height keep coming in a battery-telemetry gap
             seg, within = fl.progress.update(now, None, from_base, to_dest, alt, grounded)
@@ -232,12 +245,18 @@ def follow(
                 (predicted_end, sigma, margin), (from_base, to_dest, alt), scale, rf,
                 (v_meas[last], i_meas[last]),
             )  # fmt: skip
+            if turned is not None and fl.landing:  # the watch after our RTL landed it
+                return Action("land", c, seg, from_base, alt, host.events[-1][1], within, True)
+            if rtl_route is not None and fl.rtl_sent and not fl.landing:
+                if turned is None:
+                    turned = Action("rtl", c, seg, from_base, alt, host.events[-1][1], within)
+                continue
             if fl.rtl_sent or fl.stayed or fl.landing:
                 kind = "rtl" if fl.rtl_sent else ("land" if fl.landing else "stay")
                 return Action(kind, c, seg, from_base, alt, host.events[-1][1], within)
     finally:
         ex._estimator, ex._flight, ex._count_soc = saved
-    return None
+    return turned
 
 
 def _steps(power_w: float, duration_s: float) -> np.ndarray:
@@ -250,10 +269,11 @@ def changed_profile(
     """The flight the vehicle flies after ``act`` (1 s steps, the truth's power profile)."""
     m = table.model
     segs = delivery_profile(m.airframe, w, d, speed, m.mission).segments
-    h, vv = m.mission.cruise_height_m, m.mission.vertical_speed_mps
+    vv = m.mission.vertical_speed_mps
     flown = power[: act.col + 1]
-    if act.kind == "rtl":  # back with the parcel: climb if below cruise, cruise, descend
-        pieces = rtl_pieces(segs, act.from_base_m, act.alt_m, speed, h, vv)
+    if act.kind == "rtl":  # back with the parcel: turn, climb if below cruise, cruise, hold,
+        # descend (as the autopilot flies it with planner.mission.rtl_params)
+        pieces = rtl_route(table, w, d, speed, act)
     elif act.kind == "land":  # down where it is, from the height reached
         pieces = land_pieces(segs, act.seg, act.alt_m, vv)
     else:  # stay: landed at the destination, or land back on it from the height reached
@@ -264,12 +284,17 @@ def changed_profile(
 @dataclass
 class Judged:
     """The rule on the flights ``idx``: ``actions`` (None: flown as planned) and, for those
-    changed, the truth's cut-off and SOC_eff at landing on the changed flight."""
+    changed, the truth's cut-off and SOC_eff at landing on the changed flight; ``profiles``
+    their power profiles (by position in ``idx``, in the order flown), ``flown`` the truth on
+    them, ``refly(sel, rows)`` the truth (cut, end) of flights ``sel`` on profiles ``rows``."""
 
     idx: np.ndarray
     actions: list[Action | None]
     cut: np.ndarray
     end: np.ndarray
+    profiles: dict[int, np.ndarray] = field(default_factory=dict)
+    flown: Any = None
+    refly: Any = None
 
 
 def judge(
@@ -314,7 +339,19 @@ def judge(
         sel = idx[changed]
         f = fly(truth.take(sel), packs, p, new_len, fault_step[sel], power_factor, 0)
         cut[changed], end[changed] = f.cut, f.end
-    return Judged(idx, actions, cut, end)
+
+    def refly(flights: np.ndarray, profiles: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        n = np.array([r.size for r in profiles])
+        q = np.zeros((len(profiles), int(n.max())))
+        for j, r in enumerate(profiles):
+            q[j, : r.size] = r
+        g = fly(truth.take(flights), packs, q, n, fault_step[flights], power_factor, 0)
+        return g.cut, g.end
+
+    jd = Judged(idx, actions, cut, end, refly=refly)
+    if changed:
+        jd.profiles, jd.flown = dict(zip(changed, rows, strict=True)), f
+    return jd
 
 
 def count_rule(
@@ -335,6 +372,7 @@ def count_rule(
             end_k = float(jd.end[j])
             c[a.kind] += 1
             c["obs_" + a.kind] += int(obs_a[k])
+            c["rtl_then_land"] += int(a.after_rtl)
         c["ifr_unsafe"] += int(unsafe)
         c["ifr_obs_unsafe"] += int(unsafe and obs_a[k])
         row = rows.get(int(k))

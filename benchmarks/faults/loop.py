@@ -53,6 +53,7 @@ from benchmarks.faults.scenario import (
     fly,
     truth_packs,
 )
+from benchmarks.faults.watch import RtlWatch, rewatch
 from planner.battery import BatteryState
 from planner.schedule import as_cost_model, go_no_go
 
@@ -151,10 +152,24 @@ def decide(
     return bool(dec.go), speed, delta, str(dec.reason), dec
 
 
+def _rewatch(
+    ctx: Ctx, ex: list[Any], decs: list[Any], flights: tuple[np.ndarray, ...], trace: Any,
+    jd: Any, count_soc: list[float | None] | None, watch: RtlWatch, c: dict[str, Any],
+) -> None:  # fmt: skip
+    """The watch after each RTL of ``jd`` (:mod:`benchmarks.faults.watch`); ``count_soc``:
+    the charge count at take-off per flight (None: each executor's own)."""
+    counts = count_soc if count_soc is not None else [getattr(e, "_count_soc", None) for e in ex]
+    rewatch(ctx.table, ex, decs, flights, trace, jd, counts, RESERVE, watch)
+    c["rtl_rewatch_differs"] += watch.mismatched
+    c["rtl_land_needed"] += watch.needed
+    c["rtl_land_needless"] += watch.needless
+
+
 def _new_counts() -> dict[str, int]:
     keys = ("decisions", "go", "unsafe", "false_no_go", "obs_decisions", "obs_unsafe",
             "obs_false_no_go", "est_n", "est_in_2sigma", "ifr_unsafe", "ifr_obs_unsafe",
-            "rtl", "stay", "land", "obs_rtl", "obs_stay", "obs_land", "held")  # fmt: skip
+            "rtl", "stay", "land", "obs_rtl", "obs_stay", "obs_land", "held", "rtl_then_land",
+            "rtl_rewatch_differs", "rtl_land_needed", "rtl_land_needless")  # fmt: skip
     return dict.fromkeys(keys, 0)
 
 
@@ -262,6 +277,7 @@ def run_kind(
                     rows[int(k)] = log[-1]
             if rule == "safe" and task == 1:  # the second flight, and the rule on it
                 flown2 = go & ~crashed & ~held
+                ekf_off = ekf.take(np.arange(n))  # at take-off (the watch after an RTL)
                 trace = feed_second(ekf, ctx.sensor, second, lengths, stop2, flown2, ns, rng2)
                 for j in (0, 1):
                     idx = np.flatnonzero(flown2 & (pack_of == j))
@@ -280,6 +296,8 @@ def run_kind(
                         fault.power_factor,
                         RESERVE,
                     )
+                    watch = RtlWatch(ekf_off, ctx.sensor, ns, np.random.default_rng(seed + 3))
+                    _rewatch(ctx, ex, decs, (w, d, speed, lengths), trace, jd, None, watch, c)
                     count_rule(c, jd, cut, end, obs_mask, rows)
                 c["held"] += int(np.sum(go & ~crashed & held))
             if task == 1:
@@ -292,6 +310,7 @@ def run_kind(
             flights = (w, d, speed)
             trace = Trace.empty(n, int(lengths.max())) if rule == "safe" else None
             count1 = [float(x) for x in est.soc]  # the charge count starts at take-off
+            ekf_off = ekf.take(np.arange(n))  # at take-off (the watch after an RTL)
             feed_flight(
                 ekf,
                 ctx.sensor,
@@ -324,6 +343,12 @@ def run_kind(
                     fault.power_factor,
                     RESERVE,
                 )
+                blackout = None
+                if fault.blackout_s > 0:
+                    blackout = (np.round(fault.at_frac * fl.lengths), float(fault.blackout_s))
+                watch = RtlWatch(ekf_off, ctx.sensor, ns, np.random.default_rng(seed + 2),
+                                 blackout)  # fmt: skip
+                _rewatch(ctx, ex, decs, (w, d, speed, lengths), trace, jd, count1, watch, c)
                 count_rule(c, jd, cut, end, obs_mask, rows)
                 held[idx] = [holds(a) for a in jd.actions]
             new = fl.final

@@ -78,8 +78,10 @@ from planner.mission.params import (
     DELIVERY_PARAMS,
     DISARM_DELAY_MARGIN_S,
     MIS_OPTIONS_CONTINUE_AFTER_LAND,
+    PX4_CAPS,
     delivery_params,
     descent_speed_mps,
+    rtl_params,
 )
 from planner.mission.qgc import (
     from_qgc_wpl,
@@ -109,6 +111,7 @@ __all__ = [
     "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT",
     "MAV_FRAME_MISSION",
     "MIS_OPTIONS_CONTINUE_AFTER_LAND",
+    "PX4_CAPS",
     "SPEED_TYPE_CLIMB_SPEED",
     "SPEED_TYPE_GROUNDSPEED",
     "Autopilot",
@@ -124,6 +127,7 @@ __all__ = [
     "offset_position",
     "plan_json",
     "planned_speeds_mps",
+    "rtl_params",
     "to_qgc_plan",
     "to_qgc_wpl",
 ]

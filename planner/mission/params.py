@@ -40,17 +40,30 @@ DELIVERY_PARAMS: dict[str, dict[str, tuple[float, str, str]]] = {
             "+ DISARM_DELAY_MARGIN_S, see delivery_params",
         ),
     },
+    # PX4: the caps first. mc_pos_control's parameter update lowers MPC_Z_V_AUTO_DN to
+    # MPC_Z_VEL_MAX_DN (and MPC_Z_V_AUTO_UP to MPC_Z_VEL_MAX_UP) and saves it, whenever it runs
+    # between the two sets: a real PX4 1.18 SIH kept a 1.5 m/s descent once in three runs
+    # with the speed set before its cap. Set in this order (dicts keep it).
     "px4": {
+        "MPC_Z_VEL_MAX_DN": (
+            3.0,
+            "m/s",
+            "PX4 caps every descent at this (default 1.5 m/s); >= the descent speeds below, "
+            "set before them",
+        ),
         "MPC_TKO_SPEED": (3.0, "m/s", "PX4 mc_pos_control; 3 m/s climb of the paper"),
         "MPC_Z_V_AUTO_UP": (3.0, "m/s", "PX4 mission climb speed; 3 m/s"),
         "MPC_Z_V_AUTO_DN": (3.0, "m/s", "PX4 mission descent speed; 3 m/s (assumption)"),
         "MPC_LAND_SPEED": (3.0, "m/s", "PX4 final landing descent; 3 m/s (assumption)"),
-        "MPC_Z_VEL_MAX_DN": (
-            3.0,
-            "m/s",
-            "PX4 caps every descent at this (default 1.5 m/s); >= the descent speeds above",
-        ),
     },
+}
+
+#: The caps a real PX4 enforces on the parameters above by lowering them (mc_pos_control
+#: ``parameters_update``): each capped parameter must be set after its cap.
+PX4_CAPS: dict[str, str] = {
+    "MPC_Z_V_AUTO_DN": "MPC_Z_VEL_MAX_DN",
+    "MPC_Z_V_AUTO_UP": "MPC_Z_VEL_MAX_UP",
+    "MPC_XY_CRUISE": "MPC_XY_VEL_MAX",
 }
 
 
@@ -117,3 +130,55 @@ def delivery_params(
             )
         out["DISARM_DELAY"] = current if current == 0 or current >= need else need
     return out
+
+
+#: ArduCopter ``RTL_SPEED`` is an AP_Int16 in cm/s; its documented range is 0-2000.
+ARDUPILOT_RTL_SPEED_MAX_MPS = 20.0
+
+
+def rtl_params(autopilot: str, speed_mps: float, cruise_height_m: float) -> dict[str, float]:
+    """Parameters that make the autopilot's own RTL fly what the in-flight rule forecasts for
+    a turn back (:func:`planner.safety.options.rtl_pieces`): home at the task's speed and
+    cruise height, and down there without waiting (name → value in wire units).
+
+    Without them the real autopilots fly their own RTL: ArduCopter 4.7 SITL came home at
+    ``WPNAV_SPEED`` (10 m/s) from a cruise at 8 m/s, hovered ``RTL_LOIT_TIME`` (5 s) over
+    home; PX4 1.18 SIH at ``MPC_XY_CRUISE`` (5 m/s), which made the loaded cruise back 1.6x
+    as long as the rule's forecast; PX4's ``RTL_RETURN_ALT`` (firmware default 60 m) above
+    the cruise height adds a climb the forecast does not have, and ``RTL_LAND_DELAY`` −1
+    would hover over home forever.
+
+    Parameters
+    ----------
+    autopilot : {"ardupilot", "px4"}
+    speed_mps : the task's cruise speed [m/s]
+    cruise_height_m : its cruise height above home [m]
+
+    Examples
+    --------
+    >>> rtl_params("ardupilot", 8.0, 40.0)["RTL_SPEED"]
+    800.0
+    >>> rtl_params("px4", 8.0, 40.0)["MPC_XY_CRUISE"]
+    8.0
+    """
+    check_autopilot(autopilot)
+    require_non_negative("speed_mps", speed_mps)
+    require_non_negative("cruise_height_m", cruise_height_m)
+    if autopilot == "ardupilot":
+        if speed_mps > ARDUPILOT_RTL_SPEED_MAX_MPS:
+            raise ParameterError(
+                f"speed_mps {speed_mps:g} is above ArduCopter's RTL_SPEED range "
+                f"(at most {ARDUPILOT_RTL_SPEED_MAX_MPS:g} m/s)"
+            )
+        return {
+            "RTL_SPEED": float(round(speed_mps * 100.0)),  # cm/s (0 would be WPNAV_SPEED)
+            "RTL_ALT": float(round(cruise_height_m * 100.0)),  # cm; higher returns as it is
+            "RTL_CLIMB_MIN": 0.0,  # no extra climb before the return
+            "RTL_LOIT_TIME": 0.0,  # ms over home before the descent
+            "RTL_ALT_FINAL": 0.0,  # land (a positive value hovers there)
+        }
+    return {
+        "MPC_XY_CRUISE": float(speed_mps),  # PX4's RTL flies home at it (no RTL speed)
+        "RTL_RETURN_ALT": float(cruise_height_m),  # m; higher returns as it is
+        "RTL_LAND_DELAY": 0.0,  # s over RTL_DESCEND_ALT before landing (−1: never)
+    }

@@ -104,6 +104,14 @@ class FlightMeter:
     _energy: deque[tuple[float, float, float]] = field(default_factory=deque)
     _rf: deque[tuple[float, float]] = field(default_factory=deque)
     sag: SagBound | None = None
+    #: the power ratio kept by :meth:`freeze` (the flight left its plan), and whether it is
+    frozen: tuple[bool, float | None] = (False, None)
+
+    def freeze(self) -> None:
+        """Keep the power ratio as it is now: the flight has left its planned route (an RTL),
+        so its planned energy fraction no longer says what the vehicle should have spent. The
+        resistance factor's history and the sag bound go on with the samples."""
+        self.frozen = (True, self.power_ratio())
 
     def add(
         self,
@@ -145,7 +153,10 @@ class FlightMeter:
 
     def power_ratio(self) -> float | None:
         """Measured / planned battery energy so far on the nominal model (whole flight and
-        the recent window, the larger; ≥ 1), or None (no current, too little flown)."""
+        the recent window, the larger; ≥ 1), or None (no current, too little flown); once
+        frozen, the ratio then."""
+        if self.frozen[0]:
+            return self.frozen[1]
         if not self.have_current or self.planned_battery_j <= 0.0:
             return None
         f = self.frac

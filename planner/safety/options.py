@@ -79,6 +79,8 @@ __all__ = [
     "open_options",
     "remaining_pieces",
     "rtl_pieces",
+    "rtl_rest_pieces",
+    "rtl_turn_s",
     "stay_pieces",
     "voltage_screen",
 ]
@@ -87,6 +89,17 @@ __all__ = [
 #: (assumption: five times the estimate's typical σ; the ECM runs whenever the screen is not
 #: certain).
 SCREEN_SOC_SLACK = 0.05
+
+#: The effective acceleration of an RTL's turn back and stop over home [m/s²] (assumption,
+#: below what the real autopilots showed: from a cruise at 8 and 11 m/s, 200 m out, real
+#: ArduCopter 4.7 SITL arrived over home 8.9 and 11.5 s later than the distance at that speed
+#: takes, real PX4 1.18 SIH 12.6 and 17.5 s later: 2.5·v/a with a = 2.2-2.4 and 1.6 m/s²;
+#: tests/conformance/test_rtl.py).
+RTL_TURN_ACCEL_MPS2 = 1.5
+#: Over home before and during the descent beyond ``height / vertical speed`` [s]
+#: (assumption: ArduCopter with ``RTL_LOIT_TIME`` 0 held 3.5 s before descending and slowed
+#: to ``LAND_SPEED`` for the last 10 m, 2 s more; PX4 1.3 s in all).
+RTL_HOLD_S = 6.0
 
 #: Words of each option in events.
 OPTION_WORDS = {
@@ -113,6 +126,14 @@ def remaining_pieces(segments: Sequence[object], seg: int, within: float) -> lis
     return [p for p in out if p.duration_s > 0.0]
 
 
+def rtl_turn_s(away_mps: float) -> float:
+    """The time an RTL loses to turning back from ``away_mps`` [m/s] away from base and to
+    stopping over home: 2.5·v / :data:`RTL_TURN_ACCEL_MPS2` (braking v/a, accelerating back
+    to v past the point of the command v/a, braking over home v/(2a), at a constant
+    acceleration a) [s]."""
+    return 2.5 * max(float(away_mps), 0.0) / RTL_TURN_ACCEL_MPS2
+
+
 def rtl_pieces(
     segments: Sequence[object],
     from_base_m: float,
@@ -120,16 +141,56 @@ def rtl_pieces(
     speed_mps: float,
     height_m: float,
     vertical_mps: float,
+    *,
+    away_mps: float = 0.0,
+    hover_w: float | None = None,
 ) -> list[Piece]:
-    """Back to base now with the parcel: the loaded climb to ``height_m`` from ``alt_m``,
-    the loaded cruise over ``from_base_m`` at ``speed_mps``, the loaded descent."""
+    """Back to base now with the parcel, as the autopilot's RTL flies it with
+    :func:`planner.mission.rtl_params` set: the turn (:func:`rtl_turn_s` from ``away_mps``,
+    the speed away from base: the cruise speed in the cruise out, else 0) at the loaded
+    hover power ``hover_w`` [W] (None: the loaded climb's, more), the loaded climb to
+    ``height_m`` from ``alt_m``, the loaded cruise over ``from_base_m`` at ``speed_mps``, the
+    hold over home (:data:`RTL_HOLD_S`, hover power) and the loaded descent."""
     climb, cruise, land = segments[0], segments[1], segments[2]
+    hover = float(getattr(climb, "power_w")) if hover_w is None else float(hover_w)  # noqa: B009
     out = [
+        Piece("rtl_turn", hover, rtl_turn_s(away_mps)),
         _piece(climb, max(height_m - alt_m, 0.0) / vertical_mps, "rtl_climb"),
         _piece(cruise, max(from_base_m, 0.0) / speed_mps, "rtl_cruise"),
+        Piece("rtl_hold", hover, RTL_HOLD_S),
         _piece(land, height_m / vertical_mps, "rtl_descent"),
     ]
     return [p for p in out if p.duration_s > 0.0]
+
+
+def rtl_rest_pieces(
+    segments: Sequence[object],
+    from_base_m: float,
+    alt_m: float,
+    speed_mps: float,
+    height_m: float,
+    vertical_mps: float,
+    *,
+    turn_left_s: float,
+    over_home: bool,
+    hover_w: float | None = None,
+) -> list[Piece]:
+    """The rest of an RTL under way, from where the vehicle is: ``turn_left_s`` [s] of the
+    turn still to go (hover power), then :func:`rtl_pieces` from there; over home and below
+    the cruise height (``over_home``: the descent has begun) only the hold and the descent
+    from ``alt_m`` (the hold counted again: the autopilot may still be in it)."""
+    hover = float(getattr(segments[0], "power_w")) if hover_w is None else float(hover_w)  # noqa: B009
+    if over_home and alt_m < height_m - 1.0:
+        out = [
+            Piece("rtl_hold", hover, RTL_HOLD_S),
+            _piece(segments[2], max(alt_m, 0.0) / vertical_mps, "rtl_descent"),
+        ]
+        return [p for p in out if p.duration_s > 0.0]
+    rest = rtl_pieces(segments, from_base_m, alt_m, speed_mps, height_m, vertical_mps,
+                      hover_w=hover)  # fmt: skip
+    if turn_left_s > 0.0:
+        rest = [Piece("rtl_turn", hover, float(turn_left_s)), *rest]
+    return rest
 
 
 def stay_pieces(

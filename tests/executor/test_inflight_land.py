@@ -163,3 +163,51 @@ def test_the_forecast_takes_no_credit_against_the_sag_bound() -> None:
     for fi in (power, bounded):
         charge = forecast_anchor(fi, s, (low, i))
         assert charge is not None and charge.delta_v < 0.0
+
+
+def test_on_the_way_back_after_our_rtl_a_cut_off_ahead_lands_where_it_is() -> None:
+    # After our RTL the rest of the return is forecast again every VOLTAGE_CHECK_PERIOD_S (the
+    # turn still to go, the cruise back from where the vehicle is, the hold over home, the
+    # descent, all with the parcel); when it now reaches the cut-off under load the vehicle
+    # lands where it is. 250 m out, 40 m up, at SOC 0.60, 5 s after the RTL: on the nominal
+    # pack the rest is clear; on the R ×4 pack of the first test it reaches the cut-off.
+    from api.executor.inflight import VOLTAGE_CHECK_PERIOD_S
+
+    model = DroneModel.default()
+    where, soc, projection = (1, 0.5, False), (0.60, 0.0), (0.40, 0.01, 0.28)
+    position = (250.0, 250.0, 40.0)
+
+    def returning() -> tuple[_Host, Any]:
+        host, fl = _Host(), _flight(model)
+        fl.rtl_sent = True
+        fl.route.rtl_at_s, fl.route.rtl_turn_s = 95.0, 13.3
+        fl.route.last_check_s = 95.0
+        return host, fl
+
+    host, fl = returning()
+    InFlightMixin._in_flight_rule(host, fl, 105.0, where, soc, projection, position, 1.0, 1.0)
+    assert host.events == [] and host.commands == [] and not fl.landing
+    host, fl = returning()
+    InFlightMixin._in_flight_rule(host, fl, 100.0, where, soc, projection, position, 1.0, 4.0)
+    assert host.events == [] and not fl.landing  # not due yet
+    grounded = (where[0], where[1], True)
+    InFlightMixin._in_flight_rule(host, fl, 105.0, grounded, soc, projection, position, 1.0, 4.0)
+    assert host.events == [] and not fl.landing  # down: nothing to watch
+    InFlightMixin._in_flight_rule(
+        host, fl, 95.0 + VOLTAGE_CHECK_PERIOD_S, where, soc, projection, position, 1.0, 4.0
+    )
+    assert [e[0] for e in host.events] == ["land"], host.events
+    _kind, message, data = host.events[0]
+    assert message.startswith(
+        "on the way back (RTL) the rest now reaches the cut-off under load: landing where it "
+        "is, 250 m from base"
+    )
+    assert data["after_rtl"] is True and data["decision"] == "LAND"
+    opts = {o["kind"]: o for o in data["options"]}
+    assert opts["rtl"]["hit_cutoff"] and not opts["land"]["hit_cutoff"]
+    assert fl.landing and host.commands == ["LAND where it is", "land"]
+    # never an RTL again, whatever the projection says: the rule only watches it
+    host, fl = returning()
+    short = (0.05, 0.01, -0.5)
+    InFlightMixin._in_flight_rule(host, fl, 96.0, where, soc, short, position, 1.0, 1.0)
+    assert host.commands == []

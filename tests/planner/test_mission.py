@@ -123,6 +123,31 @@ def test_delivery_params_hold_the_dwell_or_refuse_it() -> None:
     assert m.descent_speed_mps("ardupilot") == 3.0
 
 
+def test_px4_caps_are_set_before_the_speeds_they_cap() -> None:
+    # A real PX4 lowers a speed above its cap (and saves it) whenever its position controller
+    # updates between the two PARAM_SETs: the order of delivery_params and rtl_params, as
+    # set one after another, must put every cap first (or leave it to the vehicle).
+    order = [*m.delivery_params("px4"), *m.rtl_params("px4", 8.0, 40.0)]
+    for speed, cap in m.PX4_CAPS.items():
+        if speed in order and cap in order:
+            assert order.index(cap) < order.index(speed), (speed, cap)
+    assert order.index("MPC_Z_VEL_MAX_DN") < order.index("MPC_Z_V_AUTO_DN")
+
+
+def test_rtl_params_fly_the_task_speed_and_height_without_a_wait() -> None:
+    ap = m.rtl_params("ardupilot", 8.25, 40.0)
+    # wire units: cm/s, cm, ms; the RTL ends in a landing (RTL_ALT_FINAL 0)
+    assert ap == {"RTL_SPEED": 825.0, "RTL_ALT": 4000.0, "RTL_CLIMB_MIN": 0.0,
+                  "RTL_LOIT_TIME": 0.0, "RTL_ALT_FINAL": 0.0}  # fmt: skip
+    assert m.rtl_params("px4", 8.25, 40.0) == {
+        "MPC_XY_CRUISE": 8.25, "RTL_RETURN_ALT": 40.0, "RTL_LAND_DELAY": 0.0
+    }  # fmt: skip
+    with pytest.raises(ParameterError, match="RTL_SPEED"):
+        m.rtl_params("ardupilot", 21.0, 40.0)
+    with pytest.raises(ParameterError, match="speed_mps"):
+        m.rtl_params("px4", -1.0, 40.0)
+
+
 @pytest.mark.parametrize("bearing", [0.0, 90.0, 215.0])
 def test_destination_by_bearing_is_geodesic(bearing: float) -> None:
     items = m.build_delivery_mission(_task(distance_m=900.0, bearing_deg=bearing), BASE, "px4")

@@ -17,9 +17,12 @@ import numpy as np
 import pytest
 
 from planner.battery import simulate_power
+from planner.drone.power import hover_power_w
 from planner.drone.profile import delivery_profile
 from planner.safety import SafetyInputs, SafetyPolicy, inputs_from_state, resistance_from_state
 from planner.safety.options import (
+    RTL_HOLD_S,
+    RTL_TURN_ACCEL_MPS2,
     OptionOutcome,
     assess_options,
     choose,
@@ -27,6 +30,7 @@ from planner.safety.options import (
     open_options,
     remaining_pieces,
     rtl_pieces,
+    rtl_rest_pieces,
     stay_pieces,
     voltage_screen,
 )
@@ -169,11 +173,38 @@ def test_options_turn_back_go_on_or_stay(model: Any) -> None:
     assert land_out[0].duration_s == pytest.approx(h / vv)
     assert land_back[0].duration_s == pytest.approx(20.0 / vv)
     assert land_pieces(segs, 0, 0.0, vv) == []
-    # the RTL route is flown with the parcel: the loaded cruise power over the way back
-    rtl = rtl_pieces(segs, 900.0, h, v, h, vv)
-    assert [p.name for p in rtl] == ["rtl_cruise", "rtl_descent"]
-    assert rtl[0].power_w == segs[1].power_w > segs[5].power_w
-    assert rtl[0].duration_s == pytest.approx(112.5)
+    # the RTL route is flown with the parcel: the loaded cruise power over the way back; the
+    # turn from the cruise out (braking, back past the point, stopping over home: 2.5·v/a)
+    # and the hold over home at the loaded hover power
+    hover = float(hover_power_w(model.airframe, w))
+    rtl = rtl_pieces(segs, 900.0, h, v, h, vv, away_mps=v, hover_w=hover)
+    assert [p.name for p in rtl] == [
+        "rtl_turn", "rtl_cruise", "rtl_hold", "rtl_descent"
+    ]  # fmt: skip
+    turn, cruise, hold, down = rtl
+    assert cruise.power_w == segs[1].power_w > segs[5].power_w
+    assert cruise.duration_s == pytest.approx(900.0 / v)
+    assert turn.duration_s == pytest.approx(2.5 * v / RTL_TURN_ACCEL_MPS2)
+    assert hold.duration_s == RTL_HOLD_S and turn.power_w == hold.power_w == hover
+    assert down.duration_s == pytest.approx(h / vv)
+    # the rest of an RTL under way: the turn still to go first; over home below the cruise
+    # height only the hold (again: the autopilot may be in it) and the descent from there
+    rest = rtl_rest_pieces(segs, 300.0, h, v, h, vv, turn_left_s=4.0, over_home=False,
+                           hover_w=hover)  # fmt: skip
+    assert [(p.name, p.duration_s) for p in rest][:2] == [
+        ("rtl_turn", 4.0),
+        ("rtl_cruise", 300.0 / v),
+    ]
+    home = rtl_rest_pieces(segs, 2.0, 12.0, v, h, vv, turn_left_s=0.0, over_home=True,
+                           hover_w=hover)  # fmt: skip
+    assert [(p.name, p.duration_s) for p in home] == [
+        ("rtl_hold", RTL_HOLD_S), ("rtl_descent", pytest.approx(12.0 / vv))
+    ]  # fmt: skip
+    assert home[1].power_w == segs[2].power_w  # the loaded descent
+    # in the climb at base: no turn; without a hover power, the loaded climb's (larger)
+    at_base = rtl_pieces(segs, 0.0, 2.0, v, h, vv)
+    assert [p.name for p in at_base] == ["rtl_climb", "rtl_hold", "rtl_descent"]
+    assert at_base[1].power_w == segs[0].power_w > hover
     # 90 % out at SOC 0.2 with R ×2: going on ends below the reserve, turning back with the
     # parcel reaches the cut-off; landing at the destination is what is left
     routes = {"continue": remaining_pieces(segs, 1, 0.9), "rtl": rtl,
