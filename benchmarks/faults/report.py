@@ -55,13 +55,26 @@ def format_matrix(results: dict[str, dict[str, Any]], n_sets: int) -> str:
         lines.append(f"{r}: {tot} decisions, {gos} GO, {obs} after an observable fault")
     s_tot = {
         k: sum(results[n]["safe"][k] for n in results)
-        for k in ("unsafe", "obs_unsafe", "ifr_unsafe", "ifr_obs_unsafe", "rtl", "stay", "land")
+        for k in (
+            "unsafe",
+            "obs_unsafe",
+            "ifr_unsafe",
+            "ifr_obs_unsafe",
+            "rtl",
+            "stay",
+            "land",
+            "rtl_then_land",
+            "rtl_land_needed",
+            "rtl_rewatch_differs",
+        )
     }
     lines.append(
         f"safe + in-flight rule: unsafe {s_tot['unsafe']} -> {s_tot['ifr_unsafe']} (after an "
         f"observable fault {s_tot['obs_unsafe']} -> {s_tot['ifr_obs_unsafe']}); "
         f"{s_tot['rtl']} RTL, {s_tot['stay']} stays (deliveries lost), {s_tot['land']} lands "
-        "where it is"
+        f"where it is, of which {s_tot['rtl_then_land']} by the watch after an RTL "
+        f"({s_tot['rtl_land_needed']} of these RTLs flown on were unsafe; traces that differed "
+        f"before the RTL: {s_tot['rtl_rewatch_differs']})"
     )  # fmt: skip
     return "\n".join(lines)
 

@@ -54,3 +54,26 @@ def test_fade_after_the_first_flight_is_turned_back_above_the_reserve(ctx: Ctx) 
     assert second_r["ifr_end"] >= RESERVE, second_r
     c = res["safe"]
     assert (c["unsafe"], c["ifr_unsafe"], c["rtl"] + c["stay"]) == (1, 0, 1)
+
+
+def test_rtl_flights_flown_again_reproduce_the_first_pass_and_the_watch_acts(ctx: Ctx) -> None:
+    # benchmarks/faults/watch.py: every RTL flight is flown again with its telemetry (the
+    # first pass's samples up to the RTL, new readings of the changed truth after it) and the
+    # executor's EKF from take-off. Up to the RTL the new trace must be the first pass's (the
+    # same inputs into the same filter: equal, not close), and the rule must take the same RTL
+    # at the same second; after it, the watch lands some of them (3× and 4× sags at 25 %: the
+    # first flight turned back before the sag, which then strikes on the way back).
+    soc0, payload, distance = task_sets(300, 1)
+    log: list[dict[str, Any]] = []
+    lands = differs = 0
+    for name in ("sag3x@25", "sag4x@25"):
+        place, fault = next((i, f) for i, f in enumerate(fault_kinds()) if f.name == name)
+        c = run_kind(fault, ctx, soc0, payload, distance, 1 + 17 * place, log,
+                     rules=("safe",))["safe"]  # fmt: skip
+        lands += c["rtl_then_land"]
+        differs += c["rtl_rewatch_differs"]
+        assert c["rtl_land_needed"] + c["rtl_land_needless"] == c["rtl_then_land"]
+    assert differs == 0
+    assert lands >= 1
+    watched = [r for r in log if (r.get("ifr_message") or "").startswith("on the way back (RTL)")]
+    assert len(watched) == lands and all(r["ifr_action"] == "land" for r in watched)
