@@ -51,47 +51,12 @@ class WatchMixin:
         is (as ArduPilot's critical battery action lands whatever the vehicle was doing; until
         session 12 a stay, once chosen, was never assessed again)."""
         seg, within = where
-        soc_now, unavail = soc
-        predicted_end, sigma, _margin = projection
-        from_base, _to_dest, alt = position
-        k = fl.k_sigma
-        fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
-        pack, pf, resistance_factor = fi.pack, fi.power_factor, fi.resistance_factor
-        anchor = forecast_anchor(fi, soc_now, measured)
-        routes = {
-            "stay": stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps),
-            "land": land_pieces(rm.segments, seg, alt or 0.0, rm.vertical_mps),
-        }
-        outcomes = assess_options(
-            ("stay", "land"), pack, routes, soc_now, k * sigma, unavail, pf,
-            resistance_factor, self.reserve_soc, None, rm.margin_v, anchor, fi.branches_v,
-        )  # fmt: skip
-        stay = outcomes[0]
-        if stay.voltage is None or not stay.voltage.hit_cutoff:
-            return
-        at = "position unknown" if from_base is None else f"{from_base:.0f} m from base"
-        options = "; ".join(o.describe() for o in outcomes)
-        self._emit(
-            "land",
-            f"on the way to stay at the destination the rest now reaches the cut-off under "
-            f"load: landing where it is, {at}: live estimate SOC {soc_now:.3f}, predicted end "
-            f"{predicted_end:.3f}; options: {options}",
-            task_id=fl.row.id,
-            decision="LAND",
-            soc=soc_now,
-            predicted_end_soc=predicted_end,
-            stage=fl.progress.stage,
-            power_factor=pf,
-            power_factor_source=fi.source,
-            capacity_factor=capacity_factor(rm.pack, pack),
-            resistance_factor=resistance_factor,
-            voltage_anchor_v=None if anchor is None else anchor.delta_v,
-            choice="land",
-            options=[_option_dict(o) for o in outcomes],
-        )
-        rm.stay_at_destination = False
-        fl.landing = True
-        self._command("LAND where it is", self.link.land, fl.row.id)
+        alt = position[2]
+        route = stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps)
+        said = "on the way to stay at the destination"
+        if self._watch_lands(fl, rm, ("stay", route, seg), soc, projection, position, scale,
+                             resistance_factor, measured, said):  # fmt: skip
+            rm.stay_at_destination = False
 
     def _watch_rtl(
         self, fl: Any, rm: Any, now: float, soc: tuple[float, float],
@@ -104,54 +69,68 @@ class WatchMixin:
         vehicle spends, so the power and SOC ratios are those at the RTL (``rm.rtl_scale``,
         the meter frozen); the resistance goes on with the samples."""
         del scale  # the live SOC ratio is against the planned route
-        scale = rm.rtl_scale
-        soc_now, unavail = soc
-        predicted_end, sigma, _margin = projection
         from_base, _to_dest, alt = position
-        k = fl.k_sigma
-        fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
-        pack, pf, resistance_factor = fi.pack, fi.power_factor, fi.resistance_factor
-        anchor = forecast_anchor(fi, soc_now, measured)
         radius = float(getattr(self, "base_radius_m", OVER_HOME_M))
         over_home = from_base is not None and from_base <= radius
         turn_left = max(rm.rtl_turn_s - (now - float(rm.rtl_at_s)), 0.0)
-        routes = {
-            "rtl": rtl_rest_pieces(
-                rm.segments, from_base or 0.0, alt or 0.0, rm.speed_mps, rm.height_m,
-                rm.vertical_mps, turn_left_s=turn_left, over_home=over_home, hover_w=rm.hover_w,
-            ),
-            "land": land_pieces(rm.segments, 0, alt or 0.0, rm.vertical_mps),
-        }  # fmt: skip
-        outcomes = assess_options(
-            ("rtl", "land"), pack, routes, soc_now, k * sigma, unavail, pf,
-            resistance_factor, self.reserve_soc, None, rm.margin_v, anchor, fi.branches_v,
+        route = rtl_rest_pieces(
+            rm.segments, from_base or 0.0, alt or 0.0, rm.speed_mps, rm.height_m, rm.vertical_mps,
+            turn_left_s=turn_left, over_home=over_home, hover_w=rm.hover_w,
         )  # fmt: skip
-        rtl = outcomes[0]
-        if rtl.voltage is None or not rtl.voltage.hit_cutoff:
-            return
+        self._watch_lands(fl, rm, ("rtl", route, 0), soc, projection, position, rm.rtl_scale,
+                          resistance_factor, measured, "on the way back (RTL)",
+                          after_rtl=True)  # fmt: skip
+
+    def _watch_lands(
+        self, fl: Any, rm: Any, option: tuple[str, list[Any], int], soc: tuple[float, float],
+        projection: tuple[float, float, float], position: tuple[float | None, ...],
+        scale: float, resistance_factor: float, measured: tuple[float | None, float | None],
+        said: str, **extra: Any,
+    ) -> bool:  # fmt: skip
+        """The watched ``option`` (its kind, the rest of its route, the segment whose descent
+        power a land where it is flies) against a land where it is; when the option now
+        reaches the cut-off under load: the ``land`` event (``said``: on the way where) and
+        LAND now. True when it landed."""
+        kind, route, land_seg = option
+        soc_now, unavail = soc
+        predicted_end, sigma, _margin = projection
+        from_base, _to_dest, alt = position
+        fi = forecast_inputs(fl, rm, scale, resistance_factor, soc_now, measured)
+        pack, pf, rf = fi.pack, fi.power_factor, fi.resistance_factor
+        anchor = forecast_anchor(fi, soc_now, measured)
+        routes = {kind: route, "land": land_pieces(rm.segments, land_seg, alt or 0.0,
+                                                   rm.vertical_mps)}  # fmt: skip
+        outcomes = assess_options(
+            (kind, "land"), pack, routes, soc_now, fl.k_sigma * sigma, unavail, pf, rf,
+            self.reserve_soc, None, rm.margin_v, anchor, fi.branches_v,
+        )  # fmt: skip
+        watched = outcomes[0]
+        if watched.voltage is None or not watched.voltage.hit_cutoff:
+            return False
         at = "position unknown" if from_base is None else f"{from_base:.0f} m from base"
         options = "; ".join(o.describe() for o in outcomes)
         self._emit(
             "land",
-            f"on the way back (RTL) the rest now reaches the cut-off under load: landing where "
-            f"it is, {at}: live estimate SOC {soc_now:.3f}, predicted end {predicted_end:.3f}; "
+            f"{said} the rest now reaches the cut-off under load: landing where it is, {at}: "
+            f"live estimate SOC {soc_now:.3f}, predicted end {predicted_end:.3f}; "
             f"options: {options}",
             task_id=fl.row.id,
             decision="LAND",
             soc=soc_now,
             predicted_end_soc=predicted_end,
             stage=fl.progress.stage,
-            after_rtl=True,
             power_factor=pf,
             power_factor_source=fi.source,
             capacity_factor=capacity_factor(rm.pack, pack),
-            resistance_factor=resistance_factor,
+            resistance_factor=rf,
             voltage_anchor_v=None if anchor is None else anchor.delta_v,
             choice="land",
             options=[_option_dict(o) for o in outcomes],
+            **extra,
         )
         fl.landing = True
         self._command("LAND where it is", self.link.land, fl.row.id)
+        return True
 
 
 def forecast_inputs(
