@@ -195,10 +195,11 @@ class InFlightMixin(WatchMixin):
         rm.last_check_s = now
         kinds = open_options(stage, seg, grounded)
         from_base, to_dest, alt = position
+        away = rm.speed_mps if seg == 1 else 0.0  # away from base: in the cruise out
         if "rtl" in kinds:
             routes["rtl"] = rtl_pieces(rm.segments, from_base or 0.0, alt or 0.0, rm.speed_mps,
                                        rm.height_m, rm.vertical_mps, hover_w=rm.hover_w,
-                                       away_mps=rm.speed_mps if seg == 1 else 0.0)  # fmt: skip
+                                       away_mps=away)  # fmt: skip
         if "stay" in kinds:
             routes["stay"] = stay_pieces(rm.segments, seg, within, alt or 0.0, rm.vertical_mps)
         if "land" in kinds:
@@ -250,7 +251,7 @@ class InFlightMixin(WatchMixin):
             self._emit("rtl", f"{message} (plan said {fl.row.soc_end})", task_id=fl.row.id,
                        decision="RTL", **data)  # fmt: skip
             fl.rtl_sent = True
-            rm.rtl_at_s, rm.rtl_turn_s = now, rtl_turn_s(rm.speed_mps if seg == 1 else 0.0)
+            rm.rtl_at_s, rm.rtl_turn_s = now, rtl_turn_s(away)
             rm.rtl_scale = scale  # the ratios against the plan, kept for the watch on the way
             if getattr(fl, "meter", None) is not None:
                 fl.meter.freeze()

@@ -286,7 +286,8 @@ class Judged:
     """The rule on the flights ``idx``: ``actions`` (None: flown as planned) and, for those
     changed, the truth's cut-off and SOC_eff at landing on the changed flight; ``profiles``
     their power profiles (by position in ``idx``, in the order flown), ``flown`` the truth on
-    them, ``refly(sel, rows)`` the truth (cut, end) of flights ``sel`` on profiles ``rows``."""
+    them, ``refly(sel, rows)`` the truth (a ``Flight``) of flights ``sel`` on profiles
+    ``rows``."""
 
     idx: np.ndarray
     actions: list[Action | None]
@@ -324,6 +325,15 @@ def judge(
                 reserve,
             )
         )
+
+    def refly(sel: np.ndarray, profiles: list[np.ndarray]) -> Any:
+        """The truth on power ``profiles`` of flights ``sel`` (from take-off, 1 s steps)."""
+        n = np.array([r.size for r in profiles])
+        q = np.zeros((len(profiles), int(n.max())))
+        for j, r in enumerate(profiles):
+            q[j, : r.size] = r
+        return fly(truth.take(sel), packs, q, n, fault_step[sel], power_factor, 0)
+
     cut, end = np.zeros(idx.size, dtype=bool), np.zeros(idx.size)
     changed = [j for j, a in enumerate(actions) if a is not None]
     if changed:
@@ -332,21 +342,8 @@ def judge(
                             float(v[idx[j]]), actions[j])  # type: ignore[arg-type]
             for j in changed
         ]  # fmt: skip
-        new_len = np.array([r.size for r in rows])
-        p = np.zeros((len(rows), int(new_len.max())))
-        for j, r in enumerate(rows):
-            p[j, : r.size] = r
-        sel = idx[changed]
-        f = fly(truth.take(sel), packs, p, new_len, fault_step[sel], power_factor, 0)
+        f = refly(idx[changed], rows)
         cut[changed], end[changed] = f.cut, f.end
-
-    def refly(flights: np.ndarray, profiles: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        n = np.array([r.size for r in profiles])
-        q = np.zeros((len(profiles), int(n.max())))
-        for j, r in enumerate(profiles):
-            q[j, : r.size] = r
-        g = fly(truth.take(flights), packs, q, n, fault_step[flights], power_factor, 0)
-        return g.cut, g.end
 
     jd = Judged(idx, actions, cut, end, refly=refly)
     if changed:

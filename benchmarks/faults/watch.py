@@ -22,6 +22,7 @@ turned back is flown again with its telemetry:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,10 +30,9 @@ import numpy as np
 
 from benchmarks.faults.ekf_batch import BatchExecutorEkf
 from benchmarks.faults.feed import _advance_split
-from benchmarks.faults.inflight import Judged, Trace, follow
+from benchmarks.faults.inflight import Judged, Trace, changed_profile, follow
 from benchmarks.faults.rtl_route import rtl_route
 from benchmarks.faults.scenario import UNSAFE_BELOW
-from planner.safety.options import land_pieces
 
 
 @dataclass
@@ -107,14 +107,15 @@ def rewatch(
             landed.append((j, b))
     if not landed:
         return
-    m = table.model
-    vv = m.mission.vertical_speed_mps
-    new_rows = []
-    for j, b in landed:
-        descent = land_pieces(_segments(table, w, d, v, int(idx[j])), 0, b.alt_m, vv)
-        tail = [np.full(int(np.ceil(p.duration_s - 1e-9)), p.power_w) for p in descent]
-        new_rows.append(np.concatenate([profiles[j][: b.col + 1], *tail]))
-    cut, end = jd.refly(idx[[j for j, _ in landed]], new_rows)
+    # the RTL up to the watch's land, then the loaded descent from there (segment 0: the
+    # parcel is on board)
+    new_rows = [
+        changed_profile(table, profiles[j], float(w[idx[j]]), float(d[idx[j]]),
+                        float(v[idx[j]]), dataclasses.replace(b, seg=0))
+        for j, b in landed
+    ]  # fmt: skip
+    g = jd.refly(idx[[j for j, _ in landed]], new_rows)
+    cut, end = g.cut, g.end
     for n, (j, b) in enumerate(landed):
         if jd.cut[j] or jd.end[j] < UNSAFE_BELOW:  # the RTL flown to its end
             watch.needed += 1
@@ -122,10 +123,3 @@ def rewatch(
             watch.needless += 1
         jd.actions[j] = b
         jd.cut[j], jd.end[j] = bool(cut[n]), float(end[n])
-
-
-def _segments(table: Any, w: np.ndarray, d: np.ndarray, v: np.ndarray, k: int) -> Any:
-    from planner.drone.profile import delivery_profile
-
-    m = table.model
-    return delivery_profile(m.airframe, float(w[k]), float(d[k]), float(v[k]), m.mission).segments

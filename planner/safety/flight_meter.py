@@ -104,7 +104,7 @@ class FlightMeter:
     _energy: deque[tuple[float, float, float]] = field(default_factory=deque)
     _rf: deque[tuple[float, float]] = field(default_factory=deque)
     sag: SagBound | None = None
-    #: the power ratio kept by :meth:`freeze` (the flight left its plan), and whether it is
+    #: (frozen by :meth:`freeze`: the flight left its plan, the power ratio then)
     frozen: tuple[bool, float | None] = (False, None)
 
     def freeze(self) -> None:
