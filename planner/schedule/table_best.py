@@ -17,7 +17,7 @@ import numpy as np
 
 from planner.schedule.table_curves import _REFINE_POINTS, _SCAN_POINTS, TableCurves
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
-from planner.schedule.table_kernels import kernels
+from planner.schedule.table_kernels import interior_kernel, kernels
 from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
 
@@ -27,6 +27,11 @@ __all__ = ["TableBest"]
 #: of its 201 points costs about 1/50 of making the envelope, and a plan of new tasks asks
 #: most of its windows once to a few times (a re-plan of known tasks, tens of times).
 _LINES_AFTER = 8
+#: A SOC interval's scan envelope is made on its this-many-th scalar query; the queries before
+#: it are answered by one compiled pass (:func:`planner.schedule.table_kernels.interior_kernel`,
+#: about 5 µs, where the envelope and its lists cost about 20 µs to make and 4 µs per query):
+#: a plan of tasks never seen asks most of its intervals once or twice.
+_ENVELOPE_AFTER = 4
 
 
 class TableBest(TableCurves):
@@ -121,8 +126,19 @@ class TableBest(TableCurves):
         The best speed is the scan's winner at ``fs`` (its envelope's segment, with the
         winner's two node values and speed as Python floats: :meth:`_scan_lists`), replaced
         by the refinement window's winner when that is as low (:meth:`_refine_speed`); written
-        as one function, since a plan asks tens of these queries and each call costs."""
-        env = self._scan_lists(c, k)  # n breakpoints, then n winners, ΔSOCs, ΔSOCs, speeds
+        as one function, since a plan asks tens of these queries and each call costs.
+        An interval asked fewer than :data:`_ENVELOPE_AFTER` times has no envelope yet: the
+        compiled pass answers (:meth:`_interior_first`)."""
+        env = c.envelope_lists.get(k)
+        if env is None:
+            if k not in c.envelopes:
+                asks = c.interval_asks.get(k, 0) + 1
+                if asks < _ENVELOPE_AFTER:
+                    c.interval_asks[k] = asks
+                    first = self._interior_first(c, k, fs)
+                    if first is not None:
+                        return first
+            env = self._scan_lists(c, k)  # n breakpoints, then n winners, ΔSOCs, ΔSOCs, speeds
         n = len(env) // 5
         p = bisect.bisect_right(env, fs, 0, n) - 1
         j = int(env[n + p])
@@ -160,6 +176,20 @@ class TableBest(TableCurves):
         cut0 = bool(cc[p0] or cc[p1])
         cut1 = bool(cc[p0 + 1] or cc[p1 + 1])
         return v, value, (cut0 and t < 1) or (cut1 and t > 0)
+
+    def _interior_first(self, c: Curves, k: int, fs: float) -> tuple[float, float, bool] | None:
+        """:meth:`_interior` by the compiled pass without the scan envelope, or None (numba
+        missing, or a scan value not finite: the envelope's path answers)."""
+        kern = interior_kernel()
+        if kern is None:
+            return None
+        done, v, value, hits = kern.interior(
+            c.scan_f, c.scan_bad, c.scan_v, c.u, c.m, c.cut, self._gv, k, fs, c.v_min,
+            c.v_max, _REFINE_POINTS,
+        )  # fmt: skip
+        if not done:
+            return None
+        return float(v), float(value), bool(hits)
 
     def _scan_lists(self, c: Curves, kk: int) -> list[float]:
         """SOC interval ``kk``'s scan envelope for scalar queries, in one flat list (one object

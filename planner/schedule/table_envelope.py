@@ -133,6 +133,9 @@ class Curves:
     refine_lines: dict[tuple[int, int], RefineLines | None] = field(default_factory=dict)
     # per window: the scalar queries that reached it so far (counted up to the lines)
     window_asks: dict[tuple[int, int], int] = field(default_factory=dict)
+    # per SOC interval: the scalar queries answered without its scan envelope so far
+    # (table_best._ENVELOPE_AFTER)
+    interval_asks: dict[int, int] = field(default_factory=dict)
     # u, m and cut as flat Python lists (row-major (K, V)), made on the first scalar query
     node_lists: list[Any] = field(default_factory=list)
     # start SOC → (speed, ΔSOC, cut-off) of the scalar queries answered so far (a pure

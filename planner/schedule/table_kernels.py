@@ -22,7 +22,7 @@ import numpy as np
 
 from planner.schedule.numba_once import compiled_once
 
-__all__ = ["kernels"]
+__all__ = ["interior_kernel", "kernels"]
 
 
 def _build() -> ModuleType:
@@ -57,3 +57,35 @@ def kernels() -> ModuleType | None:
     """The compiled kernels (``scan``, ``refine``, ``blend_min``, ``direct``,
     ``scan_envelope``, ``line_envelope``), or None."""
     return _load()
+
+
+def _build_interior() -> ModuleType:
+    from planner.schedule import _query_kernels as q
+
+    gv = np.array([1.0, 2.0, 3.0])
+    u = np.ones((2, 3))
+    cut = np.zeros((2, 3), dtype=np.bool_)
+    scan_v = np.array([1.0, 1.5, 3.0])
+    scan_v.flags.writeable = False  # as the prepared curves keep their scan speeds
+    q.interior(u, cut, scan_v, u, u, cut, gv, 0, 0.5, 1.0, 3.0, 3)
+    return q
+
+
+_load_interior = compiled_once("planner.schedule.table_kernels (interior)", _build_interior)
+
+
+def interior_kernel() -> ModuleType | None:
+    """The compiled scalar query strictly inside a SOC interval without its scan envelope
+    (:func:`planner.schedule._query_kernels.interior`), or None.
+
+    A task's first queries in a SOC interval (a plan of tasks never seen: its chains and walks
+    ask each interval a few times) take it instead of making the interval's scan envelope
+    (about 20 µs with its lists) and the refinement window's cache entry: one pass over the
+    blended scan, the window's points and the interpolant, about 5 µs. Its answer is the
+    envelope path's: the winner is the lowest of the same blended values the envelope's winner
+    is read with (the two differ only where two lines' blends are equal to the last bit, as the
+    refinement window's lines and points do, ``TableBest._refine_speed``), and the window, the
+    blend and the interpolant are the same operations in the same order
+    (``tests/planner/test_table_kernels.py`` compares it with the envelope path with ``==``).
+    """
+    return _load_interior()

@@ -28,6 +28,7 @@ from planner.table import DeltaSocTable
 def _numpy_path(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(table_curves, "kernels", lambda: None)
     monkeypatch.setattr(table_best, "kernels", lambda: None)
+    monkeypatch.setattr(table_best, "interior_kernel", lambda: None)
 
 
 def _answers(model: TableCostModel, tasks: list[tuple[float, float]], socs: list[float]) -> Any:
@@ -48,11 +49,25 @@ def _answers(model: TableCostModel, tasks: list[tuple[float, float]], socs: list
         inside = np.array([s for s in socs if lo <= s <= hi] * 2)  # > _ONE_BY_ONE: vectorised
         end, hits = model.best_end_soc(w, d, inside)
         out.append((end.tobytes(), hits.tobytes()))
-        for key, ref in sorted(c.refines.items()):
-            out.append((key, ref.v.tobytes(), ref.f0.tobytes(), ref.f1.tobytes(), ref.active))
+        # the windows and envelopes made (a compiled first query makes none: compared where
+        # both paths made one, test_first_interior_queries_are_the_envelope_path's)
+        out.append(
+            {
+                key: (ref.v.tobytes(), ref.f0.tobytes(), ref.f1.tobytes(), ref.active)
+                for key, ref in c.refines.items()
+            }
+        )
         out.append(sorted(c.at_node.items()))
-        out.append(sorted((k, ts.tobytes(), js.tobytes()) for k, (ts, js) in c.envelopes.items()))
+        out.append({k: (ts.tobytes(), js.tobytes()) for k, (ts, js) in c.envelopes.items()})
     return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal answers; the dicts of windows and envelopes equal on the keys both made."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        common = a.keys() & b.keys()
+        return bool(common or not (a or b)) and all(a[k] == b[k] for k in common)
+    return bool(a == b)
 
 
 def _model(table: DeltaSocTable, cut: np.ndarray | None) -> TableCostModel:
@@ -89,7 +104,46 @@ def test_compiled_preparation_is_the_numpy_path_to_the_last_bit(
         numpy_path = _answers(_model(default_table, cut), tasks, socs)
     assert len(compiled) == len(numpy_path)
     for a, b in zip(compiled, numpy_path, strict=True):
-        assert a == b
+        assert _same(a, b)
+
+
+@pytest.mark.parametrize(("seed", "random_cut"), [(5, False), (6, True)])
+def test_first_interior_queries_are_the_envelope_path(
+    default_table: DeltaSocTable, seed: int, random_cut: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A task's first queries inside a SOC interval are answered by one compiled pass
+    # (table_kernels.interior_kernel) instead of the interval's scan envelope and the window's
+    # cached points: the same speed, ΔSOC and cut-off flag to the last bit, at random start
+    # SOCs (a tie of two scan speeds' blends to the last bit, where the two may pick either,
+    # has probability ~1e-16 per query), and near cut-off with random cut-off cells.
+    from planner.schedule.table_kernels import interior_kernel
+
+    if interior_kernel() is None:
+        pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
+    axes = default_table.axes
+    rng = random.Random(seed)
+    cut = None
+    if random_cut:
+        cut = np.random.default_rng(seed).random(default_table.hit_cutoff.shape) < 0.33
+    first, envelope = _model(default_table, cut), _model(default_table, cut)
+    monkeypatch.setattr(table_best, "_ENVELOPE_AFTER", 10**9)  # every query: the first pass
+    asked = 0
+    for _ in range(40):
+        w = rng.uniform(axes.payload_kg[0], axes.payload_kg[-1])
+        d = rng.uniform(axes.distance_m[0], axes.distance_m[-1])
+        ca, cb = first._curves(w, d), envelope._curves(w, d)
+        for _ in range(30):
+            k = rng.randrange(len(axes.soc) - 1)
+            fs = rng.random()
+            if not 0.0 < fs < 1.0:
+                continue
+            got = first._interior_first(ca, k, fs)
+            assert got is not None
+            env = envelope._scan_lists(cb, k)  # the envelope path (_interior made it first)
+            want = envelope._interior(cb, k, fs)
+            assert env and got == want, (w, d, k, fs)
+            asked += 1
+    assert asked > 1000
 
 
 def test_table_classic_best_speed_is_the_prepared_one(default_table: DeltaSocTable) -> None:
