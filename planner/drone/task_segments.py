@@ -26,7 +26,7 @@ from planner.drone.power import _omega_h, _poly
 from planner.drone.profile import segment_table
 from planner.types import BoolArray, FloatArray
 
-__all__ = ["task_segment_row", "task_segments"]
+__all__ = ["remembered_segment_row", "task_segment_row", "task_segments"]
 
 #: Payloads whose fixed columns are kept (≈ 0.2 kB each; cleared when full), each entry with
 #: its airframe and mission objects (an ``id`` reused by another object never matches).
@@ -35,6 +35,12 @@ _CRUISE = (1, 5)  # cruise out (loaded), cruise back (empty)
 _Fixed = tuple[Airframe, DeliveryMission, FloatArray, FloatArray, bool, list[float], list[float]]
 _FIXED: dict[tuple[int, int, float], _Fixed] = {}
 _LOCK = threading.Lock()
+#: Rows of :func:`remembered_segment_row` (≈ 0.3 kB each; cleared when full), each with its
+#: airframe and mission objects: a plan's new row is asked by its unavailable-charge split and
+#: then by its validity bound and voltage forecast.
+_ROWS_MAX = 4096
+_Row = tuple[list[float], list[float]] | None
+_ROWS: dict[tuple[int, int, float, float, float], tuple[Airframe, DeliveryMission, _Row]] = {}
 
 
 def _fixed(af: Airframe, mission: DeliveryMission, w: float) -> _Fixed:
@@ -122,3 +128,20 @@ def task_segment_row(
         durations[col] = t_h
         powers[col] = af.n_rotors * r
     return durations, powers
+
+
+def remembered_segment_row(
+    af: Airframe, payload_kg: float, distance_m: float, speed_mps: float, mission: DeliveryMission
+) -> tuple[list[float], list[float]] | None:
+    """:func:`task_segment_row`, remembered by its exact inputs (a pure function of them): the
+    same lists, which the caller must not change."""
+    key = (id(af), id(mission), float(payload_kg), float(distance_m), float(speed_mps))
+    hit = _ROWS.get(key)
+    if hit is not None and hit[0] is af and hit[1] is mission:
+        return hit[2]
+    row = task_segment_row(af, payload_kg, distance_m, speed_mps, mission)
+    with _LOCK:
+        if len(_ROWS) >= _ROWS_MAX:
+            _ROWS.clear()
+        _ROWS[key] = (af, mission, row)
+    return row

@@ -24,11 +24,12 @@ import numpy as np
 
 from planner.battery.ecm import current_from_power
 from planner.battery.envelope import Validity, check_peak
-from planner.drone.profile import segment_table
+from planner.drone.profile import SEGMENT_NAMES, segment_table
+from planner.drone.task_segments import remembered_segment_row
 from planner.safety import voltage_pieces
 from planner.safety.pack_scalar import c_rate_bounds
 from planner.safety.row_memo import RowMemo
-from planner.safety.voltage_pieces import pieces_of_table
+from planner.safety.voltage_pieces import Piece, pieces_of_table
 
 __all__ = ["peak_cell_c_rate_bound", "peak_cell_c_rate_bounds", "task_validities", "task_validity"]
 
@@ -120,7 +121,12 @@ def _peak_rows(
     """The highest segment power of each row [W]; with ``keys`` (the rows' ``(payload,
     distance, speed)``) the same table's profile pieces go to the voltage forecast's memo
     (:data:`planner.safety.voltage_pieces.PIECES_MEMO`): a row whose validity is computed is
-    one whose voltage is forecast next, and one :func:`segment_table` serves both."""
+    one whose voltage is forecast next, and one :func:`segment_table` serves both. The plans'
+    rows are read from :func:`remembered_segment_row` instead (:func:`_peak_of_rows`)."""
+    if keys is not None:
+        found = _peak_of_rows(model, keys)
+        if found is not None:
+            return found
     durations, powers, omegas, _ = segment_table(
         model.airframe, w, d, v, model.mission, beyond_limit=True
     )
@@ -130,6 +136,36 @@ def _peak_rows(
         voltage_pieces.PIECES_MEMO.put(model, keys, pieces)
     p_seg = np.where(durations > 0.0, powers, 0.0)
     return np.asarray(np.nanmax(p_seg, axis=1), dtype=np.float64)
+
+
+def _peak_of_rows(model: Any, keys: list[tuple[float, float, float]]) -> np.ndarray | None:
+    """:func:`_peak_rows` of the plans' rows (``keys``: their payload, distance and speed)
+    from :func:`remembered_segment_row`, which their unavailable-charge split has asked
+    already: the same numbers as the table's rows
+    (:func:`planner.drone.task_segments.task_segment_row`), without the table. None when a
+    row is infeasible (a segment beyond the rotor limit: the table computes its powers)."""
+    af, mission = model.airframe, model.mission
+    rows = []
+    for w, d, v in keys:
+        row = remembered_segment_row(af, w, d, v, mission)
+        if row is None:
+            return None
+        rows.append(row)
+    peaks: list[float] = []
+    pieces: list[list[Piece] | None] = []
+    for durations, powers in rows:
+        # np.nanmax(np.where(durations > 0, powers, 0)) of the row (its powers are finite)
+        peaks.append(max(p if t > 0.0 else 0.0 for p, t in zip(powers, durations, strict=True)))
+        pieces.append(
+            [
+                Piece(name, p, t)
+                for name, p, t in zip(SEGMENT_NAMES, powers, durations, strict=True)
+                if t > 0.0
+            ]
+        )
+    if voltage_pieces.PIECES_MEMO.enabled:
+        voltage_pieces.PIECES_MEMO.put(model, keys, pieces)
+    return np.asarray(peaks, dtype=np.float64)
 
 
 def peak_cell_c_rate_bound(

@@ -14,7 +14,8 @@ in the same order on Python floats, for one speed:
   are (:func:`_exp_tables`; numpy gives the same bits element by element for arrays of any
   length);
 - the rotor speed's two ``**`` stay numpy calls
-  (:func:`planner.drone.task_segments.task_segment_row`).
+  (:func:`planner.drone.task_segments.task_segment_row`, remembered: the row's validity bound
+  and voltage forecast read the same row).
 
 A row with a negative segment power (a calibrated descent) is sampled step by step, as
 :func:`unavailable_rows` does, by calling it. ``tests/planner/test_recovery_one.py`` compares
@@ -31,7 +32,7 @@ import numpy as np
 
 from planner.battery import KimQiaoRateCapacity
 from planner.drone.profile import _STEP_SLACK
-from planner.drone.task_segments import task_segment_row
+from planner.drone.task_segments import remembered_segment_row
 from planner.schedule.recovery import _step_coefficients, unavailable_rows
 from planner.table import DroneModel
 
@@ -81,7 +82,7 @@ def unavailable_row_one(
         return _block(model, w, d, v, relax_s)
     if not (w >= 0 and d >= 0 and v > 0):
         return _block(model, w, d, v, relax_s)
-    row = task_segment_row(model.airframe, w, d, v, model.mission)
+    row = remembered_segment_row(model.airframe, w, d, v, model.mission)
     if row is None:
         return None
     durations, powers = row

@@ -103,3 +103,57 @@ def test_row_memo_computes_only_the_rows_not_seen_and_stays_bounded() -> None:
     assert id(model_a) not in memo._by_model and len(memo._by_model) == 2
     assert memo.rows(model_a, [2], lambda rows: None) is None  # could not compute: nothing kept
     assert 2 not in memo._by_model[id(model_a)][1]
+
+
+@pytest.mark.parametrize("calibrated", [False, True], ids=["seed", "calibrated"])
+def test_peak_powers_and_pieces_from_the_split_rows_are_the_tables(calibrated: bool) -> None:
+    # A plan's new rows take their highest segment power and voltage pieces from the segment
+    # rows their unavailable-charge split asked (planner.drone.task_segments
+    # .remembered_segment_row) instead of a segment_table of the rows: the same numbers, with
+    # ==, for the seed airframe and one with the calibrated climb/descent model (a descent
+    # that recuperates) and the transition overhead; a row beyond the rotor limit sends the
+    # batch to the table (its powers beyond the limit).
+    import dataclasses
+
+    import numpy as np
+
+    from planner.drone.airframe import ARDRONE2
+    from planner.drone.profile import segment_table
+    from planner.table import DroneModel
+
+    model = DroneModel.default()
+    if calibrated:
+        af = dataclasses.replace(
+            ARDRONE2, climb_w_per_n_mps=2.1, descent_w_per_n_mps=3.5, transition_overhead_s=1.5
+        )
+        model = dataclasses.replace(model, airframe=af)
+    from planner.drone.task_segments import remembered_segment_row
+
+    rng = random.Random(31 + calibrated)
+    memo = RowMemo()
+    paths = {"rows": 0, "table": 0}
+    original = voltage_pieces.PIECES_MEMO
+    voltage_pieces.PIECES_MEMO = memo
+    try:
+        for trial in range(60):
+            n = rng.randint(1, 8)
+            keys = [
+                (rng.choice([0.0, 0.1, 0.25, 0.4]), rng.uniform(50.0, 1500.0), rng.uniform(2, 16))
+                for _ in range(n)
+            ]
+            w, d, v = (np.array([k[i] for k in keys]) for i in range(3))
+            rows = [remembered_segment_row(model.airframe, *k, model.mission) for k in keys]
+            paths["rows" if all(r is not None for r in rows) else "table"] += 1
+            got = validity_module._peak_rows(model, w, d, v, keys)
+            want = validity_module._peak_rows(model, w, d, v)  # the table's rows
+            assert got.tolist() == want.tolist(), trial
+            durations, powers, omegas, _ = segment_table(
+                model.airframe, w, d, v, model.mission, beyond_limit=True
+            )
+            limit = float(model.airframe.omega_max_rad_s)
+            pieces = voltage_pieces.pieces_of_table(durations, powers, omegas, limit)
+            remembered = memo.rows(model, keys, lambda rows: None)
+            assert remembered == pieces, trial
+    finally:
+        voltage_pieces.PIECES_MEMO = original
+    assert min(paths.values()) >= 10, paths  # both ways taken
