@@ -81,6 +81,10 @@ class TableCurves:
         top = np.stack([np.asarray(uc, dtype=np.float64), np.asarray(mc, dtype=np.float64)])
         self._classic_top = np.ascontiguousarray(np.moveaxis(top[..., -1], 0, 2))  # (W, D, 2, V)
         self._cut_kv: tuple[BoolArray, BoolArray] | None = None  # (_cut_all, it as (W, D, K, V))
+        # per table cell (payload, distance interval): its four corners' cut-off flags OR-ed,
+        # (K, V), for the tasks strictly inside it (made from _cut_kv's _cut_all; shared by
+        # their curves, which never write it: writeable, as the compiled kernels are typed)
+        self._cut_cells: dict[tuple[int, int], BoolArray] = {}
         self._scan_v: dict[float, FloatArray] = {}  # payload → its scan speeds (read-only)
         self._cache: OrderedDict[tuple[float, float], Curves] = OrderedDict()
         # payload → the table's max speed, or the error it raised (a pure function of the
@@ -214,15 +218,19 @@ class TableCurves:
 
     def _cut_of(self, iw: int, i_d: int, used: BoolArray) -> BoolArray:
         """(K, V) C-ordered: a payload/distance corner in use (``used`` (2, 2)) hit cut-off."""
-        if used.all():  # a task strictly inside its cell: the four corners' OR
+        if used.all():  # a task strictly inside its cell: the four corners' OR, once per cell
             kv = self._cut_kv
             if kv is None or kv[0] is not self._cut_all:  # the flags transposed, once
                 kv = self._cut_kv = (
                     self._cut_all,
                     np.ascontiguousarray(np.swapaxes(self._cut_all, 2, 3)),
                 )
-            b = kv[1][iw : iw + 2, i_d : i_d + 2]  # (2, 2, K, V)
-            out: BoolArray = ((b[0, 0] | b[0, 1]) | b[1, 0]) | b[1, 1]
+                self._cut_cells = {}
+            out: BoolArray | None = self._cut_cells.get((iw, i_d))
+            if out is None:
+                b = kv[1][iw : iw + 2, i_d : i_d + 2]  # (2, 2, K, V)
+                out = ((b[0, 0] | b[0, 1]) | b[1, 0]) | b[1, 1]
+                self._cut_cells[(iw, i_d)] = out
             return out
         block = self._cut_all[iw : iw + 2, i_d : i_d + 2]  # (2, 2, V, K)
         return np.ascontiguousarray(np.any(block & used[:, :, None, None], axis=(0, 1)).T)
