@@ -24,7 +24,7 @@ try:
     dp_kernels()
     envelope_walk.available()
     table_kernels.kernels()
-    table_kernels.interior_kernel()
+    table_kernels.task_kernels()
     voltage_bound_compiled.kernels()
 except Exception as exc:  # the workers then load them on first use, or use numpy
     warnings.warn(

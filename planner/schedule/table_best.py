@@ -17,7 +17,7 @@ import numpy as np
 
 from planner.schedule.table_curves import _REFINE_POINTS, _SCAN_POINTS, TableCurves
 from planner.schedule.table_envelope import Curves, RefineLines, bracket
-from planner.schedule.table_kernels import interior_kernel, kernels
+from planner.schedule.table_kernels import kernels, task_kernels
 from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
 
@@ -28,7 +28,7 @@ __all__ = ["TableBest"]
 #: most of its windows once to a few times (a re-plan of known tasks, tens of times).
 _LINES_AFTER = 8
 #: A SOC interval's scan envelope is made on its this-many-th scalar query; the queries before
-#: it are answered by one compiled pass (:func:`planner.schedule.table_kernels.interior_kernel`,
+#: it are answered by one compiled pass (:func:`planner.schedule.table_kernels.task_kernels`,
 #: about 5 µs, where the envelope and its lists cost about 20 µs to make and 4 µs per query):
 #: a plan of tasks never seen asks most of its intervals once or twice.
 _ENVELOPE_AFTER = 4
@@ -180,7 +180,7 @@ class TableBest(TableCurves):
     def _interior_first(self, c: Curves, k: int, fs: float) -> tuple[float, float, bool] | None:
         """:meth:`_interior` by the compiled pass without the scan envelope, or None (numba
         missing, or a scan value not finite: the envelope's path answers)."""
-        kern = interior_kernel()
+        kern = task_kernels()
         if kern is None:
             return None
         done, v, value, hits = kern.interior(

@@ -26,7 +26,7 @@ from planner.schedule.table_envelope import (
     bracket,
     lower_envelope,
 )
-from planner.schedule.table_kernels import kernels
+from planner.schedule.table_kernels import kernels, task_kernels
 from planner.table import SocTable
 from planner.table.interp import hermite_value
 from planner.types import BoolArray, FloatArray, IntArray
@@ -141,6 +141,16 @@ class TableCurves:
         v_min = float(self._gv[0])
         iw, fw = _bracket1(self._gw_list, w)  # bracket's arithmetic on floats
         i_d, fd = _bracket1(self._gd_list, d)
+        scan_v = self._scan_v.get(w)  # a function of the payload (its maximum speed)
+        if scan_v is None:
+            scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
+            scan_v.flags.writeable = False
+            if len(self._scan_v) >= 4096:
+                self._scan_v.clear()
+            self._scan_v[w] = scan_v
+        task_kern = task_kernels()
+        if task_kern is not None:  # the whole preparation below in one compiled call
+            return self._prepare_compiled(task_kern, iw, fw, i_d, fd, scan_v, v_min, v_max)
         ww = np.array([1.0 - fw, fw])
         wd = np.array([1.0 - fd, fd])
         weights = ww[:, None] * wd[None, :]  # (2, 2)
@@ -151,13 +161,6 @@ class TableCurves:
             np.einsum("abvk,ab->kv", self._m_all[iw : iw + 2, i_d : i_d + 2], weights)
         )
         cut = self._cut_of(iw, i_d, weights > 0)  # (K, V)
-        scan_v = self._scan_v.get(w)  # a function of the payload (its maximum speed)
-        if scan_v is None:
-            scan_v = np.linspace(v_min, v_max, _SCAN_POINTS)
-            scan_v.flags.writeable = False
-            if len(self._scan_v) >= 4096:
-                self._scan_v.clear()
-            self._scan_v[w] = scan_v
         kern = kernels()
         if kern is not None:  # the same arithmetic compiled (planner.schedule.table_kernels)
             # one scan of every SOC node's row and, as a last row, the classic columns at the
@@ -215,6 +218,33 @@ class TableCurves:
             {},
             {},
         )
+
+    def _prepare_compiled(
+        self,
+        kern: Any,
+        iw: int,
+        fw: float,
+        i_d: int,
+        fd: float,
+        scan_v: FloatArray,
+        v_min: float,
+        v_max: float,
+    ) -> Curves:
+        """:meth:`_prepare` by :func:`planner.schedule.table_kernels.task_kernels`' ``prepare``
+        (the same numbers: ``tests/planner/test_table_kernels.py``)."""
+        a, b = 1.0 - fw, 1.0 - fd
+        used = np.array([[a * b > 0, a * fd > 0], [fw * b > 0, fw * fd > 0]])  # weights > 0
+        cut = self._cut_of(iw, i_d, used)
+        u, m, f_all, bad_all, best_all, scan_i, classic_v, classic_d, low = kern.prepare(
+            self._u_all, self._m_all, self._classic_top, cut, iw, i_d, fw, fd, self._gv,
+            scan_v, _REFINE_POINTS,
+        )  # fmt: skip
+        n_nodes = u.shape[0]
+        return Curves(
+            u, m, cut, scan_v, f_all[:n_nodes], bad_all[:n_nodes], scan_i, v_min, v_max,
+            float(classic_v), float(classic_d), best_all[:n_nodes], {}, float(low) - 1e-6,
+            {}, {}, {},
+        )  # fmt: skip
 
     def _cut_of(self, iw: int, i_d: int, used: BoolArray) -> BoolArray:
         """(K, V) C-ordered: a payload/distance corner in use (``used`` (2, 2)) hit cut-off."""

@@ -22,7 +22,7 @@ import numpy as np
 
 from planner.schedule.numba_once import compiled_once
 
-__all__ = ["interior_kernel", "kernels"]
+__all__ = ["kernels", "task_kernels"]
 
 
 def _build() -> ModuleType:
@@ -59,8 +59,8 @@ def kernels() -> ModuleType | None:
     return _load()
 
 
-def _build_interior() -> ModuleType:
-    from planner.schedule import _query_kernels as q
+def _build_task() -> ModuleType:
+    from planner.schedule import _task_kernels as q
 
     gv = np.array([1.0, 2.0, 3.0])
     u = np.ones((2, 3))
@@ -68,24 +68,34 @@ def _build_interior() -> ModuleType:
     scan_v = np.array([1.0, 1.5, 3.0])
     scan_v.flags.writeable = False  # as the prepared curves keep their scan speeds
     q.interior(u, cut, scan_v, u, u, cut, gv, 0, 0.5, 1.0, 3.0, 3)
+    nodes = np.ones((2, 2, 3, 2))  # (W, D, V, K) as the table's nodes
+    q.prepare(nodes, nodes, np.ones((2, 2, 2, 3)), cut, 0, 0, 0.5, 0.5, gv, scan_v, 3)
     return q
 
 
-_load_interior = compiled_once("planner.schedule.table_kernels (interior)", _build_interior)
+_load_task = compiled_once("planner.schedule.table_kernels (task)", _build_task)
 
 
-def interior_kernel() -> ModuleType | None:
-    """The compiled scalar query strictly inside a SOC interval without its scan envelope
-    (:func:`planner.schedule._query_kernels.interior`), or None.
+def task_kernels() -> ModuleType | None:
+    """The compiled kernels of a task never seen (:mod:`planner.schedule._task_kernels`), or
+    None.
 
-    A task's first queries in a SOC interval (a plan of tasks never seen: its chains and walks
+    ``prepare``: :meth:`TableCurves._prepare`'s whole arithmetic in one call (the blends of the
+    cell's corners in the einsum's order, the classic columns, :func:`scan`, the classic best
+    speed, the lowest scan value), where the numpy glue around ``scan`` cost about 100 µs of
+    small array operations per task.
+
+    ``interior``: a scalar query strictly inside a SOC interval without its scan envelope. A
+    task's first queries in a SOC interval (a plan of tasks never seen: its chains and walks
     ask each interval a few times) take it instead of making the interval's scan envelope
     (about 20 µs with its lists) and the refinement window's cache entry: one pass over the
-    blended scan, the window's points and the interpolant, about 5 µs. Its answer is the
+    blended scan, the window's points and the interpolant, about 8 µs. Its answer is the
     envelope path's: the winner is the lowest of the same blended values the envelope's winner
     is read with (the two differ only where two lines' blends are equal to the last bit, as the
     refinement window's lines and points do, ``TableBest._refine_speed``), and the window, the
-    blend and the interpolant are the same operations in the same order
-    (``tests/planner/test_table_kernels.py`` compares it with the envelope path with ``==``).
+    blend and the interpolant are the same operations in the same order.
+
+    ``tests/planner/test_table_kernels.py`` compares both with the numpy and envelope paths
+    with ``==``.
     """
-    return _load_interior()
+    return _load_task()

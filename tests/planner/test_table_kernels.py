@@ -1,5 +1,6 @@
-"""The compiled preparation of tasks never seen (:mod:`planner.schedule.table_kernels`) against
-the numpy path, to the last bit (issue 17, session 8).
+"""The compiled preparation of tasks never seen (:mod:`planner.schedule.table_kernels`; since
+session 15 in one call, ``_task_kernels.prepare``) against the numpy path, to the last bit
+(issue 17, session 8).
 
 Both paths evaluate the same interpolant with the same floating-point operations in the same
 order, so everything a task's preparation holds (the scan, its cut-off flags, each node's
@@ -28,7 +29,8 @@ from planner.table import DeltaSocTable
 def _numpy_path(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(table_curves, "kernels", lambda: None)
     monkeypatch.setattr(table_best, "kernels", lambda: None)
-    monkeypatch.setattr(table_best, "interior_kernel", lambda: None)
+    monkeypatch.setattr(table_best, "task_kernels", lambda: None)
+    monkeypatch.setattr(table_curves, "task_kernels", lambda: None)
 
 
 def _answers(model: TableCostModel, tasks: list[tuple[float, float]], socs: list[float]) -> Any:
@@ -39,6 +41,7 @@ def _answers(model: TableCostModel, tasks: list[tuple[float, float]], socs: list
         out.append(
             (c.scan_f.tobytes(), c.scan_bad.tobytes(), c.node_best.tolist(), c.scan_i.tolist())
         )
+        out.append((c.u.tobytes(), c.m.tobytes(), c.cut.tobytes(), c.u.shape, c.m.shape))
         out.append((c.classic_speed_mps, c.classic_delta_soc, c.delta_floor, c.v_min, c.v_max))
         for s in socs:
             if lo <= s <= hi:
@@ -112,13 +115,13 @@ def test_first_interior_queries_are_the_envelope_path(
     default_table: DeltaSocTable, seed: int, random_cut: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # A task's first queries inside a SOC interval are answered by one compiled pass
-    # (table_kernels.interior_kernel) instead of the interval's scan envelope and the window's
+    # (table_kernels.task_kernels) instead of the interval's scan envelope and the window's
     # cached points: the same speed, ΔSOC and cut-off flag to the last bit, at random start
     # SOCs (a tie of two scan speeds' blends to the last bit, where the two may pick either,
     # has probability ~1e-16 per query), and near cut-off with random cut-off cells.
-    from planner.schedule.table_kernels import interior_kernel
+    from planner.schedule.table_kernels import task_kernels
 
-    if interior_kernel() is None:
+    if task_kernels() is None:
         pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
     axes = default_table.axes
     rng = random.Random(seed)
