@@ -68,7 +68,8 @@ def _build_task() -> ModuleType:
     scan_v = np.array([1.0, 1.5, 3.0])
     scan_v.flags.writeable = False  # as the prepared curves keep their scan speeds
     q.interior(u, cut, scan_v, u, u, cut, gv, 0, 0.5, 1.0, 3.0, 3)
-    nodes = np.ones((2, 2, 3, 2))  # (W, D, V, K) as the table's nodes
+    nodes = np.ones((2, 2, 3, 2))  # (W, D, V, K), read-only as the table's nodes
+    nodes.flags.writeable = False
     q.prepare(nodes, nodes, np.ones((2, 2, 2, 3)), cut, 0, 0, 0.5, 0.5, gv, scan_v, 3)
     return q
 

@@ -214,3 +214,52 @@ def test_prepared_columns_and_flags_are_the_tables(default_table: DeltaSocTable)
             ref = np.any(block & used[:, :, None, None], axis=(0, 1)).T
             got = model._cut_of(iw, i_d, used)
             assert got.flags.c_contiguous and np.array_equal(got, ref), (w, d)
+
+
+_WARM_PROBE = """
+import random, sys
+import planner.schedule.kernels_preload  # what the service loads at start-up
+import planner.safety._bound_kernels as bound_kern
+import planner.schedule._schedule_kernels as dp_kern
+import planner.schedule._table_kernels as table_kern
+import planner.schedule._task_kernels as task_kern
+from planner.safety import SafetyInputs
+from planner.schedule import Task, plan
+from planner.schedule.table_cost import TableCostModel
+from planner.schedule.table_kernels import kernels, task_kernels
+from planner.table import DroneModel, TableAxes, build_table
+
+if kernels() is None or task_kernels() is None:
+    print("no numba"); sys.exit(0)
+found = [getattr(m, n) for m in (table_kern, task_kern, dp_kern, bound_kern) for n in dir(m)
+         if hasattr(getattr(m, n), "signatures") and not n.startswith("_")]
+before = {d.__name__: len(d.signatures) for d in found}
+table = build_table(DroneModel.default(), TableAxes.paper())
+model, axes, rng = TableCostModel(table), table.axes, random.Random(12)
+for _ in range(6):
+    tasks = [Task(str(i), rng.uniform(axes.payload_kg[0], axes.payload_kg[-1]),
+                  rng.uniform(axes.distance_m[0], axes.distance_m[-1]))
+             for i in range(rng.randint(2, 6))]
+    plan(tasks, model, policy=rng.choice(["hlf", "optimal"]), initial_soc=rng.uniform(0.3, 1),
+         safety=SafetyInputs())
+after = {d.__name__: len(d.signatures) for d in found}
+print("same" if after == before and all(before.values()) else f"changed {before} -> {after}")
+"""
+
+
+def test_kernels_are_warmed_with_the_types_plans_call_them_with() -> None:
+    # Each kernel is compiled (or loaded from numba's disk cache) at start-up for the argument
+    # types the plans pass (read-only table nodes and scan speeds among them): a plan that
+    # called one with other types would compile it again in the middle of a request (about
+    # 0.3 s; seen in session 15 as 2.6 % of a profile). In a fresh process (no other test's
+    # calls), plans of random tasks after the warm-up add no signature to any kernel.
+    import subprocess
+    import sys
+
+    if kernels() is None:
+        pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
+    out = subprocess.run(
+        [sys.executable, "-c", _WARM_PROBE], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "same", out.stdout
