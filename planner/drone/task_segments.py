@@ -35,12 +35,16 @@ _CRUISE = (1, 5)  # cruise out (loaded), cruise back (empty)
 _Fixed = tuple[Airframe, DeliveryMission, FloatArray, FloatArray, bool, list[float], list[float]]
 _FIXED: dict[tuple[int, int, float], _Fixed] = {}
 _LOCK = threading.Lock()
-#: Rows of :func:`remembered_segment_row` (≈ 0.3 kB each; cleared when full), each with its
-#: airframe and mission objects: a plan's new row is asked by its unavailable-charge split and
-#: then by its validity bound and voltage forecast.
+#: Rows of :func:`remembered_segment_row` (≈ 0.3 kB each; cleared when full), per airframe
+#: and mission (kept with their objects, so that a reused ``id`` cannot match), as tuples of
+#: floats, which the garbage collector stops tracking: a plan's new row is asked by its
+#: unavailable-charge split and then by its validity bound and voltage forecast.
 _ROWS_MAX = 4096
-_Row = tuple[list[float], list[float]] | None
-_ROWS: dict[tuple[int, int, float, float, float], tuple[Airframe, DeliveryMission, _Row]] = {}
+_Row = tuple[tuple[float, ...], tuple[float, ...]] | None
+_ROWS: dict[
+    tuple[int, int],
+    tuple[Airframe, DeliveryMission, dict[tuple[float, float, float], _Row]],
+] = {}
 
 
 def _fixed(af: Airframe, mission: DeliveryMission, w: float) -> _Fixed:
@@ -132,16 +136,23 @@ def task_segment_row(
 
 def remembered_segment_row(
     af: Airframe, payload_kg: float, distance_m: float, speed_mps: float, mission: DeliveryMission
-) -> tuple[list[float], list[float]] | None:
-    """:func:`task_segment_row`, remembered by its exact inputs (a pure function of them): the
-    same lists, which the caller must not change."""
-    key = (id(af), id(mission), float(payload_kg), float(distance_m), float(speed_mps))
-    hit = _ROWS.get(key)
-    if hit is not None and hit[0] is af and hit[1] is mission:
-        return hit[2]
-    row = task_segment_row(af, payload_kg, distance_m, speed_mps, mission)
+) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+    """:func:`task_segment_row` as tuples, remembered by its exact inputs (a pure function of
+    them)."""
+    owner = _ROWS.get((id(af), id(mission)))
+    if owner is None or owner[0] is not af or owner[1] is not mission:
+        with _LOCK:
+            if len(_ROWS) >= 4:
+                _ROWS.clear()
+            owner = _ROWS[(id(af), id(mission))] = (af, mission, {})
+    rows = owner[2]
+    key = (float(payload_kg), float(distance_m), float(speed_mps))
+    if key in rows:
+        return rows[key]
+    found = task_segment_row(af, payload_kg, distance_m, speed_mps, mission)
+    row = None if found is None else (tuple(found[0]), tuple(found[1]))
     with _LOCK:
-        if len(_ROWS) >= _ROWS_MAX:
-            _ROWS.clear()
-        _ROWS[key] = (af, mission, row)
+        if len(rows) >= _ROWS_MAX:
+            rows.clear()
+        rows[key] = row
     return row

@@ -29,7 +29,7 @@ from planner.drone.task_segments import remembered_segment_row
 from planner.safety import voltage_pieces
 from planner.safety.pack_scalar import c_rate_bounds
 from planner.safety.row_memo import RowMemo
-from planner.safety.voltage_pieces import Piece, pieces_of_table
+from planner.safety.voltage_pieces import PlainPieces, pieces_of_table
 
 __all__ = ["peak_cell_c_rate_bound", "peak_cell_c_rate_bounds", "task_validities", "task_validity"]
 
@@ -152,16 +152,16 @@ def _peak_of_rows(model: Any, keys: list[tuple[float, float, float]]) -> np.ndar
             return None
         rows.append(row)
     peaks: list[float] = []
-    pieces: list[list[Piece] | None] = []
+    pieces: list[PlainPieces | None] = []  # as pieces_of_table gives them
     for durations, powers in rows:
         # np.nanmax(np.where(durations > 0, powers, 0)) of the row (its powers are finite)
         peaks.append(max(p if t > 0.0 else 0.0 for p, t in zip(powers, durations, strict=True)))
         pieces.append(
-            [
-                Piece(name, p, t)
+            tuple(
+                (name, p, t)
                 for name, p, t in zip(SEGMENT_NAMES, powers, durations, strict=True)
                 if t > 0.0
-            ]
+            )
         )
     if voltage_pieces.PIECES_MEMO.enabled:
         voltage_pieces.PIECES_MEMO.put(model, keys, pieces)

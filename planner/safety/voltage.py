@@ -200,24 +200,32 @@ def route_voltage(
     ``pieces``: the delivery's profile already cut into pieces (:func:`route_pieces`), or a
     function returning them (called only when the forecast is not remembered), else computed
     here."""
-    key = (id(model), float(getattr(task, "payload_kg", math.nan)),
+    owner = _REMEMBERED.get(id(model))
+    if owner is None or owner[0] is not model:
+        if len(_REMEMBERED) >= _REMEMBER_MODELS:
+            _REMEMBERED.clear()
+        owner = _REMEMBERED[id(model)] = (model, {})
+    memo = owner[1]
+    key = (float(getattr(task, "payload_kg", math.nan)),
            float(getattr(task, "distance_m", math.nan)), float(speed_mps), float(soc_eff),
            float(multiplier), float(resistance_factor), float(margin_v), bool(screen))  # fmt: skip
-    hit = _REMEMBERED.get(key)
-    if hit is not None and hit[0] is model:
-        return hit[1]
+    if key in memo:
+        return memo[key]
     found = _route_voltage(model, task, speed_mps, soc_eff, multiplier, resistance_factor,
                            margin_v, screen, pieces)  # fmt: skip
-    if len(_REMEMBERED) >= _REMEMBER_MAX:
-        _REMEMBERED.clear()
-    _REMEMBERED[key] = (model, found)
+    if len(memo) >= _REMEMBER_MAX:
+        memo.clear()
+    memo[key] = found
     return found
 
 
 #: Forecasts of whole deliveries by their exact inputs (a plan's search and a re-plan ask the
-#: same rows again; the model is kept with its answer so that a reused id cannot match).
-_REMEMBERED: dict[tuple[float, ...], tuple[object, VoltageForecast | None]] = {}
+#: same rows again), per model (kept with its answers, so that a reused id cannot match; one
+#: dict per model rather than the model in every entry: a tuple holding the model is an object
+#: the garbage collector walks, one of floats is not).
+_REMEMBERED: dict[int, tuple[object, dict[tuple[float, ...], VoltageForecast | None]]] = {}
 _REMEMBER_MAX = 4096
+_REMEMBER_MODELS = 4
 _DESCRIBED: dict[int, tuple[VoltageForecast, str]] = {}
 
 

@@ -21,6 +21,8 @@ __all__ = [
     "PIECES_MEMO",
     "SEGMENT_WORDS",
     "Piece",
+    "PlainPieces",
+    "as_pieces",
     "pieces_of",
     "pieces_of_table",
     "route_pieces",
@@ -63,8 +65,19 @@ def pieces_of(segments: Sequence[object]) -> list[Piece]:
     return out
 
 
-#: The pieces of each delivery, by (payload, distance, speed) per model.
+#: The pieces of each delivery, by (payload, distance, speed) per model, each row's as plain
+#: tuples ``(name, power_w, duration_s)`` (:data:`PlainPieces`): the garbage collector stops
+#: tracking a tuple of strings and floats, not a :class:`Piece`, and a full collection walked
+#: the memo's ~20 000 pieces (6 of its 15 ms after 1300 plans of new tasks, session 15).
 PIECES_MEMO = RowMemo()
+
+#: One delivery's pieces as :data:`PIECES_MEMO` keeps them.
+PlainPieces = tuple[tuple[str, float, float], ...]
+
+
+def as_pieces(plain: PlainPieces | None) -> tuple[Piece, ...] | None:
+    """The :class:`Piece` objects of a row of :data:`PIECES_MEMO` (None stays None)."""
+    return None if plain is None else tuple(Piece(n, p, d) for n, p, d in plain)
 
 
 def route_pieces(
@@ -72,13 +85,13 @@ def route_pieces(
     payloads_kg: Sequence[float],
     distances_m: Sequence[float],
     speeds_mps: Sequence[float],
-) -> list[list[Piece] | None]:
+) -> list[tuple[Piece, ...] | None]:
     """The pieces of many deliveries at once (one :func:`planner.drone.profile.segment_table`
     for all the rows not remembered in :data:`PIECES_MEMO`; the same numbers as
     :func:`pieces_of` of each :func:`delivery_profile`, tested): None for a row with no
     profile (a segment beyond the airframe's rotor speed), and all None when the model has
     no airframe or an input is invalid (each row is then profiled on its own by
-    :func:`planner.safety.voltage.route_voltage`). The lists are shared: read them only."""
+    :func:`planner.safety.voltage.route_voltage`)."""
     n = len(payloads_kg)
     try:
         keys = [
@@ -90,12 +103,12 @@ def route_pieces(
     found = PIECES_MEMO.rows(
         model, keys, lambda rows: _route_pieces(model, [keys[i] for i in rows])
     )
-    return [None] * n if found is None else found
+    return [None] * n if found is None else [as_pieces(row) for row in found]
 
 
 def _route_pieces(
     model: object, keys: Sequence[tuple[float, float, float]]
-) -> list[list[Piece] | None] | None:
+) -> list[PlainPieces | None] | None:
     try:
         af = getattr(model, "airframe")  # noqa: B009
         durations, powers, omegas, _feasible = segment_table(
@@ -112,15 +125,16 @@ def _route_pieces(
 
 def pieces_of_table(
     durations: np.ndarray, powers: np.ndarray, omegas: np.ndarray, limit: float
-) -> list[list[Piece] | None]:
-    """The pieces of each row of a :func:`segment_table` (``limit``: the airframe's highest
-    rotor speed; None for a row with a segment beyond it). The powers of the other rows are
-    the same with or without ``beyond_limit``, so either table gives the same pieces."""
+) -> list[PlainPieces | None]:
+    """The pieces of each row of a :func:`segment_table` as :data:`PIECES_MEMO` keeps them
+    (``limit``: the airframe's highest rotor speed; None for a row with a segment beyond it).
+    The powers of the other rows are the same with or without ``beyond_limit``, so either table
+    gives the same pieces."""
     over = np.asarray(((omegas > limit) & (durations > 0.0)).any(axis=1)).tolist()
     dur, pw = durations.tolist(), powers.tolist()
     return [
         None if over[r] else
-        [Piece(name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
-         if d > 0.0]
+        tuple((name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
+              if d > 0.0)
         for r in range(len(over))
     ]  # fmt: skip

@@ -64,7 +64,9 @@ class TableCostModel(TableBest):
 
     def __init__(self, table: SocTable) -> None:
         super().__init__(table)
-        self._splits: OrderedDict[tuple[float, float, float], TaskSplit] = OrderedDict()
+        # the splits' fields as plain tuples of floats, which the garbage collector stops
+        # tracking (thousands of TaskSplit objects were walked by every full collection)
+        self._splits: OrderedDict[tuple[float, float, float], tuple[float, ...]] = OrderedDict()
         self._relax_s: float | None = None
         self._at_speed: dict[tuple[float, float, float, float], TaskCost] = {}
 
@@ -173,13 +175,12 @@ class TableCostModel(TableBest):
                 self._relax_s = relaxation_time_s(self.table.model)  # the pack's, once
             row = unavailable_row_one(self.table.model, *key, relax_s=self._relax_s)
             if row is None:  # infeasible: raises the profile's own InfeasibleError
-                hit = unavailable_fraction(self.table.model, *key, relax_s=self._relax_s)
-            else:
-                hit = TaskSplit(*row)
-            self._splits[key] = hit
+                split = unavailable_fraction(self.table.model, *key, relax_s=self._relax_s)
+                row = (split.unavailable_share, split.duration_s, split.k_per_s, split.relax_s)
+            hit = self._splits[key] = tuple(row)
             if len(self._splits) > _SPLIT_CACHE:
                 self._splits.popitem(last=False)
-        return hit
+        return TaskSplit(*hit)
 
     def delta_lower_bound(self, payload_kg: float, distance_m: float) -> float:
         """A lower bound of the task's best battery-aware ΔSOC from any SOC (quick rejects). [1]"""

@@ -279,7 +279,7 @@ def test_route_pieces_of_a_plan_are_each_delivery_profile_s() -> None:
             infeasible += 1
             assert pieces is None, (w, d, v)
             continue
-        assert pieces == want, (w, d, v)
+        assert pieces is not None and list(pieces) == want, (w, d, v)
     assert 0 < infeasible < len(rows)
     # a model without an airframe: nothing batched (each forecast profiles its row alone)
     assert route_pieces(object(), [0.1], [100.0], [5.0]) == [None]
