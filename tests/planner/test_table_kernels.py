@@ -73,6 +73,15 @@ def _same(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
+def _random_cut(table: DeltaSocTable, seed: int, random_cut: bool) -> np.ndarray | None:
+    """A third of the table's cells flagged cut-off at random (both paths read the same flags),
+    or None (the table's own)."""
+    if not random_cut:
+        return None
+    flags: np.ndarray = np.random.default_rng(seed).random(table.hit_cutoff.shape) < 0.33
+    return flags
+
+
 def _model(table: DeltaSocTable, cut: np.ndarray | None) -> TableCostModel:
     model = TableCostModel(table)
     if cut is not None:
@@ -98,9 +107,7 @@ def test_compiled_preparation_is_the_numpy_path_to_the_last_bit(
     socs = [rng.uniform(0.0, 1.0) for _ in range(25)] + [float(s) for s in axes.soc]
     socs += [rng.uniform(axes.soc[0], axes.soc[3]) for _ in range(15)]  # near cut-off
     rng.shuffle(socs)
-    cut = None
-    if random_cut:
-        cut = np.random.default_rng(seed).random(default_table.hit_cutoff.shape) < 0.33
+    cut = _random_cut(default_table, seed, random_cut)
     compiled = _answers(_model(default_table, cut), tasks, socs)
     with monkeypatch.context() as m:
         _numpy_path(m)
@@ -125,9 +132,7 @@ def test_first_interior_queries_are_the_envelope_path(
         pytest.skip("numba is not installed (the `fast` extra) or SOCPLAN_NO_NUMBA is set")
     axes = default_table.axes
     rng = random.Random(seed)
-    cut = None
-    if random_cut:
-        cut = np.random.default_rng(seed).random(default_table.hit_cutoff.shape) < 0.33
+    cut = _random_cut(default_table, seed, random_cut)
     first, envelope = _model(default_table, cut), _model(default_table, cut)
     monkeypatch.setattr(table_best, "_ENVELOPE_AFTER", 10**9)  # every query: the first pass
     asked = 0
