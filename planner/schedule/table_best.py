@@ -29,7 +29,7 @@ __all__ = ["TableBest"]
 _LINES_AFTER = 8
 #: A SOC interval's scan envelope is made on its this-many-th scalar query; the queries before
 #: it are answered by one compiled pass (:func:`planner.schedule.table_kernels.task_kernels`,
-#: about 5 µs, where the envelope and its lists cost about 20 µs to make and 4 µs per query):
+#: about 8 µs, where the envelope and its lists cost about 20 µs to make and 4 µs per query):
 #: a plan of tasks never seen asks most of its intervals once or twice.
 _ENVELOPE_AFTER = 4
 
