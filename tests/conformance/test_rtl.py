@@ -89,11 +89,14 @@ def test_rtl_flies_the_task_speed_and_within_the_forecast(vehicle: Vehicle, spee
     down = next(r[0] for r in rows if r[0] > arrived and r[2] < 0.5)
     real_s = down - t_cmd
     # home at the task's speed (RTL_SPEED / MPC_XY_CRUISE), not WPNAV_SPEED (10 m/s) or 5 m/s:
-    # the median over the cruise back, clear of the turn and the stop (±12 %: the real PX4
-    # comes up to its target slowly; from 200 m out at 11 m/s its median was 9.7-9.9 m/s)
+    # the median over the cruise back, clear of the turn and the stop, within 0.85-1.05 of the
+    # task's speed. Never faster; slower by up to 12 % at 11 m/s: both real vehicles top out
+    # near 10 m/s in level flight (session 15: ArduCopter 10.1 m/s, PX4 SIH 9.7-10.0 m/s at 11
+    # and 13 m/s, with WPNAV_SPEED / MPC_XY_VEL_MAX raised to 15 m/s; 9.68 m/s seen once). 8 m/s
+    # tells the task's speed from ArduPilot's 10 m/s, 11 m/s from PX4's 5 m/s.
     cruise = sorted(r[3] for r in rows if 30.0 < r[1] < d0 - 100.0)
     assert cruise, rows[:5]
-    assert cruise[len(cruise) // 2] == pytest.approx(speed, rel=0.12)
+    assert 0.85 * speed <= cruise[len(cruise) // 2] <= 1.05 * speed, cruise
     # at the cruise height (no climb to a higher return altitude); PX4 wanders ±2 m
     assert max(r[2] for r in rows) <= CRUISE_M + 3.0
     # the forecast's RTL: turn, cruise from where it was, hold, descent
