@@ -36,9 +36,10 @@ def prepare(
     ``u``, ``m`` (K, V) are the payload/distance blend of the cell's corners in the einsum's
     order (``einsum("abvk,ab->kv")``: a sum from 0 over the corners a, b in C order, each
     term the node value times the weight ``ww[a]·wd[b]``); the classic columns are
-    ``TableCurves._classic_columns``'s; then :func:`scan` and, for the classic best speed,
-    :func:`direct` as ``TableCurves._classic_compiled`` calls them; the lowest ΔSOC is
-    ``numpy.min``'s (NaN when one is NaN).
+    ``TableCurves._classic_columns``'s; then :func:`scan` of the SOC nodes' rows and the classic
+    columns, and for the classic best speed :func:`direct` on the classic columns at weight 0
+    with no cut-off cell (the refinement window of ``TableBest._best_direct``, the table's
+    classic answer); the lowest ΔSOC is ``numpy.min``'s (NaN when one is NaN).
     """
     n_v, n_k = u_all.shape[2], u_all.shape[3]
     n_s = scan_v.shape[0]

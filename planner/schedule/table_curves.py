@@ -151,6 +151,7 @@ class TableCurves:
         task_kern = task_kernels()
         if task_kern is not None:  # the whole preparation below in one compiled call
             return self._prepare_compiled(task_kern, iw, fw, i_d, fd, scan_v, v_min, v_max)
+        # numba missing or disabled: the numpy path (the compiled call's numbers)
         ww = np.array([1.0 - fw, fw])
         wd = np.array([1.0 - fd, fd])
         weights = ww[:, None] * wd[None, :]  # (2, 2)
@@ -161,43 +162,19 @@ class TableCurves:
             np.einsum("abvk,ab->kv", self._m_all[iw : iw + 2, i_d : i_d + 2], weights)
         )
         cut = self._cut_of(iw, i_d, weights > 0)  # (K, V)
-        kern = kernels()
-        if kern is not None:  # the same arithmetic compiled (planner.schedule.table_kernels)
-            # one scan of every SOC node's row and, as a last row, the classic columns at the
-            # top SOC (no cut-off cell): each row's scan is computed on its own values
-            n_nodes, n_v = u.shape
-            col_u, col_m = self._classic_columns(iw, fw, i_d, fd)
-            rows_u, rows_m = np.empty((n_nodes + 1, n_v)), np.empty((n_nodes + 1, n_v))
-            rows_u[:n_nodes], rows_u[n_nodes] = u, col_u
-            rows_m[:n_nodes], rows_m[n_nodes] = m, col_m
-            rows_cut = np.zeros((n_nodes + 1, n_v), dtype=bool)
-            rows_cut[:n_nodes] = cut
-            scan_i, t = np.empty(_SCAN_POINTS, dtype=np.int64), np.empty(_SCAN_POINTS)
-            f_all = np.empty((n_nodes + 1, _SCAN_POINTS))
-            bad_all = np.empty((n_nodes + 1, _SCAN_POINTS), dtype=bool)
-            best_all = np.empty(n_nodes + 1, dtype=np.int64)
-            kern.scan(
-                rows_u, rows_m, rows_cut, self._gv, scan_v, scan_i, t, f_all, bad_all, best_all
-            )
-            scan_f, scan_bad, node_best = f_all[:n_nodes], bad_all[:n_nodes], best_all[:n_nodes]
-            j = int(best_all[n_nodes])
-            classic_v, classic_d = self._classic_compiled(
-                kern, (col_u, col_m), scan_v, j, float(f_all[n_nodes, j])
-            )
-        else:
-            scan_i, t = bracket(self._gv, scan_v)
-            scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
-            scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
-            classic = table.best_speed(w, d, float(self._gs[-1]), classic=True, max_speed_mps=v_max)
-            classic_v, classic_d = float(classic.speed_mps), float(classic.delta_soc)
-            n_nodes = scan_f.shape[0]
-            node_best = np.array(
-                [
-                    int(np.argmin(np.where(allowed(scan_bad[k]), scan_f[k], np.inf)))
-                    for k in range(n_nodes)
-                ],
-                dtype=np.int64,
-            )
+        scan_i, t = bracket(self._gv, scan_v)
+        scan_f = self._hermite(u, m, scan_v[None, :], scan_i[None, :])
+        scan_bad = (cut[:, scan_i] & (t < 1)[None, :]) | (cut[:, scan_i + 1] & (t > 0)[None, :])
+        classic = table.best_speed(w, d, float(self._gs[-1]), classic=True, max_speed_mps=v_max)
+        classic_v, classic_d = float(classic.speed_mps), float(classic.delta_soc)
+        n_nodes = scan_f.shape[0]
+        node_best = np.array(
+            [
+                int(np.argmin(np.where(allowed(scan_bad[k]), scan_f[k], np.inf)))
+                for k in range(n_nodes)
+            ],
+            dtype=np.int64,
+        )
         floor = float(np.min(scan_f)) - 1e-6  # the refinement gains far less than 1e-6
         return Curves(
             u,
@@ -271,48 +248,14 @@ class TableCurves:
         """The classic interpolant's columns ``(u, du/dv)`` at the top of the SOC axis
         (:meth:`SocTable.speed_columns` with ``classic=True``, the same numbers): the payload
         and distance corners' columns blended in the einsum's order (the SOC corner below the
-        top has weight 0; ``tests/planner/test_table_kernels.py`` compares them with ``==``)."""
+        top has weight 0; ``tests/planner/test_table_kernels.py`` compares them with ``==``).
+        The written-out order that :func:`planner.schedule._task_kernels.prepare` repeats; the
+        numpy path takes the table's own classic answer instead."""
         a, b = 1.0 - fw, 1.0 - fd
         w00, w01, w10, w11 = a * b, a * fd, fw * b, fw * fd
         x = self._classic_top[iw : iw + 2, i_d : i_d + 2]  # (2, 2, 2, V): corners, (u, m)
         out = ((w00 * x[0, 0] + w01 * x[0, 1]) + w10 * x[1, 0]) + w11 * x[1, 1]
         return out[0], out[1]
-
-    def _classic_compiled(
-        self,
-        kern: Any,
-        columns: tuple[FloatArray, FloatArray],
-        scan_v: FloatArray,
-        j: int,
-        f_best: float,
-    ) -> tuple[float, float]:
-        """The table's classic best speed and ΔSOC at the top of the SOC axis
-        (:meth:`SocTable.best_speed` with ``classic=True``), compiled: its scan speeds are
-        ``scan_v`` (the same ``linspace`` of the payload's speed range; ``j`` the scan's
-        winner on the classic columns ``columns`` (:meth:`_classic_columns`), ``f_best`` its
-        ΔSOC), its refinement the window of :meth:`TableBest._best_direct` on those columns,
-        with no cut-off cell.
-        """
-        col_u, col_m = columns
-        none = np.zeros(col_u.shape[0], dtype=bool)
-        v, delta, _ = kern.direct(
-            col_u,
-            col_u,
-            col_m,
-            col_m,
-            none,
-            none,
-            0.0,
-            float(scan_v[j]),
-            f_best,
-            float(scan_v[0]),
-            float(scan_v[-1]),
-            _SCAN_POINTS,
-            self._gv,
-            np.empty(_REFINE_POINTS),
-            np.empty(_REFINE_POINTS),
-        )
-        return float(v), float(delta)
 
     def _hermite(self, u: FloatArray, m: FloatArray, v: FloatArray, i: IntArray) -> FloatArray:
         """ΔSOC = u(v)/v; ``u``, ``m`` (R, V) node values and slopes, ``v``, ``i`` (R, P) speeds

@@ -196,8 +196,9 @@ def test_compiled_line_envelope_is_the_numpy_one() -> None:
 
 
 def test_prepared_columns_and_flags_are_the_tables(default_table: DeltaSocTable) -> None:
-    # _prepare's classic columns at the top SOC (a blend of four corners, in the einsum's
-    # order) are SocTable.speed_columns', and its cut-off flags the corners in use: == at
+    # the classic columns at the top SOC (a blend of four corners, in the einsum's order:
+    # TableCurves._classic_columns, which _task_kernels.prepare repeats) are
+    # SocTable.speed_columns', and _prepare's cut-off flags the corners in use: == at
     # random tasks, on payload and distance nodes, and with random cut-off cells
     from planner.schedule.table_curves import _bracket1
 
