@@ -24,12 +24,12 @@ import numpy as np
 
 from planner.battery.ecm import current_from_power
 from planner.battery.envelope import Validity, check_peak
-from planner.drone.profile import SEGMENT_NAMES, segment_table
+from planner.drone.profile import segment_table
 from planner.drone.task_segments import remembered_segment_row
 from planner.safety import voltage_pieces
 from planner.safety.pack_scalar import c_rate_bounds
 from planner.safety.row_memo import RowMemo
-from planner.safety.voltage_pieces import PlainPieces, pieces_of_table
+from planner.safety.voltage_pieces import PlainPieces, pieces_of_table, plain_pieces
 
 __all__ = ["peak_cell_c_rate_bound", "peak_cell_c_rate_bounds", "task_validities", "task_validity"]
 
@@ -156,13 +156,7 @@ def _peak_of_rows(model: Any, keys: list[tuple[float, float, float]]) -> np.ndar
     for durations, powers in rows:
         # np.nanmax(np.where(durations > 0, powers, 0)) of the row (its powers are finite)
         peaks.append(max(p if t > 0.0 else 0.0 for p, t in zip(powers, durations, strict=True)))
-        pieces.append(
-            tuple(
-                (name, p, t)
-                for name, p, t in zip(SEGMENT_NAMES, powers, durations, strict=True)
-                if t > 0.0
-            )
-        )
+        pieces.append(plain_pieces(powers, durations))
     if voltage_pieces.PIECES_MEMO.enabled:
         voltage_pieces.PIECES_MEMO.put(model, keys, pieces)
     return np.asarray(peaks, dtype=np.float64)

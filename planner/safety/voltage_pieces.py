@@ -25,6 +25,7 @@ __all__ = [
     "as_pieces",
     "pieces_of",
     "pieces_of_table",
+    "plain_pieces",
     "route_pieces",
 ]
 
@@ -73,6 +74,14 @@ PIECES_MEMO = RowMemo()
 
 #: One delivery's pieces as :data:`PIECES_MEMO` keeps them.
 PlainPieces = tuple[tuple[str, float, float], ...]
+
+
+def plain_pieces(powers: Sequence[float], durations: Sequence[float]) -> PlainPieces:
+    """One profile row's pieces as :data:`PIECES_MEMO` keeps them: each segment with a
+    duration, by name (``powers`` [W] and ``durations`` [s] of the seven segments)."""
+    return tuple(
+        (name, p, d) for name, p, d in zip(SEGMENT_NAMES, powers, durations, strict=True) if d > 0.0
+    )
 
 
 def as_pieces(plain: PlainPieces | None) -> tuple[Piece, ...] | None:
@@ -132,9 +141,4 @@ def pieces_of_table(
     gives the same pieces."""
     over = np.asarray(((omegas > limit) & (durations > 0.0)).any(axis=1)).tolist()
     dur, pw = durations.tolist(), powers.tolist()
-    return [
-        None if over[r] else
-        tuple((name, p, d) for name, p, d in zip(SEGMENT_NAMES, pw[r], dur[r], strict=True)
-              if d > 0.0)
-        for r in range(len(over))
-    ]  # fmt: skip
+    return [None if over[r] else plain_pieces(pw[r], dur[r]) for r in range(len(over))]
