@@ -14,7 +14,9 @@ import warnings
 from collections.abc import Callable
 from typing import TypeVar
 
-__all__ = ["compiled_once"]
+import numpy as np
+
+__all__ = ["compiled_once", "read_only"]
 
 T = TypeVar("T")
 
@@ -50,3 +52,13 @@ def _build(what: str, build: Callable[[], T]) -> T | None:
             stacklevel=3,
         )
         return None
+
+
+def read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``a``, for a kernel's warm-up call where the plans pass read-only
+    arrays (numba types a read-only array apart from a writable one, and a kernel called with
+    another type compiles again in the middle of a plan:
+    ``tests/planner/test_table_kernels.py`` checks that a plan adds no signature)."""
+    out = a.copy()
+    out.flags.writeable = False
+    return out

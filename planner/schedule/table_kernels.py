@@ -20,7 +20,7 @@ from types import ModuleType
 
 import numpy as np
 
-from planner.schedule.numba_once import compiled_once
+from planner.schedule.numba_once import compiled_once, read_only
 
 __all__ = ["kernels", "task_kernels"]
 
@@ -65,11 +65,9 @@ def _build_task() -> ModuleType:
     gv = np.array([1.0, 2.0, 3.0])
     u = np.ones((2, 3))
     cut = np.zeros((2, 3), dtype=np.bool_)
-    scan_v = np.array([1.0, 1.5, 3.0])
-    scan_v.flags.writeable = False  # as the prepared curves keep their scan speeds
+    scan_v = read_only(np.array([1.0, 1.5, 3.0]))  # as the prepared curves keep them
     q.interior(u, cut, scan_v, u, u, cut, gv, 0, 0.5, 1.0, 3.0, 3)
-    nodes = np.ones((2, 2, 3, 2))  # (W, D, V, K), read-only as the table's nodes
-    nodes.flags.writeable = False
+    nodes = read_only(np.ones((2, 2, 3, 2)))  # (W, D, V, K), read-only as the table's nodes
     q.prepare(nodes, nodes, np.ones((2, 2, 2, 3)), cut, 0, 0, 0.5, 0.5, gv, scan_v, 3)
     return q
 

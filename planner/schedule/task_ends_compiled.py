@@ -20,7 +20,7 @@ from types import ModuleType
 
 import numpy as np
 
-from planner.schedule.numba_once import compiled_once
+from planner.schedule.numba_once import compiled_once, read_only
 
 __all__ = ["dp_kernels", "ends_kernels", "layers_kernel"]
 
@@ -54,14 +54,6 @@ def layers_kernel() -> Callable[..., tuple[int, int]] | None:
     return None if kern is None else kern.dp_layers
 
 
-def _read_only(a: np.ndarray) -> np.ndarray:
-    """``a`` as the plans pass it: a read-only array (numba types it apart from a writable one,
-    and a kernel called with another type compiles again in the middle of a plan)."""
-    a = a.copy()
-    a.flags.writeable = False
-    return a
-
-
 def _warm(kern: ModuleType) -> None:
     """One call of each kernel on the argument types used, so that compilation happens here
     (the per-task rows and the DP's layer order read-only, as the plans hold them:
@@ -75,7 +67,7 @@ def _warm(kern: ModuleType) -> None:
     st = np.zeros(1, dtype=np.int64)
     kern.locate(i1, f1, i1, gs, np.zeros((1, 2), dtype=np.int64), np.array([0, 1], dtype=np.int64),
                 np.zeros(1), i1, out, np.zeros(1), out.copy(), st)  # fmt: skip
-    u_ro, cut_ro = _read_only(u), _read_only(np.zeros((1, 2, 3), dtype=np.bool_))
+    u_ro, cut_ro = read_only(u), read_only(np.zeros((1, 2, 3), dtype=np.bool_))
     kern.end_socs(
         st, f1, i1, i1, f1, i1, f1, f1, f1 + 1.0, i1, np.zeros(1, dtype=np.bool_),
         np.array([0, 1], dtype=np.int64), np.zeros(1), f1, f1, f1, gv, u_ro, u_ro, cut_ro,
@@ -88,8 +80,8 @@ def _warm(kern: ModuleType) -> None:
     for is_max in (True, False):
         kern.reduce_layer(i1, i1, f1, value.copy(), np.zeros(2, dtype=np.int64),
                           np.zeros((1, 2)), is_max)  # fmt: skip
-    order = _read_only(np.array([0, 1], dtype=np.int64))
-    cuts = _read_only(np.array([0, 1, 2], dtype=np.int64))
+    order = read_only(np.array([0, 1], dtype=np.int64))
+    cuts = read_only(np.array([0, 1, 2], dtype=np.int64))
     for is_max in (True, False):
         kern.dp_layers(
             order, cuts, 0, 1, is_max, value.copy(), np.zeros(2, dtype=np.int64),
@@ -97,6 +89,6 @@ def _warm(kern: ModuleType) -> None:
             np.array([0, 1], dtype=np.int64), np.zeros(1), np.zeros(1), np.zeros(1),
             np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.bool_),
             np.array([0, 1], dtype=np.int64), np.zeros(1), np.zeros(1), np.zeros(1),
-            np.zeros(1), gv, u_ro, u_ro, cut_ro, _read_only(np.zeros((1, 2), dtype=np.bool_)),
+            np.zeros(1), gv, u_ro, u_ro, cut_ro, read_only(np.zeros((1, 2), dtype=np.bool_)),
             jj.copy(), src.copy(), np.zeros(2), jj.copy(), jj.copy(), jj.copy(), np.zeros(2),
         )  # fmt: skip
