@@ -134,6 +134,12 @@ def rtl_turn_s(away_mps: float) -> float:
     return 2.5 * max(float(away_mps), 0.0) / RTL_TURN_ACCEL_MPS2
 
 
+def _hover_w(segments: Sequence[object], hover_w: float | None) -> float:
+    """The loaded hover power of an RTL's turn and hold: ``hover_w`` [W], or when None the
+    loaded climb's (segment 0), which is more."""
+    return float(getattr(segments[0], "power_w")) if hover_w is None else float(hover_w)  # noqa: B009
+
+
 def rtl_pieces(
     segments: Sequence[object],
     from_base_m: float,
@@ -152,7 +158,7 @@ def rtl_pieces(
     ``height_m`` from ``alt_m``, the loaded cruise over ``from_base_m`` at ``speed_mps``, the
     hold over home (:data:`RTL_HOLD_S`, hover power) and the loaded descent."""
     climb, cruise, land = segments[0], segments[1], segments[2]
-    hover = float(getattr(climb, "power_w")) if hover_w is None else float(hover_w)  # noqa: B009
+    hover = _hover_w(segments, hover_w)
     out = [
         Piece("rtl_turn", hover, rtl_turn_s(away_mps)),
         _piece(climb, max(height_m - alt_m, 0.0) / vertical_mps, "rtl_climb"),
@@ -179,7 +185,7 @@ def rtl_rest_pieces(
     turn still to go (hover power), then :func:`rtl_pieces` from there; over home and below
     the cruise height (``over_home``: the descent has begun) only the hold and the descent
     from ``alt_m`` (the hold counted again: the autopilot may still be in it)."""
-    hover = float(getattr(segments[0], "power_w")) if hover_w is None else float(hover_w)  # noqa: B009
+    hover = _hover_w(segments, hover_w)
     if over_home and alt_m < height_m - 1.0:
         out = [
             Piece("rtl_hold", hover, RTL_HOLD_S),
